@@ -1,0 +1,136 @@
+"""The ISMCR 2018 paper's case, in one place.
+
+Everything the paper fixes (robot, Table 1, weights, simulation set-up) lives here and nowhere
+else; see ``shared/paper/NOTES.md`` for the transcription and the interpretation used. Other
+modules take these values as defaults through explicit arguments, never by importing constants
+deep inside an algorithm.
+
+Transfer functions are stored as ``(num, den)`` coefficient tuples, highest power first, one
+entry per joint, so that this module imports nothing heavy.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+__all__ = [
+    "CTC_LAMBDA0",
+    "CTC_LAMBDA1",
+    "GRAVITY",
+    "JOINT_NAMES",
+    "LINK_LENGTHS",
+    "LINK_MASSES",
+    "OMEGA_M",
+    "PAPER_W1",
+    "PAPER_W2",
+    "PAYLOAD_COM",
+    "PAYLOAD_RADIUS_OF_GYRATION",
+    "SIM_HORIZON_S",
+    "SIM_X0",
+    "TABLE1",
+    "XI_M",
+    "paper_M",
+    "paper_We",
+    "paper_Wu",
+    "sr60_urdf_path",
+]
+
+TFCoeffs = tuple[tuple[float, ...], tuple[float, ...]]
+
+#: Joint names of the bundled SR 60 URDF, in Pinocchio order.
+JOINT_NAMES: tuple[str, ...] = ("joint1", "joint2", "joint3", "joint4")
+
+#: Segment masses printed in the paper [kg]: m1, m2, m3 (m3 = everything moved by joint 3
+#: except the payload).
+LINK_MASSES: tuple[float, float, float] = (15.0, 12.0, 3.0)
+
+#: Lengths l1, l2 of the two arm segments [m].
+LINK_LENGTHS: tuple[float, float] = (0.5, 0.4)
+
+#: Standard gravity used by Pinocchio's default model [m/s^2].
+GRAVITY = 9.81
+
+#: Table 1 of the paper: (name, nominal, low, high, kind, joint index or None).
+#: ``kind`` is ``"mass"`` for the payload and ``"friction"`` for a viscous coefficient
+#: [N m s/rad for revolute joints, N s/m for the prismatic joint 3].
+TABLE1: tuple[tuple[str, float, float, float, str, int | None], ...] = (
+    ("m4", 3.0, 2.0, 4.0, "mass", None),
+    ("Fv1", 0.5, 0.2, 0.8, "friction", 0),
+    ("Fv2", 0.5, 0.2, 0.8, "friction", 1),
+    ("Fv3", 0.05, 0.02, 0.08, "friction", 2),
+    ("Fv4", 0.5, 0.2, 0.8, "friction", 3),
+)
+
+#: Payload model (not in the paper; NOTES.md section 3 item 4): a rigid body fixed to link 4,
+#: centre of mass 5 cm below the tool flange (joint 4 frame, z up; positive q3 points down),
+#: equal principal radii of gyration. Computed torque alone must be stable at every vertex of the
+#: 3-level grid, which needs a large enough nominal D44 (see NOTES.md); 0.28 m gives margin.
+PAYLOAD_COM: tuple[float, float, float] = (0.0, 0.0, -0.05)
+PAYLOAD_RADIUS_OF_GYRATION = 0.28
+
+#: Reference model M(s) = wm^2 / (s^2 + 2 xi wm s + wm^2).
+OMEGA_M = 2.0
+XI_M = 0.8
+
+#: Tracking gains of the linear law v = lambda0 (y_r - q) - lambda1 qd, so that G0 = M.
+CTC_LAMBDA0 = OMEGA_M**2
+CTC_LAMBDA1 = 2.0 * XI_M * OMEGA_M
+
+#: Simulation set-up: x(0) = [q(0); qd(0)], horizon [s]; the reference is sin(t) on every joint.
+SIM_X0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0)
+SIM_HORIZON_S = 20.0
+
+#: The paper's printed ``ucover`` weights (OCR reading, NOTES.md); for comparison only, they
+#: depend on inertia data the paper does not give.
+PAPER_W1: tuple[TFCoeffs, ...] = (
+    ((0.2684, 0.009635, 2.541e-5), (1.0, 2.097, 0.03992)),
+    ((0.3504, 0.6235, 0.001139), (1.0, 3.459, 3.105)),
+    ((0.4894, 0.3171, 0.007531), (1.0, 3.108, 3.82)),
+    ((1.154, 0.3297, 0.001853), (1.0, 3.905, 1.819)),
+)
+PAPER_W2: tuple[TFCoeffs, ...] = (
+    ((0.7388, 0.3062, 0.002246), (1.0, 3.799, 1.828)),
+    ((0.7177, 8.693, 0.01301), (1.0, 15.45, 32.65)),
+    ((0.4894, 0.3171, 0.007531), (1.0, 3.108, 3.82)),
+    ((0.755, 0.3884, 0.006696), (1.0, 43.50, 3.632)),
+)
+
+
+def paper_M(omega_m: float = OMEGA_M, xi: float = XI_M, n_joints: int = 4) -> tuple[TFCoeffs, ...]:
+    """Reference model ``M(s) = wm^2 / (s^2 + 2 xi wm s + wm^2)`` per joint."""
+    entry = ((omega_m**2,), (1.0, 2.0 * xi * omega_m, omega_m**2))
+    return tuple(entry for _ in range(n_joints))
+
+
+def paper_We(omega_m: float = OMEGA_M) -> tuple[TFCoeffs, ...]:
+    """Error weight ``We`` (the paper's low-pass weight, DC gain 500 on joints 1 and 2).
+
+    ``diag(1000 wm/(s + 2 wm), 1000 wm/(s + 2 wm), 1000 wm/(20 s + 2 wm), 1000 wm/(40 s + 2 wm))``
+    as read in NOTES.md (the stray OCR digits around entries 3 and 4 are dropped).
+    """
+    k = 1000.0 * omega_m
+    return (
+        ((k,), (1.0, 2.0 * omega_m)),
+        ((k,), (1.0, 2.0 * omega_m)),
+        ((k,), (20.0, 2.0 * omega_m)),
+        ((k,), (40.0, 2.0 * omega_m)),
+    )
+
+
+def paper_Wu(omega_m: float = OMEGA_M, joint4_gain: float = 140.0) -> tuple[TFCoeffs, ...]:
+    """Input weight ``Wu`` on the compensator output (the paper's high-pass weight).
+
+    ``g (s + 10 wm)^2 / (s + 200 wm)^2`` with ``g = 40`` on joints 1..3 and ``g = 140`` on
+    joint 4 as printed (pass ``joint4_gain=40`` if the leading "1" is OCR noise).
+    """
+    a, b = 10.0 * omega_m, 200.0 * omega_m
+    out = []
+    for g in (40.0, 40.0, 40.0, joint4_gain):
+        out.append(((g, 2.0 * g * a, g * a * a), (1.0, 2.0 * b, b * b)))
+    return tuple(out)
+
+
+def sr60_urdf_path() -> Path:
+    """Path of the bundled Bosch Turboscara SR 60 URDF (RRTR)."""
+    return Path(str(resources.files("scara_robust") / "data" / "bosch_sr60.urdf"))

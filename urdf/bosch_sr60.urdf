@@ -1,0 +1,1 @@
+../scara_robust/data/bosch_sr60.urdf
