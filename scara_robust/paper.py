@@ -13,6 +13,11 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .robot import Payload, Robot
+    from .uncertainty import UncertaintyBox
 
 __all__ = [
     "CTC_LAMBDA0",
@@ -33,7 +38,10 @@ __all__ = [
     "paper_M",
     "paper_We",
     "paper_Wu",
+    "sr60_payload",
+    "sr60_robot",
     "sr60_urdf_path",
+    "table1_box",
 ]
 
 TFCoeffs = tuple[tuple[float, ...], tuple[float, ...]]
@@ -134,3 +142,33 @@ def paper_Wu(omega_m: float = OMEGA_M, joint4_gain: float = 140.0) -> tuple[TFCo
 def sr60_urdf_path() -> Path:
     """Path of the bundled Bosch Turboscara SR 60 URDF (RRTR)."""
     return Path(str(resources.files("scara_robust") / "data" / "bosch_sr60.urdf"))
+
+
+def sr60_payload(mass: float = TABLE1[0][1]) -> Payload:
+    """The payload of NOTES.md section 3 item 4 on joint 4 of the bundled SR 60."""
+    import numpy as np
+
+    from .robot import Payload
+
+    return Payload(
+        parent_joint=JOINT_NAMES[3],
+        placement=np.eye(4),
+        mass_nominal=mass,
+        com=np.array(PAYLOAD_COM),
+        inertia_per_kg=np.eye(3) * PAYLOAD_RADIUS_OF_GYRATION**2,
+    )
+
+
+def sr60_robot(**kwargs: object) -> Robot:
+    """Load the bundled SR 60 with the paper's payload (keyword arguments go to ``load_robot``)."""
+    from .robot import load_robot
+
+    kwargs.setdefault("payload", sr60_payload())
+    return load_robot(sr60_urdf_path(), **kwargs)  # type: ignore[arg-type]
+
+
+def table1_box() -> UncertaintyBox:
+    """Table 1 of the paper as an :class:`~scara_robust.uncertainty.UncertaintyBox`."""
+    from .uncertainty import UncertaintyBox
+
+    return UncertaintyBox.from_rows(TABLE1)

@@ -1,0 +1,320 @@
+"""Closed-loop linearization: true plant at a vertex + computed torque on the nominal model.
+
+The closed loop has state ``x = [q; qd]`` and input ``y_r`` (the computed-torque reference):
+
+    qdd = ABA_true(q, qd, tau(q, qd, y_r) - F_true qd),
+    tau = RNEA_nom(q, qd, v) + F_nom qd,   v = lambda0 (y_r - q) - lambda1 qd.
+
+Its Jacobians at an operating point ``(q0, qd0 = 0, y_r0 = q0)`` give ``G^i(s)`` from ``y_r`` to
+``q``. Two methods: ``"analytic"`` (Pinocchio's ``computeABADerivatives`` and
+``computeRNEADerivatives``, chained by hand) and ``"fd"`` (central finite differences with step
+``h = eps^(1/3) max(1, |x_k|)``, the step that balances the O(h^2) truncation error against the
+O(eps/h) rounding error, so that the Jacobian is accurate to about ``eps^(2/3) ~ 4e-11`` relative).
+
+Gravity mismatch on the prismatic joint is a constant force at ``qd = 0`` and does not appear in
+the Jacobians (NOTES.md section 3 item 3); the nonlinear simulation shows it.
+
+Building the SR 60 family of the paper:
+
+>>> from scara_robust import paper, linearize
+>>> arm = paper.sr60_robot()
+>>> fam = linearize.linearize_family(arm, paper.table1_box(), levels=3)
+>>> len(fam.systems)
+243
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import control
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .ctc import TrackingGains
+from .errors import ParameterError, UnstableVertexError
+from .robot import Plant, Robot
+from .uncertainty import UncertaintyBox
+
+__all__ = [
+    "Family",
+    "closed_loop_jacobians",
+    "g0",
+    "linearize_family",
+    "linearize_vertex",
+    "to_statespace",
+]
+
+Method = Literal["analytic", "fd"]
+
+
+def _signal_names(n: int) -> tuple[list[str], list[str], list[str]]:
+    inputs = [f"yr{k + 1}" for k in range(n)]
+    outputs = [f"q{k + 1}" for k in range(n)]
+    states = [f"q{k + 1}" for k in range(n)] + [f"qd{k + 1}" for k in range(n)]
+    return inputs, outputs, states
+
+
+def closed_loop_jacobians(
+    plant: Plant,
+    nominal_model: pin.Model,
+    friction_nominal: NDArray[np.float64],
+    gains: TrackingGains,
+    q0: NDArray[np.float64] | None = None,
+    *,
+    method: Method = "analytic",
+    data_true: pin.Data | None = None,
+    data_nom: pin.Data | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(A, B)`` of the closed loop at ``(q0, qd = 0, y_r = q0)``.
+
+    Parameters
+    ----------
+    plant
+        The true plant (vertex).
+    nominal_model, friction_nominal, gains
+        What the computed-torque law uses.
+    q0
+        Operating configuration (default zero: the arm stretched).
+    method
+        ``"analytic"`` (Pinocchio derivatives) or ``"fd"`` (central differences).
+    """
+    n = nominal_model.nv
+    q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+    if q0.shape != (n,):
+        raise ParameterError(f"operating point q has shape {q0.shape}, expected ({n},).")
+    dt_ = data_true if data_true is not None else plant.model.createData()
+    dn_ = data_nom if data_nom is not None else nominal_model.createData()
+    l0, l1 = gains.lambda0, gains.lambda1
+    Fn = np.asarray(friction_nominal, dtype=float)
+    Ft = plant.friction
+    qd0 = np.zeros(n)
+    if method == "analytic":
+        v0 = np.zeros(n)
+        pin.computeRNEADerivatives(nominal_model, dn_, q0, qd0, v0)
+        dtau_dq_rnea = np.array(dn_.dtau_dq)
+        dtau_dv_rnea = np.array(dn_.dtau_dv)
+        Mn = np.array(dn_.M)
+        Mn = np.triu(Mn) + np.triu(Mn, 1).T
+        tau0 = np.asarray(pin.rnea(nominal_model, dn_, q0, qd0, v0))
+        # d tau / d q, d qd, d y_r of the computed-torque law
+        dtau_dq = dtau_dq_rnea - Mn * l0[None, :]
+        dtau_dqd = dtau_dv_rnea - Mn * l1[None, :] + np.diag(Fn)
+        dtau_dyr = Mn * l0[None, :]
+        pin.computeABADerivatives(plant.model, dt_, q0, qd0, tau0)
+        ddq_dq = np.array(dt_.ddq_dq)
+        ddq_dv = np.array(dt_.ddq_dv)
+        Minv = np.array(dt_.Minv)
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        A21 = ddq_dq + Minv @ dtau_dq
+        A22 = ddq_dv + Minv @ (dtau_dqd - np.diag(Ft))
+        B2 = Minv @ dtau_dyr
+    elif method == "fd":
+        eps = np.finfo(float).eps
+
+        def qdd(x: NDArray[np.float64], yr: NDArray[np.float64]) -> NDArray[np.float64]:
+            q, qd = x[:n], x[n:]
+            v = l0 * (yr - q) - l1 * qd
+            tau = np.asarray(pin.rnea(nominal_model, dn_, q, qd, v)) + Fn * qd
+            return np.asarray(pin.aba(plant.model, dt_, q, qd, tau - Ft * qd))
+
+        x0 = np.concatenate([q0, qd0])
+        z0 = np.concatenate([x0, q0])
+        J = np.zeros((n, 3 * n))
+        for k in range(3 * n):
+            h = eps ** (1.0 / 3.0) * max(1.0, abs(z0[k]))
+            zp, zm = z0.copy(), z0.copy()
+            zp[k] += h
+            zm[k] -= h
+            J[:, k] = (qdd(zp[: 2 * n], zp[2 * n :]) - qdd(zm[: 2 * n], zm[2 * n :])) / (2 * h)
+        A21, A22, B2 = J[:, :n], J[:, n : 2 * n], J[:, 2 * n :]
+    else:
+        raise ParameterError(f"unknown linearization method '{method}'; use 'analytic' or 'fd'.")
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [A21, A22]])
+    B = np.vstack([np.zeros((n, n)), B2])
+    return A, B
+
+
+def to_statespace(A: NDArray[np.float64], B: NDArray[np.float64]) -> control.StateSpace:
+    """``control.StateSpace`` from ``y_r`` to ``q`` with named signals."""
+    n = B.shape[1]
+    inputs, outputs, states = _signal_names(n)
+    C = np.hstack([np.eye(n), np.zeros((n, n))])
+    return control.ss(A, B, C, np.zeros((n, n)), inputs=inputs, outputs=outputs, states=states)
+
+
+def g0(gains: TrackingGains) -> control.StateSpace:
+    """The nominal closed loop ``G0 = diag(lambda0 / (s^2 + lambda1 s + lambda0))``."""
+    n = gains.n
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(gains.lambda0), -np.diag(gains.lambda1)]])
+    B = np.vstack([np.zeros((n, n)), np.diag(gains.lambda0)])
+    return to_statespace(A, B)
+
+
+def linearize_vertex(
+    robot: Robot,
+    box: UncertaintyBox | None = None,
+    params: Sequence[float] | None = None,
+    *,
+    gains: TrackingGains | None = None,
+    q0: Sequence[float] | None = None,
+    method: Method = "analytic",
+) -> control.StateSpace:
+    """Linearized closed loop at one parameter vector (nominal when omitted)."""
+    gains = TrackingGains.coerce(gains, robot.n)
+    plant = robot.plant(box, params)
+    A, B = closed_loop_jacobians(
+        plant,
+        robot.nominal_model if box is None else robot.plant(box).model,
+        robot.plant(box).friction if box is not None else robot.friction_nominal,
+        gains,
+        None if q0 is None else np.asarray(q0, dtype=float),
+        method=method,
+    )
+    return to_statespace(A, B)
+
+
+@dataclass(frozen=True, eq=False)
+class Family:
+    """The linearized closed loops over a set of parameter vectors and operating points.
+
+    Attributes
+    ----------
+    params
+        ``(V, P)`` parameter vectors (repeated once per operating point).
+    q0
+        ``(V, n)`` operating configuration of each member.
+    A, B
+        ``(V, 2n, 2n)`` and ``(V, 2n, n)`` stacked state matrices (``C = [I 0]``, ``D = 0``).
+    systems
+        One ``control.StateSpace`` per member.
+    G0
+        The nominal closed loop.
+    max_real_pole
+        ``(V,)`` largest real part of each member's poles [1/s].
+    timings
+        Seconds spent per stage.
+    """
+
+    params: NDArray[np.float64]
+    param_names: tuple[str, ...]
+    q0: NDArray[np.float64]
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    systems: tuple[control.StateSpace, ...]
+    G0: control.StateSpace
+    max_real_pole: NDArray[np.float64]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.systems)
+
+
+def linearize_family(
+    robot: Robot,
+    box: UncertaintyBox,
+    *,
+    levels: int | Sequence[int] = 3,
+    params: NDArray[np.float64] | None = None,
+    gains: TrackingGains | None = None,
+    operating_points: Sequence[Sequence[float]] | None = None,
+    method: Method = "analytic",
+    stability_margin: float = 0.0,
+    check_stability: bool = True,
+) -> Family:
+    """Linearize the closed loop at every vertex of a grid (or at given parameter vectors).
+
+    Parameters
+    ----------
+    robot, box
+        The arm and the uncertainty box.
+    levels
+        Grid levels per axis when ``params`` is not given (3 = the paper's 243 vertices).
+    params
+        Explicit ``(V, P)`` parameter vectors (e.g. random interior samples).
+    gains
+        Tracking gains (default: the paper's).
+    operating_points
+        Configurations ``q0`` to linearize at (default: only ``q = 0``); every vertex is
+        linearized at each of them and all plants join the family.
+    method
+        ``"analytic"`` or ``"fd"``.
+    stability_margin
+        Require every pole's real part to be below ``-stability_margin`` [1/s].
+    check_stability
+        Raise :class:`UnstableVertexError` for an unstable member (a cover with stable ``Δ``
+        cannot contain it).
+    """
+    t_start = time.perf_counter()
+    robot.check_box(box)
+    gains = TrackingGains.coerce(gains, robot.n)
+    P = box.grid(levels) if params is None else np.atleast_2d(np.asarray(params, dtype=float))
+    if P.ndim != 2 or P.shape[1] != len(box):
+        raise ParameterError(f"params must have shape (V, {len(box)}), got {P.shape}.")
+    ops = [np.zeros(robot.n)] if operating_points is None else [np.asarray(q, float) for q in operating_points]
+    for q in ops:
+        if q.shape != (robot.n,):
+            raise ParameterError(f"operating point {q.tolist()} must have {robot.n} entries.")
+    nominal = robot.plant(box)
+    data_nom = nominal.model.createData()
+    mass_idx = box.mass_index
+    models: dict[float, tuple[pin.Model, pin.Data]] = {}
+    As, Bs, q0s, ps = [], [], [], []
+    for p in P:
+        p = box.validate_vector(p)
+        key = float(p[mass_idx]) if mass_idx is not None else 0.0
+        plant = robot.plant(box, p)
+        if key not in models:
+            models[key] = (plant.model, plant.model.createData())
+        shared = Plant(models[key][0], plant.friction, plant.params)
+        for q0 in ops:
+            A, B = closed_loop_jacobians(
+                shared,
+                nominal.model,
+                nominal.friction,
+                gains,
+                q0,
+                method=method,
+                data_true=models[key][1],
+                data_nom=data_nom,
+            )
+            As.append(A)
+            Bs.append(B)
+            q0s.append(q0)
+            ps.append(p)
+    A_all = np.array(As)
+    B_all = np.array(Bs)
+    t_lin = time.perf_counter()
+    poles = np.linalg.eigvals(A_all)
+    max_re = poles.real.max(axis=1)
+    if check_stability:
+        bad = np.flatnonzero(max_re >= -stability_margin)
+        if bad.size:
+            i = int(bad[np.argmax(max_re[bad])])
+            named = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(box.names, ps[i], strict=True))
+            worst = poles[i][np.argsort(-poles[i].real)][:3]
+            raise UnstableVertexError(
+                f"computed torque alone is unstable at {bad.size} of {len(ps)} vertices; the worst is "
+                f"vertex {i} ({named}, q0={q0s[i].tolist()}) with poles "
+                f"{', '.join(f'{z:.4g}' for z in worst)}. A cover with stable uncertainty cannot "
+                "contain it: shrink the box, raise the tracking gains, or fix the model's inertia.",
+                vertex=ps[i],
+                poles=poles[i],
+            )
+    systems = tuple(to_statespace(A, B) for A, B in zip(A_all, B_all, strict=True))
+    t_end = time.perf_counter()
+    return Family(
+        params=np.array(ps),
+        param_names=box.names,
+        q0=np.array(q0s),
+        A=A_all,
+        B=B_all,
+        systems=systems,
+        G0=g0(gains),
+        max_real_pole=max_re,
+        timings={"linearize_s": t_lin - t_start, "statespace_s": t_end - t_lin},
+    )
