@@ -348,9 +348,16 @@ def _float_attr(el: ET.Element | None, attr: str, default: float, what: str) -> 
     return value
 
 
-def _check_and_normalise_joints(root: ET.Element, source: str) -> dict[str, str]:
-    """Refuse unsupported joints; rewrite continuous joints as unbounded revolute ones."""
+def _check_and_normalise_joints(
+    root: ET.Element, source: str, lock: Sequence[str], allow_mimic: bool
+) -> tuple[dict[str, str], list[str]]:
+    """Refuse unsupported joints; rewrite continuous joints as unbounded revolute ones.
+
+    Mimic joints are refused unless they are locked or ``allow_mimic`` is set; in both cases
+    the ``<mimic>`` tag is dropped, so Pinocchio sees an independent joint.
+    """
     types: dict[str, str] = {}
+    notes: list[str] = []
     for joint in root.findall("joint"):
         name = joint.get("name", "?")
         jtype = joint.get("type", "")
@@ -364,7 +371,14 @@ def _check_and_normalise_joints(root: ET.Element, source: str) -> dict[str, str]
                 f"joint '{name}' in '{source}' has unsupported type '{jtype}'; supported are "
                 f"{', '.join(_SUPPORTED)}."
             )
-        if joint.find("mimic") is not None:
+        mimic = joint.find("mimic")
+        if mimic is not None and (name in lock or allow_mimic):
+            joint.remove(mimic)
+            if name not in lock:
+                notes.append(
+                    f"mimic joint '{name}' is treated as an independent joint (lock it for design)"
+                )
+        elif mimic is not None:
             raise UnsupportedJointError(
                 f"joint '{name}' in '{source}' is a mimic joint, which is not supported: lock it "
                 f"(--lock {name}) together with the joint it mimics, or remove the <mimic> tag."
@@ -401,7 +415,7 @@ def _check_and_normalise_joints(root: ET.Element, source: str) -> dict[str, str]
                 {"lower": "-1e10", "upper": "1e10", "effort": "1e10", "velocity": "1e10"},
             )
         types[name] = jtype
-    return types
+    return types, notes
 
 
 def _links(root: ET.Element) -> tuple[LinkInfo, ...]:
@@ -497,6 +511,7 @@ def load_robot(
     package_map: Mapping[str, str | Path] | None = None,
     allow_outside_paths: bool = False,
     load_visuals: bool = True,
+    allow_mimic: bool = False,
     inertia_tol: float = 1e-9,
 ) -> Robot:
     """Load a fixed-base URDF into Pinocchio.
@@ -519,6 +534,9 @@ def load_robot(
         Permit mesh paths outside the URDF folder and the package folders.
     load_visuals
         Build the visual ``pin.GeometryModel`` (needs meshes to load).
+    allow_mimic
+        Load unlocked mimic joints as independent joints (with a warning) instead of refusing
+        them; meant for inspection (``info``), not for control design.
     inertia_tol
         A joint whose diagonal mass-matrix entry is below this [kg or kg m^2] at random
         configurations moves no inertia: the mass matrix is singular and loading fails.
@@ -531,7 +549,7 @@ def load_robot(
     path, text = read_urdf_text(urdf)
     source = str(path)
     root = parse_urdf_xml(text, source=source)
-    types = _check_and_normalise_joints(root, source)
+    types, notes = _check_and_normalise_joints(root, source, lock, allow_mimic)
     links = _links(root)
     if not any(t in _MOVABLE for t in types.values()):
         raise URDFError(
@@ -645,7 +663,7 @@ def load_robot(
         friction_nominal=fric,
         payload=payload_obj,
         locked=tuple(lock),
-        warnings=resolution.warnings,
+        warnings=(*notes, *resolution.warnings),
         scara=scara_verdict(joints),
     )
     _check_inertia(robot, inertia_tol)

@@ -1,0 +1,60 @@
+"""Closed-loop linearization: analytic vs finite differences, nominal = G0, stability."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from scara_robust import linearize
+from scara_robust.ctc import TrackingGains
+from scara_robust.errors import ParameterError, UnstableVertexError
+from scara_robust.uncertainty import UncertaintyBox
+
+
+def test_nominal_vertex_is_g0(sr60, box):
+    sys = linearize.linearize_vertex(sr60, box)
+    G0 = linearize.g0(TrackingGains.uniform(4))
+    np.testing.assert_allclose(sys.A, G0.A, atol=1e-9)
+    np.testing.assert_allclose(sys.B, G0.B, atol=1e-9)
+    # and G0 is diag(4 / (s^2 + 3.2 s + 4)) as the paper writes
+    for s in (0.3j, 2j, 1 + 5j):
+        np.testing.assert_allclose(G0(s), np.eye(4) * 4 / (s**2 + 3.2 * s + 4), atol=1e-12)
+    assert sys.input_labels == ["yr1", "yr2", "yr3", "yr4"]
+    assert sys.output_labels == ["q1", "q2", "q3", "q4"]
+
+
+@pytest.mark.parametrize("q0", [None, [0.3, 1.2, 0.05, -0.7], [0.0, -np.pi / 2, 0.0, 0.0]])
+def test_analytic_matches_finite_differences(sr60, box, q0):
+    for p in box.grid(2)[[0, 7, 19, 31]]:
+        a = linearize.linearize_vertex(sr60, box, p, q0=q0, method="analytic")
+        f = linearize.linearize_vertex(sr60, box, p, q0=q0, method="fd")
+        np.testing.assert_allclose(a.A, f.A, atol=1e-6)
+        np.testing.assert_allclose(a.B, f.B, atol=1e-6)
+
+
+def test_ctc_alone_is_stable_with_margin_at_every_vertex(sr60, box):
+    fam = linearize.linearize_family(sr60, box, levels=3)
+    assert len(fam) == 243
+    assert fam.max_real_pole.max() < -0.05
+    # joint 3 is decoupled and only sees the friction and mass mismatch
+    assert np.all(np.abs(fam.A[:, 2, [0, 1, 3, 4, 5, 7]]) < 1e-12)
+
+
+def test_family_with_several_operating_points(sr60, box):
+    ops = [[0, q2, 0, 0] for q2 in (-np.pi / 2, 0.0, np.pi / 2)]
+    fam = linearize.linearize_family(sr60, box, levels=2, operating_points=ops)
+    assert len(fam) == 96
+    assert fam.q0.shape == (96, 4)
+
+
+def test_unstable_vertex_is_named(sr60):
+    # over-compensating friction on joint 4 (3 N m s/rad that is not there) destabilizes computed torque (NOTES.md §3 item 4)
+    wild = UncertaintyBox.from_rows([("Fv4", 3.0, 0.0, 3.0, "friction", 3)])
+    with pytest.raises(UnstableVertexError, match=r"Fv4=0, .*poles") as info:
+        linearize.linearize_family(sr60, wild, levels=3)
+    assert info.value.poles is not None and info.value.poles.real.max() > 0
+
+
+def test_bad_operating_point(sr60, box):
+    with pytest.raises(ParameterError, match="4 entries"):
+        linearize.linearize_family(sr60, box, levels=1, operating_points=[[0, 0]])
