@@ -11,7 +11,6 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import Any
 
 from .errors import ScaraRobustError
 
@@ -92,17 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="allow mesh paths outside the URDF folder and the package folders",
     )
     p.set_defaults(func=_cmd_info)
-    _add_pipeline_commands(sub)
     return parser
-
-
-def _add_pipeline_commands(sub: Any) -> None:
-    """Register the pipeline commands (design, simulate, animate, reproduce) if available."""
-    try:
-        from . import pipeline_cli
-    except ImportError:  # pragma: no cover - pipeline modules land in later issues
-        return
-    pipeline_cli.register(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

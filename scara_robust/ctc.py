@@ -56,7 +56,9 @@ class TrackingGains:
         object.__setattr__(self, "lambda1", l1)
 
     @classmethod
-    def uniform(cls, n: int, lambda0: float | None = None, lambda1: float | None = None) -> TrackingGains:
+    def uniform(
+        cls, n: int, lambda0: float | None = None, lambda1: float | None = None
+    ) -> TrackingGains:
         """The same gains on ``n`` joints (default: the paper's ``lambda0 = 4``, ``lambda1 = 3.2``)."""
         from . import paper
 
@@ -77,7 +79,9 @@ class TrackingGains:
             l0, l1 = gains
             out = cls(np.asarray(l0, dtype=float), np.asarray(l1, dtype=float))
         if out.lambda0.size != n:
-            raise ParameterError(f"tracking gains have {out.lambda0.size} entries, the robot {n} joints.")
+            raise ParameterError(
+                f"tracking gains have {out.lambda0.size} entries, the robot {n} joints."
+            )
         return out
 
     @property

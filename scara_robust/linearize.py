@@ -150,7 +150,9 @@ def to_statespace(A: NDArray[np.float64], B: NDArray[np.float64]) -> control.Sta
 def g0(gains: TrackingGains) -> control.StateSpace:
     """The nominal closed loop ``G0 = diag(lambda0 / (s^2 + lambda1 s + lambda0))``."""
     n = gains.n
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(gains.lambda0), -np.diag(gains.lambda1)]])
+    A = np.block(
+        [[np.zeros((n, n)), np.eye(n)], [-np.diag(gains.lambda0), -np.diag(gains.lambda1)]]
+    )
     B = np.vstack([np.zeros((n, n)), np.diag(gains.lambda0)])
     return to_statespace(A, B)
 
@@ -255,7 +257,11 @@ def linearize_family(
     P = box.grid(levels) if params is None else np.atleast_2d(np.asarray(params, dtype=float))
     if P.ndim != 2 or P.shape[1] != len(box):
         raise ParameterError(f"params must have shape (V, {len(box)}), got {P.shape}.")
-    ops = [np.zeros(robot.n)] if operating_points is None else [np.asarray(q, float) for q in operating_points]
+    ops = (
+        [np.zeros(robot.n)]
+        if operating_points is None
+        else [np.asarray(q, float) for q in operating_points]
+    )
     for q in ops:
         if q.shape != (robot.n,):
             raise ParameterError(f"operating point {q.tolist()} must have {robot.n} entries.")

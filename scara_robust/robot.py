@@ -241,7 +241,9 @@ class Robot:
     def payload_joint_id(self) -> int:
         """Pinocchio joint id carrying the payload."""
         if self.payload is None:
-            raise ParameterError("this robot has no payload attached; pass payload=... to load_robot.")
+            raise ParameterError(
+                "this robot has no payload attached; pass payload=... to load_robot."
+            )
         return int(self.arm_model.getJointId(self.payload.parent_joint))
 
     def model_with_payload(self, mass: float | None = None) -> pin.Model:
@@ -261,7 +263,9 @@ class Robot:
         return self.model_with_payload()
 
     def plant(
-        self, box: UncertaintyBox | None = None, params: Sequence[float] | None = None
+        self,
+        box: UncertaintyBox | None = None,
+        params: Sequence[float] | NDArray[np.float64] | None = None,
     ) -> Plant:
         """The true plant at parameter vector ``params`` of ``box`` (nominal when omitted).
 
@@ -390,7 +394,9 @@ def _check_and_normalise_joints(
                 try:
                     vec = np.array([float(x) for x in xyz])
                 except ValueError:
-                    raise URDFError(f"joint '{name}': axis '{axis.get('xyz')}' is not numeric.") from None
+                    raise URDFError(
+                        f"joint '{name}': axis '{axis.get('xyz')}' is not numeric."
+                    ) from None
                 if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) < 1e-12:
                     raise URDFError(f"joint '{name}': axis '{axis.get('xyz')}' is not a 3-vector.")
             dyn = joint.find("dynamics")
@@ -470,7 +476,9 @@ def scara_verdict(joints: Sequence[JointInfo], *, tol: float = 1e-6) -> ScaraVer
     n_p = letters.count("P")
     if n_p != 1:
         return ScaraVerdict(
-            False, f"its joint sequence is {letters}; a SCARA has 3 revolute and 1 prismatic joint.", letters
+            False,
+            f"its joint sequence is {letters}; a SCARA has 3 revolute and 1 prismatic joint.",
+            letters,
         )
     ref = np.array(joints[0].axis)
     for j in joints[1:]:
@@ -484,7 +492,9 @@ def scara_verdict(joints: Sequence[JointInfo], *, tol: float = 1e-6) -> ScaraVer
                 letters,
             )
     return ScaraVerdict(
-        True, f"joint sequence {letters}: three parallel revolute axes and a parallel prismatic axis.", letters
+        True,
+        f"joint sequence {letters}: three parallel revolute axes and a parallel prismatic axis.",
+        letters,
     )
 
 
@@ -556,9 +566,7 @@ def load_robot(
             f"URDF '{source}' has no movable joint (revolute, continuous or prismatic); there is "
             "nothing to control."
         )
-    resolution = sanitize_meshes(
-        root, path.parent, package_map, allow_outside=allow_outside_paths
-    )
+    resolution = sanitize_meshes(root, path.parent, package_map, allow_outside=allow_outside_paths)
     xml = ET.tostring(root, encoding="unicode")
     try:
         with _warnings.catch_warnings():
@@ -629,7 +637,9 @@ def load_robot(
         if isinstance(friction, Mapping):
             for key, value in friction.items():
                 if key not in names:
-                    raise ParameterError(f"friction given for unknown joint '{key}'; joints: {names}.")
+                    raise ParameterError(
+                        f"friction given for unknown joint '{key}'; joints: {names}."
+                    )
                 fric[names.index(key)] = float(value)
         else:
             arr = np.asarray(friction, dtype=float)

@@ -49,7 +49,9 @@ def read_urdf_text(path: str | Path, *, max_bytes: int = MAX_URDF_BYTES) -> tupl
     """
     p = Path(path).expanduser()
     if not p.exists():
-        raise URDFError(f"URDF file not found: '{p}'. Check the path (it is relative to '{Path.cwd()}').")
+        raise URDFError(
+            f"URDF file not found: '{p}'. Check the path (it is relative to '{Path.cwd()}')."
+        )
     if not p.is_file():
         raise URDFError(f"'{p}' is not a file. Pass the path of a .urdf file.")
     size = p.stat().st_size
@@ -61,7 +63,9 @@ def read_urdf_text(path: str | Path, *, max_bytes: int = MAX_URDF_BYTES) -> tupl
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise URDFError(f"URDF file '{p}' is not UTF-8 text ({exc}). Pass a .urdf XML file.") from exc
+        raise URDFError(
+            f"URDF file '{p}' is not UTF-8 text ({exc}). Pass a .urdf XML file."
+        ) from exc
     except OSError as exc:
         raise URDFError(f"cannot read URDF file '{p}': {exc.strerror}.") from exc
     return p.resolve(), text
@@ -222,14 +226,16 @@ def sanitize_meshes(
         for mesh in list(geometry.findall("mesh")):
             filename = mesh.get("filename", "")
             if not filename:
-                raise URDFError("a <mesh> element has no filename attribute; add filename=\"...\".")
+                raise URDFError('a <mesh> element has no filename attribute; add filename="...".')
             path = resolve_mesh_path(filename, urdf_dir, package_map, allow_outside=allow_outside)
             if path.is_file():
                 resolved[filename] = path
                 mesh.set("filename", str(path))
             else:
                 missing.append(filename)
-                warnings.append(f"mesh file '{filename}' not found (looked at '{path}'); drawn as a box")
+                warnings.append(
+                    f"mesh file '{filename}' not found (looked at '{path}'); drawn as a box"
+                )
                 geometry.remove(mesh)
                 ET.SubElement(geometry, "box", {"size": " ".join([str(placeholder_size)] * 3)})
     return MeshResolution(resolved=resolved, missing=tuple(missing), warnings=tuple(warnings))

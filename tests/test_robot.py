@@ -82,7 +82,10 @@ def _urdf_values():
             c=xyz,
             izz=float(inertial.find("inertia").get("izz")),
         )
-    joints = {j.get("name"): [float(v) for v in j.find("origin").get("xyz").split()] for j in root.findall("joint")}
+    joints = {
+        j.get("name"): [float(v) for v in j.find("origin").get("xyz").split()]
+        for j in root.findall("joint")
+    }
     return links, joints
 
 
@@ -105,7 +108,15 @@ def _closed_form(q, qd, m_payload):
     c = math.cos(q[1])
     s = math.sin(q[1])
     H = np.zeros((4, 4))
-    H[0, 0] = I1 + m1 * c1**2 + I2 + m2 * (a**2 + c2**2 + 2 * a * c2 * c) + mE * (a**2 + b**2 + 2 * a * b * c) + I3 + I4
+    H[0, 0] = (
+        I1
+        + m1 * c1**2
+        + I2
+        + m2 * (a**2 + c2**2 + 2 * a * c2 * c)
+        + mE * (a**2 + b**2 + 2 * a * b * c)
+        + I3
+        + I4
+    )
     H[0, 1] = H[1, 0] = I2 + m2 * (c2**2 + a * c2 * c) + mE * (b**2 + a * b * c) + I3 + I4
     H[1, 1] = I2 + m2 * c2**2 + mE * b**2 + I3 + I4
     H[2, 2] = mE
@@ -194,7 +205,9 @@ def test_payload_at_chosen_joint_and_placement(sr60):
     assert data.mass[model.getJointId("joint2")] == pytest.approx(12.0 + 3.0 + 2.0)
     assert data.mass[model.getJointId("joint3")] == pytest.approx(3.0)
     with pytest.raises(ParameterError, match="parent joint"):
-        load_robot(paper.sr60_urdf_path(), payload=Payload("nope", T, 1.0, np.zeros(3), np.zeros((3, 3))))
+        load_robot(
+            paper.sr60_urdf_path(), payload=Payload("nope", T, 1.0, np.zeros(3), np.zeros((3, 3)))
+        )
     with pytest.raises(ParameterError, match="rotation"):
         Payload("joint4", np.diag([2.0, 1, 1, 1]), 1.0, np.zeros(3), np.zeros((3, 3)))
     with pytest.raises(ParameterError, match="mass"):
@@ -280,7 +293,11 @@ def _write(tmp_path, text, name="r.urdf"):
 
 
 def _joint(name, jtype, parent, child, extra=""):
-    lim = '<limit lower="-1" upper="1" effort="1" velocity="1"/>' if jtype in ("revolute", "prismatic") else ""
+    lim = (
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
+        if jtype in ("revolute", "prismatic")
+        else ""
+    )
     return (
         f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/><child link="{child}"/>'
         f'<axis xyz="0 0 1"/>{lim}{extra}</joint>'
@@ -317,7 +334,7 @@ def test_floating_base(tmp_path):
 def test_mimic_joint(tmp_path):
     text = (
         f'<robot name="x"><link name="a"/>{_LINK.format(n="b")}{_LINK.format(n="c")}'
-        f'{_joint("j1", "revolute", "a", "b")}'
+        f"{_joint('j1', 'revolute', 'a', 'b')}"
         + _joint("j2", "revolute", "b", "c", '<mimic joint="j1" multiplier="1"/>')
         + "</robot>"
     )
@@ -328,7 +345,7 @@ def test_mimic_joint(tmp_path):
 def test_zero_inertia_subtree(tmp_path):
     text = (
         f'<robot name="x"><link name="a"/>{_LINK.format(n="b")}<link name="c"/>'
-        f'{_joint("j1", "revolute", "a", "b")}{_joint("j2", "revolute", "b", "c")}</robot>'
+        f"{_joint('j1', 'revolute', 'a', 'b')}{_joint('j2', 'revolute', 'b', 'c')}</robot>"
     )
     path = _write(tmp_path, text)
     with pytest.raises(URDFError, match=r"\['j2'\] .* move no inertia"):
@@ -366,7 +383,9 @@ def test_external_entity_is_not_read(tmp_path):
 
 
 def test_entity_bomb_fails_fast(tmp_path):
-    ents = ['<!ENTITY e0 "lol">'] + [f'<!ENTITY e{k} "{("&e" + str(k - 1) + ";") * 10}">' for k in range(1, 12)]
+    ents = ['<!ENTITY e0 "lol">'] + [
+        f'<!ENTITY e{k} "{("&e" + str(k - 1) + ";") * 10}">' for k in range(1, 12)
+    ]
     text = f'<?xml version="1.0"?><!DOCTYPE robot [{"".join(ents)}]><robot name="&e11;"><link name="a"/></robot>'
     import tracemalloc
 

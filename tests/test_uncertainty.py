@@ -78,7 +78,10 @@ def test_bad_boxes():
 
 
 def test_rows_as_dicts_match_table1():
-    rows = [dict(zip(("name", "nominal", "low", "high", "kind", "joint"), r, strict=True)) for r in paper.TABLE1]
+    rows = [
+        dict(zip(("name", "nominal", "low", "high", "kind", "joint"), r, strict=True))
+        for r in paper.TABLE1
+    ]
     assert UncertaintyBox.from_rows(rows) == paper.table1_box()
 
 
