@@ -1,0 +1,440 @@
+"""Saving and loading designs and results without loss.
+
+``design.json`` (schema ``scara-robust/design/1``) holds everything needed to rebuild the
+compensators and the cover without recomputing: the robot (URDF path and sha256, joints, nominal
+friction, payload), the uncertainty box and grid, the tracking gains, the operating point, the
+weights and the controllers' state-space matrices. Floats are written with ``repr`` precision, so
+``load_design(save_design(d)) == d`` bit for bit. Every file is written atomically (a temporary
+file in the same folder, then ``os.replace``): a reader never sees a half-written file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import DesignFileError
+from .uncertainty import UncertaintyBox
+
+__all__ = [
+    "DESIGN_SCHEMA",
+    "SUMMARY_SCHEMA",
+    "ControllerSpec",
+    "Design",
+    "RobotSpec",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "load_design",
+    "save_design",
+    "save_json",
+    "sha256_of",
+    "tf_coeffs",
+]
+
+DESIGN_SCHEMA = "scara-robust/design/1"
+SUMMARY_SCHEMA = "scara-robust/summary/1"
+
+TF = tuple[tuple[float, ...], tuple[float, ...]]
+
+
+# ----------------------------------------------------------------------------------------------
+# Atomic writes
+# ----------------------------------------------------------------------------------------------
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it onto ``path``.
+
+    The temporary file is removed if ``write`` fails, so ``path`` is either untouched or complete.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise DesignFileError(
+            f"cannot write '{target}': folder '{folder}' does not exist. Create it or pick another "
+            "output folder."
+        )
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return target
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _plain(obj: Any) -> Any:
+    """Convert numpy scalars/arrays and tuples to JSON-ready Python objects (floats kept exact)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        value = float(obj)
+        if not math.isfinite(value):
+            return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        return value
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def save_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
+    """Write a JSON document atomically (numpy values converted, floats at full precision)."""
+    text = json.dumps(_plain(doc), indent=2, allow_nan=False) + "\n"
+    return atomic_write_text(path, text)
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def tf_coeffs(sys: Any) -> TF:
+    """``(num, den)`` of a SISO ``control.TransferFunction`` (or a ``(num, den)`` pair)."""
+    if isinstance(sys, tuple) and len(sys) == 2:
+        num, den = sys
+    else:
+        num = np.atleast_1d(np.squeeze(sys.num[0][0]))
+        den = np.atleast_1d(np.squeeze(sys.den[0][0]))
+    return tuple(float(v) for v in np.atleast_1d(num)), tuple(float(v) for v in np.atleast_1d(den))
+
+
+# ----------------------------------------------------------------------------------------------
+# design.json
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot part of a design: enough to reload the arm and the payload.
+
+    Attributes
+    ----------
+    urdf
+        URDF path relative to the design file's folder (``urdf_base == "design"``), to the
+        installed package (``"package"``), or absolute (``"absolute"``).
+    urdf_base
+        What ``urdf`` is relative to.
+    sha256
+        Hash of the URDF file when the design was made.
+    joints
+        Movable joint names in order.
+    friction_nominal
+        Nominal viscous friction per joint.
+    payload
+        ``Payload.to_dict()`` or ``None``.
+    lock
+        Joints locked at zero.
+    """
+
+    urdf: str
+    urdf_base: str
+    sha256: str
+    joints: tuple[str, ...]
+    friction_nominal: tuple[float, ...]
+    payload: Mapping[str, Any] | None
+    lock: tuple[str, ...] = ()
+
+    def resolve(self, design_dir: Path) -> Path:
+        """Absolute path of the URDF."""
+        if self.urdf_base == "package":
+            from importlib import resources
+
+            return Path(str(resources.files("scara_robust"))) / self.urdf
+        if self.urdf_base == "design":
+            return (design_dir / self.urdf).resolve()
+        return Path(self.urdf)
+
+    @classmethod
+    def from_robot(cls, robot: Any, design_dir: Path) -> RobotSpec:
+        """Describe a loaded :class:`~scara_robust.robot.Robot` relative to ``design_dir``."""
+        from importlib import resources
+
+        path = Path(robot.urdf_path).resolve()
+        pkg = Path(str(resources.files("scara_robust"))).resolve()
+        if pkg in path.parents:
+            urdf, base = path.relative_to(pkg).as_posix(), "package"
+        else:
+            try:
+                urdf, base = Path(os.path.relpath(path, design_dir.resolve())).as_posix(), "design"
+            except ValueError:  # another drive on Windows
+                urdf, base = str(path), "absolute"
+        return cls(
+            urdf=urdf,
+            urdf_base=base,
+            sha256=sha256_of(path),
+            joints=tuple(robot.joint_names),
+            friction_nominal=tuple(float(v) for v in robot.friction_nominal),
+            payload=None if robot.payload is None else robot.payload.to_dict(),
+            lock=tuple(robot.locked),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerSpec:
+    """A compensator as stored in ``design.json``.
+
+    ``y_r = C x + D u``, ``x' = A x + B u`` with ``u = [r; q]`` (``two-dof``) or ``u = r``
+    (``prefilter``).
+    """
+
+    structure: str
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    C: NDArray[np.float64]
+    D: NDArray[np.float64]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    gamma: float
+    verified_norm: float
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form."""
+        return {
+            "A": _plain(self.A),
+            "B": _plain(self.B),
+            "C": _plain(self.C),
+            "D": _plain(self.D),
+            "inputs": list(self.inputs),
+            "outputs": list(self.outputs),
+            "gamma": float(self.gamma),
+            "verified_norm": float(self.verified_norm),
+            **{k: _plain(v) for k, v in self.extra.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, structure: str, d: Mapping[str, Any]) -> ControllerSpec:
+        """Inverse of :meth:`to_dict`."""
+        ny = len(d["outputs"])
+        nu = len(d["inputs"])
+
+        def mat(key: str, rows: int | None, cols: int | None) -> NDArray[np.float64]:
+            arr = np.array(d[key], dtype=float)
+            if arr.size == 0:
+                return np.zeros((rows or 0, cols or 0))
+            return arr.reshape(arr.shape[0], -1)
+
+        A = mat("A", 0, 0)
+        nx = A.shape[0]
+        known = {"A", "B", "C", "D", "inputs", "outputs", "gamma", "verified_norm"}
+        return cls(
+            structure=structure,
+            A=A,
+            B=mat("B", nx, nu) if nx else np.zeros((0, nu)),
+            C=mat("C", ny, nx) if nx else np.zeros((ny, 0)),
+            D=mat("D", ny, nu),
+            inputs=tuple(d["inputs"]),
+            outputs=tuple(d["outputs"]),
+            gamma=float(d["gamma"]),
+            verified_norm=float(d["verified_norm"]),
+            extra={k: v for k, v in d.items() if k not in known},
+        )
+
+    def statespace(self) -> Any:
+        """The compensator as a ``control.StateSpace`` with named signals."""
+        import control
+
+        return control.ss(
+            self.A, self.B, self.C, self.D, inputs=list(self.inputs), outputs=list(self.outputs)
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """Everything ``design.json`` holds. Compare designs with ``a.to_dict() == b.to_dict()``."""
+
+    robot: RobotSpec
+    box: UncertaintyBox
+    levels: int | tuple[int, ...]
+    n_vertices: int
+    lambda0: tuple[float, ...]
+    lambda1: tuple[float, ...]
+    operating_point_q: tuple[float, ...]
+    operating_point_qd: tuple[float, ...]
+    weights: Mapping[str, tuple[TF, ...]]
+    controllers: Mapping[str, ControllerSpec]
+    version: str
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``design.json`` document."""
+        return {
+            "schema": DESIGN_SCHEMA,
+            "version": self.version,
+            "robot": {
+                "urdf": self.robot.urdf,
+                "urdf_base": self.robot.urdf_base,
+                "sha256": self.robot.sha256,
+                "joints": list(self.robot.joints),
+                "lock": list(self.robot.lock),
+                "friction_nominal": [float(v) for v in self.robot.friction_nominal],
+                "payload": _plain(self.robot.payload),
+            },
+            "parameters": {
+                "names": list(self.box.names),
+                "nominal": _plain(self.box.nominal),
+                "low": _plain(self.box.low),
+                "high": _plain(self.box.high),
+                "kinds": [p.kind for p in self.box.parameters],
+                "joints": [p.joint for p in self.box.parameters],
+            },
+            "grid": {
+                "levels": _plain(self.levels),
+                "vertices": int(self.n_vertices),
+            },
+            "ctc": {"lambda0": list(self.lambda0), "lambda1": list(self.lambda1)},
+            "operating_point": {
+                "q": list(self.operating_point_q),
+                "qd": list(self.operating_point_qd),
+            },
+            "weights": {
+                name: [{"num": list(num), "den": list(den)} for num, den in entries]
+                for name, entries in self.weights.items()
+            },
+            "controllers": {s: c.to_dict() for s, c in self.controllers.items()},
+            **{k: _plain(v) for k, v in self.extra.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> Design:
+        """Inverse of :meth:`to_dict` (raises :class:`DesignFileError` on a bad document)."""
+        if doc.get("schema") != DESIGN_SCHEMA:
+            raise DesignFileError(
+                f"unknown design schema {doc.get('schema')!r}; expected '{DESIGN_SCHEMA}'. "
+                "Was this file written by scara-robust design?"
+            )
+        try:
+            r = doc["robot"]
+            par = doc["parameters"]
+            rows = [
+                {"name": n, "nominal": nom, "low": lo, "high": hi, "kind": k, "joint": j}
+                for n, nom, lo, hi, k, j in zip(
+                    par["names"],
+                    par["nominal"],
+                    par["low"],
+                    par["high"],
+                    par["kinds"],
+                    par["joints"],
+                    strict=True,
+                )
+            ]
+            levels = doc["grid"]["levels"]
+            known = {
+                "schema",
+                "version",
+                "robot",
+                "parameters",
+                "grid",
+                "ctc",
+                "operating_point",
+                "weights",
+                "controllers",
+            }
+            return cls(
+                robot=RobotSpec(
+                    urdf=str(r["urdf"]),
+                    urdf_base=str(r.get("urdf_base", "design")),
+                    sha256=str(r["sha256"]),
+                    joints=tuple(r["joints"]),
+                    friction_nominal=tuple(float(v) for v in r["friction_nominal"]),
+                    payload=r.get("payload"),
+                    lock=tuple(r.get("lock", ())),
+                ),
+                box=UncertaintyBox.from_rows(rows),
+                levels=levels if isinstance(levels, int) else tuple(levels),
+                n_vertices=int(doc["grid"]["vertices"]),
+                lambda0=tuple(float(v) for v in doc["ctc"]["lambda0"]),
+                lambda1=tuple(float(v) for v in doc["ctc"]["lambda1"]),
+                operating_point_q=tuple(float(v) for v in doc["operating_point"]["q"]),
+                operating_point_qd=tuple(float(v) for v in doc["operating_point"]["qd"]),
+                weights={
+                    name: tuple(
+                        (tuple(float(x) for x in e["num"]), tuple(float(x) for x in e["den"]))
+                        for e in entries
+                    )
+                    for name, entries in doc["weights"].items()
+                },
+                controllers={
+                    s: ControllerSpec.from_dict(s, c) for s, c in doc["controllers"].items()
+                },
+                version=str(doc.get("version", "")),
+                extra={k: v for k, v in doc.items() if k not in known},
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, DesignFileError):
+                raise
+            raise DesignFileError(
+                f"design document is malformed ({type(exc).__name__}: {exc}); regenerate it with "
+                "scara-robust design or reproduce."
+            ) from exc
+
+    def tf(self, name: str) -> tuple[Any, ...]:
+        """The per-joint weights ``name`` (``W1``, ``W2``, ``M``, ``We``, ``Wu``) as transfer functions."""
+        import control
+
+        if name not in self.weights:
+            raise DesignFileError(f"design has no weight '{name}'; it has {sorted(self.weights)}.")
+        return tuple(control.tf(list(num), list(den)) for num, den in self.weights[name])
+
+    def controller(self, structure: str) -> ControllerSpec:
+        """The stored compensator of ``structure``."""
+        if structure not in self.controllers:
+            raise DesignFileError(
+                f"design has no '{structure}' controller; it has {sorted(self.controllers)}. "
+                "Re-run the design with --structure both."
+            )
+        return self.controllers[structure]
+
+
+def save_design(design: Design, path: str | Path) -> Path:
+    """Write ``design`` to ``path`` atomically."""
+    return save_json(path, design.to_dict())
+
+
+def load_design(path: str | Path) -> Design:
+    """Read a ``design.json`` file."""
+    p = Path(path)
+    if not p.is_file():
+        raise DesignFileError(
+            f"design file not found: '{p}'. Run 'scara-robust design URDF --out {p}' "
+            "or 'scara-robust reproduce' first."
+        )
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DesignFileError(f"design file '{p}' is not valid JSON: {exc}.") from exc
+    if not isinstance(doc, dict):
+        raise DesignFileError(f"design file '{p}' does not hold a JSON object.")
+    return Design.from_dict(doc)
