@@ -28,6 +28,7 @@ map; the geometry is embedded as triangles, so the page never refers to a file o
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
 import math
@@ -622,6 +623,9 @@ _LOADER_JS = """
     root.setAttribute("data-scara-clips", String(viewer.animator.actions.length));
     root.setAttribute("data-scara-duration", String(viewer.animator.duration));
     root.setAttribute("data-scara-status", "ready");
+    window.setInterval(function () {
+      root.setAttribute("data-scara-time", viewer.animator.time.toFixed(2));
+    }, 250);
   } catch (err) {
     root.setAttribute("data-scara-status", "error");
     document.getElementById("scara-error").textContent =
@@ -635,7 +639,7 @@ _PAGE = """<!DOCTYPE html>
 <head>
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; style-src 'unsafe-inline'; img-src data: blob:; connect-src data: blob:">
+<meta http-equiv="Content-Security-Policy" content="%(csp)s">
 <meta name="generator" content="scara-robust">
 <title>%(title)s</title>
 <style>
@@ -654,9 +658,7 @@ body { margin: 0; font-family: sans-serif; }
 <div>Controls (top right): Animations &rarr; play / pause / time.</div>
 <div id="scara-error"></div>
 <noscript>This animation needs JavaScript and WebGL.</noscript></div>
-<script>
-%(viewer_js)s
-</script>
+<script>%(viewer_js)s</script>
 <script type="application/json" id="%(data_id)s">%(data_json)s</script>
 <script>%(loader_js)s</script>
 </body>
@@ -675,12 +677,27 @@ def _render_html(
         "meta": dict(meta),
         "commands": list(encoded),
     }
+    viewer_js = _viewer_js()
+    loader_js = _LOADER_JS % {"data_id": _DATA_ELEMENT_ID}
+    # Only these two scripts may run (by hash): even markup that slipped into the page could not
+    # execute, and nothing may be fetched (default-src 'none').
+    hashes = " ".join(
+        "'sha256-" + base64.b64encode(hashlib.sha256(js.encode("utf-8")).digest()).decode() + "'"
+        for js in (viewer_js, loader_js)
+    )
+    csp = (
+        f"default-src 'none'; script-src {hashes}; style-src 'unsafe-inline'; "
+        "img-src data: blob:"
+    )
     return _PAGE % {
-        "title": html.escape(title, quote=True),
-        "viewer_js": _viewer_js(),
+        "csp": csp,
+        "title": html.escape(title, quote=True).replace("\u2028", "&#8232;").replace(
+            "\u2029", "&#8233;"
+        ),
+        "viewer_js": viewer_js,
         "data_id": _DATA_ELEMENT_ID,
         "data_json": _json_for_script(data),
-        "loader_js": _LOADER_JS % {"data_id": _DATA_ELEMENT_ID},
+        "loader_js": loader_js,
     }
 
 

@@ -1,0 +1,587 @@
+"""HTML animations: scene content, view selection, safety, and a headless-Chromium check.
+
+The browser tests (``-m browser``) open the generated file from disk in headless Chromium with
+:data:`scara_robust.animate.CHROMIUM_HEADLESS_FLAGS` (software WebGL through SwiftShader) and
+look at a screenshot and at the DOM. They skip when no Chromium is installed, except when the
+environment variable ``CI`` is set: then a missing browser is a failure.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import umsgpack
+
+from scara_robust import paper
+from scara_robust.animate import (
+    CHROMIUM_HEADLESS_FLAGS,
+    DEFAULT_VIEWS,
+    AnimationResult,
+    Track,
+    _json_for_script,
+    animate_trajectories,
+    build_animation,
+    nominal_vertex,
+    worst_vertex,
+)
+from scara_robust.errors import DesignFileError, RenderError, UnsafePathError
+from scara_robust.robot import load_robot
+
+from .conftest import DATA
+
+MESH_ARM = DATA / "mesh_arm" / "mesh_arm.urdf"
+SR60_PARAM_NAMES = ("m4", "Fv1", "Fv2", "Fv3", "Fv4")
+HOSTILE = "</script><script>document.documentElement.setAttribute('data-pwned','1')</script>"
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------------
+
+
+def write_npz(
+    path: Path,
+    *,
+    urdf: Path | None = None,
+    horizon_s: float = 4.0,
+    dt: float = 0.02,
+    n_joints: int = 4,
+    param_names: tuple[str, ...] = SR60_PARAM_NAMES,
+    worst: int = 2,
+    with_keys: tuple[str, ...] = ("q_with",),
+    extra: dict[str, Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """A synthetic trajectories.npz: 5 vertices, vertex ``worst`` with the largest error."""
+    t = np.arange(0.0, horizon_s + dt / 2, dt)
+    r = np.column_stack([np.sin(t)] * n_joints)
+    r[:, 2] = 0.05 * (1.0 - np.cos(t))
+    y_model = 0.9 * r
+    n_vertices = 5
+    params = np.array([[2.0 + 0.5 * v] + [0.5] * (len(param_names) - 1) for v in range(n_vertices)])
+    amplitude = np.array([0.01, 0.02, 0.1, 0.03, 0.05])
+    amplitude[[worst, int(np.argmax(amplitude))]] = amplitude[[int(np.argmax(amplitude)), worst]]
+    q_without = np.stack([y_model + a * np.sin(3.0 * t)[:, None] for a in amplitude])
+    q_without[:, :, 2] = np.clip(q_without[:, :, 2], 0.0, 0.2)
+    arrays: dict[str, np.ndarray] = {
+        "t": t,
+        "params": params,
+        "param_names": np.array(param_names),
+        "q_without": q_without,
+        "r": r,
+        "y_model": y_model,
+    }
+    for key in with_keys:
+        arrays[key] = y_model[None] + 0.1 * (q_without - y_model[None])
+    if urdf is not None:
+        arrays["urdf"] = np.array(str(urdf))
+    arrays.update(extra or {})
+    np.savez(path, **arrays)
+    return arrays
+
+
+def page_data(page: str) -> dict[str, Any]:
+    """The JSON data block of a generated page."""
+    m = re.search(
+        r'<script type="application/json" id="scara-robust-data">(.*?)</script>', page, re.S
+    )
+    assert m is not None
+    return json.loads(m.group(1))
+
+
+def commands(page: str) -> list[dict[str, Any]]:
+    """The meshcat scene commands embedded in a page, decoded."""
+    return [umsgpack.unpackb(base64.b64decode(c)) for c in page_data(page)["commands"]]
+
+
+def animation_of(page: str) -> list[dict[str, Any]]:
+    anims = [c for c in commands(page) if c["type"] == "set_animation"]
+    assert len(anims) == 1
+    return anims[0]["animations"]
+
+
+def objects_of(page: str) -> dict[str, dict[str, Any]]:
+    return {c["path"]: c["object"] for c in commands(page) if c["type"] == "set_object"}
+
+
+def geometry(obj: dict[str, Any]) -> dict[str, Any]:
+    """The (first) geometry of a lowered object, ``{}`` for sprites and such."""
+    return obj["geometries"][0] if obj.get("geometries") else {}
+
+
+def is_triangle_mesh(obj: dict[str, Any]) -> bool:
+    geo = geometry(obj)
+    return geo.get("type") == "BufferGeometry" and "index" in geo.get("data", {})
+
+
+def sine_track(name: str, n: int = 4, horizon_s: float = 2.0, **kw: Any) -> Track:
+    t = np.linspace(0.0, horizon_s, 51)
+    q = np.column_stack([np.sin(t + k) for k in range(n)])
+    q[:, 2] = 0.05 + 0.05 * np.sin(t)
+    return Track(name=name, q=q, t=t, **kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# scene content
+# ----------------------------------------------------------------------------------------------
+
+
+def test_page_is_self_contained(sr60):
+    page = build_animation(sr60, [sine_track("arm")], fps=30)
+    # meshcat's viewer is inlined, nothing is loaded from a file or the network
+    assert "MeshCat" in page and len(page) > 500_000
+    assert not re.search(r"<script[^>]*\bsrc=", page, re.I)
+    assert not re.search(r"<link\b|<iframe\b|<img\b", page, re.I)
+    assert not re.search(r"\b(?:src|href)=[\"']?(?:https?:|//|file:)", page, re.I)
+    assert "default-src 'none'" in page
+    assert re.findall(r"<script\b", page, re.I) == ["<script"] * 3
+
+
+def test_clip_has_every_joint_at_fps(sr60):
+    tracks = [sine_track("a", horizon_s=2.0), sine_track("b", horizon_s=1.0, offset=(0, 2, 0))]
+    page = build_animation(sr60, tracks, fps=30)
+    anims = animation_of(page)
+    assert len(anims) == 2 * sr60.n  # one clip per moving joint per arm
+    for anim in anims:
+        clip = anim["clip"]
+        assert clip["fps"] == 30
+        names = {tr["name"]: tr for tr in clip["tracks"]}
+        assert set(names) == {".position", ".quaternion"}
+        keys = names[".quaternion"]["keys"]
+        assert len(keys) == 61  # 2 s at 30 fps, both ends included; short tracks hold the end
+        assert [k["time"] for k in keys] == list(range(61))
+        q = np.array([k["value"] for k in keys])
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+    data = page_data(page)
+    assert data["meta"]["n_frames"] == 61
+    assert data["meta"]["duration_s"] == pytest.approx(2.0)
+
+
+def test_keyframes_follow_forward_kinematics(sr60):
+    import pinocchio as pin
+
+    track = sine_track("arm", offset=(0.0, 1.5, 0.0))
+    page = build_animation(sr60, [track], fps=25)
+    model = sr60.arm_model
+    data = model.createData()
+    jid = model.getJointId("joint4")
+    anim = next(a for a in animation_of(page) if a["path"].endswith(f"j{jid:02d}"))
+    pos = {tr["name"]: tr for tr in anim["clip"]["tracks"]}[".position"]["keys"]
+    # frame 25 is t = 1 s: interpolate the track there and compare with Pinocchio
+    q1 = np.array([np.interp(1.0, track.t, track.q[:, j]) for j in range(4)])
+    pin.forwardKinematics(model, data, q1)
+    np.testing.assert_allclose(pos[25]["value"], data.oMi[jid].translation, atol=1e-5)
+    # the arm's root carries the offset
+    root = [c for c in commands(page) if c["type"] == "set_transform" and c["path"].count("/") == 3]
+    assert np.reshape(root[0]["matrix"], (4, 4)).T[:3, 3].tolist() == [0.0, 1.5, 0.0]
+
+
+def test_visual_geometry_payload_lines_and_labels(sr60):
+    page = build_animation(sr60, [sine_track("worst vertex, without compensator")], fps=10)
+    objs = objects_of(page)
+    kinds = [o["geometries"][0]["type"] for o in objs.values() if o.get("geometries")]
+    n_visuals = len(sr60.visual_model.geometryObjects)
+    assert kinds.count("BoxGeometry") + kinds.count("CylinderGeometry") == n_visuals + 1  # payload
+    assert any(p.endswith("/payload") for p in objs)
+    assert any(p.endswith("/reference_path") for p in objs) is False  # no q_reference given
+    assert any(p.endswith("/tool_path") for p in objs)
+    texts = [o["textures"][0]["text"] for o in objs.values() if o.get("textures")]
+    assert texts == ["worst vertex", "without compensator"]
+
+
+def test_payload_size_follows_the_mass(sr60):
+    def side(mass: float) -> float:
+        page = build_animation(sr60, [sine_track("a", payload_mass=mass)], fps=5)
+        obj = next(o for p, o in objects_of(page).items() if p.endswith("/payload"))
+        return obj["geometries"][0]["width"]
+
+    assert side(4.0) / side(2.0) == pytest.approx(2.0 ** (1 / 3), rel=1e-6)
+
+
+def test_meshes_are_embedded_as_triangles():
+    robot = load_robot(MESH_ARM)
+    assert robot.warnings == ()
+    page = build_animation(robot, [sine_track("arm")], fps=10)
+    meshes = {p: o for p, o in objects_of(page).items() if is_triangle_mesh(o)}
+    assert sorted(p.rsplit("/", 1)[1] for p in meshes) == ["01_link1_0", "02_link2_0"]
+    for obj in meshes.values():
+        attr = obj["geometries"][0]["data"]["attributes"]["position"]
+        xyz = np.frombuffer(attr["array"].data, dtype=np.float32)
+        assert xyz.size % 9 == 0 and xyz.size > 0
+    # the file names never reach the page
+    assert "link1.stl" not in page and "link2.obj" not in page
+
+
+def test_package_map_and_relative_paths_resolve_to_the_same_arm():
+    robot = load_robot(MESH_ARM, package_map={"mesh_arm": MESH_ARM.parent})
+    paths = sorted(Path(g.meshPath).name for g in robot.visual_model.geometryObjects if g.meshPath)
+    assert "link1.stl" in paths and "link2.obj" in paths
+
+
+# ----------------------------------------------------------------------------------------------
+# views from trajectories.npz
+# ----------------------------------------------------------------------------------------------
+
+
+def test_worst_and_nominal_vertex():
+    t = np.linspace(0, 1, 11)
+    y = np.zeros((11, 2))
+    q = np.zeros((3, 11, 2))
+    q[1] += 0.3
+    q[2, :, 0] = np.nan  # diverged: skipped
+    assert worst_vertex(q, y) == 1
+    with pytest.raises(RenderError, match="diverged"):
+        worst_vertex(np.full((2, 11, 2), np.inf), y)
+    params = np.array([[2.0, 0.2], [3.0, 0.5], [4.0, 0.8], [3.0, 0.8]])
+    assert nominal_vertex(params) == 1
+    assert nominal_vertex(params, nominal=[3.0, 0.8]) == 3
+    del t
+
+
+def test_default_views_sr60(tmp_path):
+    arrays = write_npz(tmp_path / "trajectories.npz", worst=3)
+    out = tmp_path / "sub" / "animation.html"
+    res = animate_trajectories(tmp_path / "trajectories.npz", out)
+    assert isinstance(res, AnimationResult)
+    assert res.path == out and out.is_file() and res.size_bytes == out.stat().st_size
+    assert res.views == DEFAULT_VIEWS
+    assert res.tracks == (
+        "nominal vertex, with compensator",
+        "worst vertex, without compensator",
+        "worst vertex, with compensator",
+    )
+    assert res.n_frames == 121 and res.fps == 30.0
+    assert set(res.timings) >= {"load", "kinematics", "encode", "write", "total"}
+    page = out.read_text(encoding="utf-8")
+    legend = [e["description"] for e in page_data(page)["tracks"]]
+    assert legend[1].startswith("vertex 3: m4=3.5")  # the worst vertex, with its mass
+    assert legend[0].startswith("vertex 2: m4=3")  # closest to the centre of the box
+    # payload sizes follow m4 of each vertex
+    sides = [
+        o["geometries"][0]["width"] for p, o in objects_of(page).items() if p.endswith("payload")
+    ]
+    expected = [(arrays["params"][v, 0] / 2700.0) ** (1 / 3) for v in (2, 3, 3)]
+    np.testing.assert_allclose(sides, expected, rtol=1e-6)
+    assert sum(p.endswith("reference_path") for p in objects_of(page)) == 3
+
+
+def test_all_vertices_as_ghosts(tmp_path):
+    write_npz(tmp_path / "tr.npz", worst=0)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=10)
+    ghosts = [n for n in res.tracks if n.startswith("ghost")]
+    assert len(ghosts) == 2 * 4  # the 4 other vertices, on both arms
+    page = (tmp_path / "a.html").read_text()
+    opacities = {
+        o["materials"][0]["opacity"]
+        for p, o in objects_of(page).items()
+        if "ghost" in p and o.get("materials") and o["materials"][0]["type"] != "LineBasicMaterial"
+    }
+    assert opacities and max(opacities) < 0.5
+    res = animate_trajectories(
+        tmp_path / "tr.npz", tmp_path / "b.html", view="all", fps=10, max_ghosts=2
+    )
+    assert sum(n.startswith("ghost") for n in res.tracks) == 4
+    assert any("max_ghosts" in w for w in res.warnings)
+
+
+def test_structure_specific_keys_and_nominal_only(tmp_path):
+    write_npz(tmp_path / "tr.npz", with_keys=("q_with_two_dof", "q_with_prefilter"))
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="worst", fps=10)
+    assert res.tracks[1] == "worst vertex, with compensator (two-dof)"
+    res = animate_trajectories(
+        tmp_path / "tr.npz", tmp_path / "b.html", view="nominal", structure="prefilter", fps=10
+    )
+    assert res.tracks == ("nominal vertex, with compensator (prefilter)",)
+    with pytest.raises(DesignFileError, match="q_with_bogus"):
+        animate_trajectories(tmp_path / "tr.npz", tmp_path / "c.html", structure="bogus")
+
+
+def test_diverged_vertices_are_skipped_with_a_warning(tmp_path):
+    arrays = write_npz(tmp_path / "tr.npz", worst=1)
+    q = arrays["q_without"].copy()
+    q[4, 50:, 0] = np.nan
+    np.savez(tmp_path / "tr.npz", **{**arrays, "q_without": q})
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=10)
+    assert any("[4] diverged" in w for w in res.warnings)
+    assert not any("vertex 4:" in n and "without" in n for n in res.tracks)
+
+
+def test_urdf_from_the_file_and_mass_parameter_by_name(tmp_path):
+    write_npz(tmp_path / "tr.npz", urdf=MESH_ARM, param_names=("mass", "Fv1", "Fv2", "Fv3", "Fv4"))
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
+    page = (tmp_path / "a.html").read_text()
+    assert page_data(page)["meta"]["robot"] == "mesh_arm"
+    assert not any("mass parameter" in w for w in res.warnings)
+    write_npz(tmp_path / "tr2.npz", param_names=("a", "b", "c", "d", "e"))
+    res = animate_trajectories(tmp_path / "tr2.npz", tmp_path / "b.html", fps=10)
+    assert any("payload-mass parameter" in w for w in res.warnings)
+
+
+def test_bad_inputs(tmp_path, sr60):
+    with pytest.raises(DesignFileError, match="not found"):
+        animate_trajectories(tmp_path / "missing.npz", tmp_path / "a.html")
+    np.savez(tmp_path / "obj.npz", t=np.array([object()], dtype=object))
+    with pytest.raises(DesignFileError, match="refused"):
+        animate_trajectories(tmp_path / "obj.npz", tmp_path / "a.html")
+    np.savez(tmp_path / "short.npz", t=np.zeros(3))
+    with pytest.raises(DesignFileError, match="q_without"):
+        animate_trajectories(tmp_path / "short.npz", tmp_path / "a.html")
+    write_npz(tmp_path / "tr.npz")
+    with pytest.raises(RenderError, match="unknown view"):
+        animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="sideways")  # type: ignore[arg-type]
+    with pytest.raises(RenderError, match="joint columns"):
+        build_animation(sr60, [sine_track("a", n=3)])
+    with pytest.raises(RenderError, match="non-finite"):
+        Track("a", np.full((3, 4), np.nan), np.arange(3.0))
+    with pytest.raises(RenderError, match="increasing"):
+        Track("a", np.zeros((3, 4)), np.array([0.0, 1.0, 1.0]))
+    with pytest.raises(RenderError, match="fps"):
+        build_animation(sr60, [sine_track("a")], fps=0)
+    with pytest.raises(RenderError, match="max_frames"):
+        build_animation(sr60, [sine_track("a")], fps=1000, max_frames=100)
+    with pytest.raises(RenderError, match="at least one"):
+        build_animation(sr60, [])
+
+
+def test_no_network_port_is_bound(tmp_path, monkeypatch):
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("animate must not bind or connect a socket")
+
+    write_npz(tmp_path / "tr.npz")
+    monkeypatch.setattr(socket.socket, "bind", refuse)
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket.socket, "listen", refuse)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
+    assert res.size_bytes > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# safety: injection and path escapes
+# ----------------------------------------------------------------------------------------------
+
+
+def hostile_sr60(tmp_path: Path, name: str) -> Path:
+    from xml.sax.saxutils import quoteattr
+
+    text = paper.sr60_urdf_path().read_text()
+    text = text.replace('<robot name="bosch_turboscara_sr60">', f"<robot name={quoteattr(name)}>")
+    path = tmp_path / "hostile.urdf"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        HOSTILE,
+        "</SCRIPT ><!--<script>",
+        "a\u2028b\u2029c & <b>bold</b> \"q\" 'q'",
+        "]]></style><img src=x onerror=alert(1)>",
+    ],
+)
+def test_robot_name_is_data_not_markup(tmp_path, name):
+    urdf = hostile_sr60(tmp_path, name)
+    robot = load_robot(urdf)
+    assert robot.name == name
+    page = build_animation(robot, [sine_track(name + ", label")], fps=5)
+    # nothing closes or opens an element: exactly our three scripts and one <title>
+    assert len(re.findall(r"<script", page, re.I)) == 3
+    assert len(re.findall(r"</script", page, re.I)) == 3
+    assert len(re.findall(r"<!--", page)) == 0
+    assert len(re.findall(r"<img|<b>|<style", page, re.I)) == 1  # our own <style>
+    assert "\u2028" not in page and "\u2029" not in page
+    # ...and the strings survive as data
+    data = page_data(page)
+    assert data["title"] == name
+    assert data["tracks"][0]["name"] == name + ", label"
+    title = re.search(r"<title>(.*?)</title>", page, re.S)
+    assert title is not None and "<" not in title.group(1)
+
+
+def test_json_for_script_escapes():
+    text = _json_for_script({"s": "</script>\u2028\u2029&<!--"})
+    assert not set("<>&") & set(text)
+    assert "\u2028" not in text and "\u2029" not in text
+    assert json.loads(text) == {"s": "</script>\u2028\u2029&<!--"}
+
+
+def mesh_urdf(folder: Path, filename: str) -> Path:
+    """A copy of the mesh arm whose link1 mesh is ``filename``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    text = MESH_ARM.read_text().replace('filename="meshes/link1.stl"', f'filename="{filename}"')
+    text = text.replace("package://mesh_arm/meshes/link2.obj", "link2.obj")
+    shutil.copy(MESH_ARM.parent / "meshes" / "link2.obj", folder / "link2.obj")
+    path = folder / "arm.urdf"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("kind", ["dotdot", "absolute", "package"])
+def test_mesh_paths_outside_the_urdf_folder_are_refused(tmp_path, kind):
+    secret = tmp_path / "private" / "secret.stl"
+    secret.parent.mkdir()
+    shutil.copy(MESH_ARM.parent / "meshes" / "link1.stl", secret)
+    filename = {
+        "dotdot": "../../private/secret.stl",
+        "absolute": str(secret),
+        "package": "package://arm/../../private/secret.stl",
+    }[kind]
+    urdf = mesh_urdf(tmp_path / "shared" / "arm", filename)
+    write_npz(tmp_path / "tr.npz", urdf=urdf)
+    out = tmp_path / "a.html"
+    with pytest.raises(UnsafePathError, match="outside"):
+        animate_trajectories(tmp_path / "tr.npz", out, package_map={"arm": urdf.parent})
+    assert not out.exists()
+    # explicitly allowed: drawn
+    res = animate_trajectories(
+        tmp_path / "tr.npz", out, package_map={"arm": urdf.parent}, allow_outside_paths=True
+    )
+    meshes = [p for p, o in objects_of(out.read_text()).items() if is_triangle_mesh(o)]
+    assert res.size_bytes > 0 and any(p.endswith("link1_0") for p in meshes)
+
+
+def test_missing_mesh_warns_and_draws_a_box(tmp_path):
+    urdf = mesh_urdf(tmp_path / "arm", "meshes/not_there.stl")
+    write_npz(tmp_path / "tr.npz", urdf=urdf)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
+    assert any("not_there.stl" in w and "box" in w for w in res.warnings)
+    objs = objects_of((tmp_path / "a.html").read_text())
+    link1 = [o for p, o in objs.items() if p.endswith("link1_0")]
+    assert link1 and all(geometry(o)["type"] == "BoxGeometry" for o in link1)
+
+
+# ----------------------------------------------------------------------------------------------
+# headless Chromium
+# ----------------------------------------------------------------------------------------------
+
+
+def find_chromium() -> str | None:
+    env = os.environ.get("SCARA_ROBUST_CHROMIUM")
+    if env:
+        return env
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    exe = find_chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI is set but no Chromium was found (install chromium or set "
+                        "SCARA_ROBUST_CHROMIUM=/path/to/chromium)")
+        pytest.skip("no Chromium found: install chromium or set SCARA_ROBUST_CHROMIUM")
+    return exe
+
+
+def run_chromium(exe: str, page: Path, *args: str, budget_ms: int = 4000) -> str:
+    with tempfile.TemporaryDirectory(prefix="scara-chromium-") as profile:
+        cmd = [
+            exe,
+            *CHROMIUM_HEADLESS_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--virtual-time-budget={budget_ms}",
+            *args,
+            page.resolve().as_uri(),
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stdout
+
+
+def dom_marks(exe: str, page: Path) -> dict[str, str]:
+    dom = run_chromium(exe, page, "--dump-dom")
+    tag = re.search(r"<html[^>]*>", dom)
+    assert tag is not None
+    return dict(re.findall(r'(data-[a-z-]+)="([^"]*)"', tag.group(0)))
+
+
+def screenshot(exe: str, page: Path, out: Path, size: tuple[int, int] = (1000, 700)) -> np.ndarray:
+    from PIL import Image
+
+    run_chromium(exe, page, f"--screenshot={out}", f"--window-size={size[0]},{size[1]}")
+    return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
+
+
+def hidden_arms_copy(page: Path, out: Path) -> Path:
+    """The same page with the arms hidden (CSP removed so that the test's script may run)."""
+    text = page.read_text(encoding="utf-8")
+    text = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", text)
+    hide = '<script>viewer.scene_tree.find(["meshcat","scara"]).set_property("visible",false);</script>'
+    out.write_text(text.replace("</body>", hide + "</body>"), encoding="utf-8")
+    return out
+
+
+def check_drawn(exe: str, page: Path, tmp_path: Path, n_arms: int, colors: dict[str, Any]) -> None:
+    marks = dom_marks(exe, page)
+    assert marks["data-scara-status"] == "ready", marks
+    assert int(marks["data-scara-clips"]) > 0
+    assert float(marks["data-scara-duration"]) > 1.0
+    assert float(marks.get("data-scara-time", "0")) > 0.5  # playback advances with the clock
+    shot = screenshot(exe, page, tmp_path / "shot.png")
+    empty = screenshot(exe, hidden_arms_copy(page, tmp_path / "empty.html"), tmp_path / "e.png")
+    changed = np.abs(shot - empty).sum(axis=2) > 40
+    height, width = changed.shape
+    assert changed.mean() > 0.005, f"only {changed.mean():.4%} of the pixels show the robot"
+    # every arm shows up in its own share of the image, left to right
+    cols = np.flatnonzero(changed.any(axis=0))
+    assert cols.min() < width * 0.5 < cols.max()
+    for name, test in colors.items():
+        hits = test(shot[changed])
+        assert hits.sum() > 30, f"no {name} pixels where the robot is drawn"
+    del height, n_arms
+
+
+ORANGE = {"orange link 1": lambda px: (px[:, 0] > px[:, 1] + 40) & (px[:, 1] > px[:, 2] + 30)}
+BLUE = {"blue link 2": lambda px: (px[:, 2] > px[:, 0] + 60) & (px[:, 2] > px[:, 1] + 20)}
+
+
+@pytest.mark.browser
+def test_browser_sr60_worst_and_nominal(chromium, tmp_path):
+    write_npz(tmp_path / "tr.npz", horizon_s=6.0)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "animation.html")
+    assert len(res.tracks) == 3
+    check_drawn(chromium, res.path, tmp_path, 3, {**ORANGE, **BLUE})
+    marks = dom_marks(chromium, res.path)
+    assert int(marks["data-scara-clips"]) == 3 * 4
+    assert float(marks["data-scara-duration"]) == pytest.approx(6.0, abs=0.05)
+
+
+@pytest.mark.browser
+def test_browser_mesh_arm(chromium, tmp_path):
+    write_npz(tmp_path / "tr.npz", urdf=MESH_ARM, horizon_s=3.0)
+    res = animate_trajectories(
+        tmp_path / "tr.npz",
+        tmp_path / "animation.html",
+        view="worst",
+        package_map={"mesh_arm": MESH_ARM.parent},
+    )
+    assert res.warnings == ()
+    # link 1 (STL) is orange and link 2 (OBJ) blue: both colours prove the meshes are drawn
+    check_drawn(chromium, res.path, tmp_path, 2, {**ORANGE, **BLUE})
+
+
+@pytest.mark.browser
+def test_browser_hostile_name_runs_no_script(chromium, tmp_path):
+    urdf = hostile_sr60(tmp_path, HOSTILE)
+    write_npz(tmp_path / "tr.npz", urdf=urdf, horizon_s=2.0)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="nominal")
+    marks = dom_marks(chromium, res.path)
+    assert marks["data-scara-status"] == "ready"
+    assert "data-pwned" not in marks
+    dom = run_chromium(chromium, res.path, "--dump-dom")
+    title = re.search(r'<h1 id="scara-title">(.*?)</h1>', dom, re.S)
+    assert title is not None and "&lt;/script&gt;" in title.group(1)  # shown as text
