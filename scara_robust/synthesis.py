@@ -41,6 +41,7 @@ the verified norm of a real controller, and the best iterate is kept. With
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -774,7 +775,10 @@ def _k_names(n: int, structure: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 
 def _reduce(sol: HinfSolution, order: int) -> Matrices:
-    K = control.balred(sol.as_statespace(), order, method="truncate")
+    with warnings.catch_warnings():
+        # slycot warns when ``order`` exceeds the minimal order and then uses the minimal one
+        warnings.simplefilter("ignore", category=UserWarning)
+        K = control.balred(sol.as_statespace(), order, method="truncate")
     return _ss_arrays(K)
 
 
