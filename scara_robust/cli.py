@@ -11,6 +11,8 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from .errors import ScaraRobustError
 
@@ -64,6 +66,131 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _structures(value: str) -> list[str]:
+    from .pipeline import STRUCTURES
+
+    return list(STRUCTURES) if value == "both" else [value]
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .pipeline import reproduce
+
+    doc = reproduce(
+        args.out,
+        levels=args.levels,
+        structures=_structures(args.structure),
+        progress=not args.quiet,
+        animation=not args.no_animation,
+    )
+    print(f"results written to {Path(args.out).resolve()}")
+    if not doc["passed"]:
+        print(f"{PROG}: error: some verifications failed (see summary.json).", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _load_robot_args(args: argparse.Namespace) -> Any:
+    from .robot import load_robot
+
+    return load_robot(
+        args.urdf,
+        lock=_split_names(args.lock or ""),
+        package_map=_package_map(args.package),
+        allow_outside_paths=args.allow_outside_paths,
+        load_visuals=False,
+    )
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from .ctc import TrackingGains
+    from .io import save_design, save_json
+    from .pipeline import default_box, format_summary, run_design, staged_output, summary_document
+    from .uncertainty import load_box_file
+
+    robot = _load_robot_args(args)
+    if not robot.scara.is_scara and not args.force:
+        from .errors import NotScaraError
+
+        raise NotScaraError(
+            f"'{args.urdf}' is not a SCARA: {robot.scara.reason} Pass --force to design anyway."
+        )
+    box = default_box(robot) if args.box is None else load_box_file(args.box, robot.joint_names)
+    gains = None
+    if args.lambda0 is not None or args.lambda1 is not None:
+        gains = TrackingGains.uniform(robot.n, args.lambda0, args.lambda1)
+    out = Path(args.out)
+    design = run_design(
+        robot,
+        box,
+        levels=args.levels,
+        structures=_structures(args.structure),
+        gains=gains,
+        n_validation=args.validation,
+        progress=not args.quiet,
+    )
+    doc = summary_document(design, None, None, dict(design.timings))
+    doc["passed"] = design.passed
+    with staged_output(out.parent if str(out.parent) else ".") as stage:
+        save_design(design.to_design(out.parent.resolve()), stage / out.name)
+        if args.summary:
+            save_json(stage / Path(args.summary).name, doc)
+    if args.json:
+        import json
+
+        print(json.dumps(doc, indent=2, default=str))
+    else:
+        print(format_summary(doc))
+        print(f"design written to {out.resolve()}")
+    return 0 if design.passed else 1
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .pipeline import simulate_design
+
+    doc = simulate_design(args.design, args.out, levels=args.levels, progress=not args.quiet)
+    if args.json:
+        import json
+
+        print(json.dumps(doc, indent=2, default=str))
+    else:
+        print(doc["table"])
+        print(f"results written to {Path(args.out).resolve()}")
+    return 0
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from .animate import animate_trajectories
+
+    out = Path(args.out) if args.out else Path(args.trajectories).with_name("animation.html")
+    res = animate_trajectories(
+        args.trajectories,
+        out,
+        view=args.view.split(",") if "," in args.view else args.view,
+        fps=args.fps,
+        package_map=_package_map(args.package),
+        allow_outside_paths=args.allow_outside_paths,
+    )
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"animation written to {Path(res.path).resolve()} ({res.size_bytes / 1e6:.2f} MB)")
+    return 0
+
+
+def _add_urdf_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--lock", metavar="NAME[,NAME]", help="joints to fix at zero (gripper fingers)")
+    p.add_argument(
+        "--package",
+        action="append",
+        metavar="NAME=DIR",
+        help="folder of a package:// mesh package (repeatable)",
+    )
+    p.add_argument(
+        "--allow-outside-paths",
+        action="store_true",
+        help="allow mesh paths outside the URDF folder and the package folders",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and the tests)."""
     parser = argparse.ArgumentParser(
@@ -78,19 +205,67 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="inspect a URDF: joints, axes, masses, SCARA verdict")
     p.add_argument("urdf", help="path of the URDF file")
     p.add_argument("--json", action="store_true", help="print the machine-readable document")
-    p.add_argument("--lock", metavar="NAME[,NAME]", help="joints to fix at zero (gripper fingers)")
-    p.add_argument(
-        "--package",
-        action="append",
-        metavar="NAME=DIR",
-        help="folder of a package:// mesh package (repeatable)",
-    )
-    p.add_argument(
-        "--allow-outside-paths",
-        action="store_true",
-        help="allow mesh paths outside the URDF folder and the package folders",
-    )
+    _add_urdf_options(p)
     p.set_defaults(func=_cmd_info)
+
+    structure_help = "compensator structure(s) to synthesize (default: both)"
+    p = sub.add_parser(
+        "reproduce", help="run the paper's case end to end on the bundled SR 60 and write results"
+    )
+    p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
+    p.add_argument(
+        "--structure", choices=["two-dof", "prefilter", "both"], default="both", help=structure_help
+    )
+    p.add_argument("--no-animation", action="store_true", help="skip animation.html")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("design", help="cover the uncertainty and synthesize K for your own URDF")
+    p.add_argument("urdf", help="path of the URDF file")
+    p.add_argument("--out", required=True, help="design file to write (design.json)")
+    p.add_argument(
+        "--box",
+        help="uncertainty box as JSON or TOML (default: Table 1 for the SR 60, else the same "
+        "proportions around the URDF's nominal values)",
+    )
+    p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
+    p.add_argument(
+        "--structure", choices=["two-dof", "prefilter", "both"], default="both", help=structure_help
+    )
+    p.add_argument("--lambda0", type=float, help="position gain of the tracking law [1/s^2]")
+    p.add_argument("--lambda1", type=float, help="velocity gain of the tracking law [1/s]")
+    p.add_argument(
+        "--validation", type=int, default=200, help="random interior samples for the checks"
+    )
+    p.add_argument("--summary", metavar="FILE", help="also write a summary.json beside the design")
+    p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_urdf_options(p)
+    p.set_defaults(func=_cmd_design)
+
+    p = sub.add_parser(
+        "simulate", help="simulate every grid vertex of a design, with and without K"
+    )
+    p.add_argument("design", help="design.json written by 'design' or 'reproduce'")
+    p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--levels", type=int, help="grid levels (default: the design's)")
+    p.add_argument("--json", action="store_true", help="print the simulation summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("animate", help="write a self-contained HTML animation of trajectories")
+    p.add_argument("trajectories", help="trajectories.npz written by 'simulate' or 'reproduce'")
+    p.add_argument("--out", help="HTML file (default: animation.html beside the trajectories)")
+    p.add_argument(
+        "--view",
+        default="worst,nominal",
+        help="worst, nominal, all (ghosts), or a comma-separated list (default: worst,nominal)",
+    )
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    _add_urdf_options(p)
+    p.set_defaults(func=_cmd_animate)
     return parser
 
 

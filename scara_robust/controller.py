@@ -12,8 +12,9 @@ computed-torque command ``tau = H0(q) v + n0(q, qd) + F0 qd`` with
 its ``Data`` are built once.
 
 Discretization: Tustin (bilinear) by default, zero-order hold as an option. The period must be
-short against the compensator's fastest pole: ``dt * max|pole(K)| <= max_pole_dt`` (default 0.5,
-where Tustin's frequency warping at that pole is 2 %).
+short against the compensator's fastest pole: ``dt * max|pole(K)| <= max_pole_dt`` (default 1,
+a third of the Nyquist frequency, where Tustin's frequency warping of that mode is 9 %; the
+closed-loop bandwidth is two orders of magnitude lower).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def discretize(
     dt: float,
     *,
     method: Discretization = "tustin",
-    max_pole_dt: float = 0.5,
+    max_pole_dt: float = 1.0,
 ) -> DiscreteCompensator:
     """Discretize a stored compensator.
 
@@ -251,7 +252,7 @@ def load_controller(
     dt: float = 1e-3,
     *,
     method: Discretization = "tustin",
-    max_pole_dt: float = 0.5,
+    max_pole_dt: float = 1.0,
     check_hash: bool = True,
 ) -> RobustController:
     """Build the real-time controller of a ``design.json``.

@@ -13,6 +13,7 @@ import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError
 
-__all__ = ["Parameter", "ParameterKind", "UncertaintyBox"]
+__all__ = ["Parameter", "ParameterKind", "UncertaintyBox", "load_box_file"]
 
 ParameterKind = Literal["mass", "friction"]
 
@@ -247,3 +248,67 @@ class UncertaintyBox:
             if par.kind == "friction" and value < 0:
                 raise ParameterError(f"{par.name} = {value}: viscous friction must be >= 0.")
         return arr
+
+
+def load_box_file(path: str | Path, joint_names: Sequence[str]) -> UncertaintyBox:
+    """Read an uncertainty box from a JSON or TOML file.
+
+    The file holds a list ``parameters`` of tables with ``name``, ``nominal``, ``low``, ``high``,
+    ``kind`` (``"mass"`` or ``"friction"``) and, for friction, ``joint`` (a joint name or a
+    0-based index)::
+
+        [[parameters]]
+        name = "m4"
+        nominal = 3.0
+        low = 2.0
+        high = 4.0
+        kind = "mass"
+
+        [[parameters]]
+        name = "Fv1"
+        nominal = 0.5
+        low = 0.2
+        high = 0.8
+        kind = "friction"
+        joint = "joint1"
+    """
+    import json
+
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f"uncertainty box file not found: '{p}'.")
+    text = p.read_text(encoding="utf-8")
+    try:
+        if p.suffix.lower() == ".toml":
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # Python 3.10
+                raise ParameterError(
+                    "TOML box files need Python >= 3.11; write the box as JSON instead."
+                ) from None
+            doc = tomllib.loads(text)
+        else:
+            doc = json.loads(text)
+    except ValueError as exc:  # JSONDecodeError and TOMLDecodeError are ValueErrors
+        raise ParameterError(f"box file '{p}' cannot be parsed: {exc}.") from exc
+    rows = doc.get("parameters") if isinstance(doc, dict) else None
+    if not isinstance(rows, list) or not rows:
+        raise ParameterError(
+            f"box file '{p}' needs a non-empty list 'parameters' of tables with name, nominal, "
+            "low, high, kind and joint."
+        )
+    fixed = []
+    for row in rows:
+        if not isinstance(row, dict):
+            raise ParameterError(f"box file '{p}': every parameter must be a table, got {row!r}.")
+        row = dict(row)
+        joint = row.get("joint")
+        if isinstance(joint, str):
+            if joint not in joint_names:
+                raise ParameterError(
+                    f"box file '{p}': parameter '{row.get('name')}' names joint '{joint}', "
+                    f"which is not one of {list(joint_names)}."
+                )
+            row["joint"] = list(joint_names).index(joint)
+        fixed.append(row)
+    return UncertaintyBox.from_rows(fixed)

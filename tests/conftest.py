@@ -47,3 +47,18 @@ def box():
 @pytest.fixture(scope="session")
 def erd_dir() -> Path:
     return erd_robots_dir()
+
+
+@pytest.fixture(scope="session")
+def small_design(tmp_path_factory):
+    """A real design (2-level grid, both structures) saved to a design.json."""
+    from scara_robust import pipeline
+    from scara_robust.io import save_design
+
+    robot = paper.sr60_robot()
+    result = pipeline.run_design(
+        robot, paper.table1_box(), levels=2, n_validation=0, worst_case_starts=0
+    )
+    folder = tmp_path_factory.mktemp("design")
+    path = save_design(result.to_design(folder), folder / "design.json")
+    return result, path

@@ -1,0 +1,139 @@
+"""The real-time controller: discrete loop vs the continuous simulation, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from scara_robust import load_controller, paper, simulate
+from scara_robust.controller import discretize
+from scara_robust.errors import DesignFileError, ParameterError
+
+
+def _discrete_loop(ctrl, plant, horizon, x0):
+    """Run ``ctrl`` at its period on the true plant; torque held over each period (RK4)."""
+    dt = ctrl.dt if ctrl.dt is not None else 1e-3
+    model, data, F = plant.model, plant.model.createData(), plant.friction
+    n = model.nv
+    q, qd = np.array(x0[:n], float), np.array(x0[n:], float)
+    steps = round(horizon / dt)
+    out = np.zeros((steps + 1, n))
+    out[0] = q
+
+    def f(q_, qd_, tau):
+        return qd_, pin.aba(model, data, q_, qd_, tau - F * qd_)
+
+    for k in range(steps):
+        r = np.full(n, np.sin(k * dt))
+        tau = ctrl.update(q, qd, r).copy()
+        k1 = f(q, qd, tau)
+        k2 = f(q + dt / 2 * k1[0], qd + dt / 2 * k1[1], tau)
+        k3 = f(q + dt / 2 * k2[0], qd + dt / 2 * k2[1], tau)
+        k4 = f(q + dt * k3[0], qd + dt * k3[1], tau)
+        q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        qd = qd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        out[k + 1] = q
+    return np.arange(steps + 1) * dt, out
+
+
+def _loop_error(result, structure, p, dt, horizon=5.0):
+    ctrl = load_controller(result_path(result), structure=structure, dt=dt)
+    ctrl.reset()
+    box = result[0].box
+    _, q_discrete = _discrete_loop(ctrl, result[0].robot.plant(box, p), horizon, paper.SIM_X0)
+    sim = simulate.simulate_grid(
+        result[0].robot,
+        box,
+        p[None, :],
+        K=result[0].synthesis[structure].K,
+        structure=structure,
+        horizon=horizon,
+        output_dt=0.01,
+    )
+    idx = np.round(sim.t / dt).astype(int)
+    return np.abs(q_discrete[idx] - sim.q[0]).max(axis=0)
+
+
+def result_path(small_design):
+    return small_design[1]
+
+
+@pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
+@pytest.mark.parametrize("vertex", ["nominal", "corner"])
+def test_discrete_loop_matches_continuous_simulation(small_design, structure, vertex):
+    """A 2 kHz sampled loop stays within 1e-3 rad (m) of the continuous closed loop."""
+    box = small_design[0].box
+    p = box.nominal if vertex == "nominal" else box.low.copy()
+    err = _loop_error(small_design, structure, p, dt=5e-4)
+    assert err.max() < 1e-3, err
+
+
+def test_discrete_loop_converges_at_first_order(small_design):
+    """The gap is the sample-and-hold's half-period delay: halving dt halves it.
+
+    Measured here: 1.1e-3 rad at 1 kHz and 5.4e-4 rad at 2 kHz on the (2 kg, low-friction)
+    corner; the same gap appears without compensator, so it is not the discretization of K.
+    """
+    box = small_design[0].box
+    e1 = _loop_error(small_design, "two-dof", box.low.copy(), dt=1e-3).max()
+    e2 = _loop_error(small_design, "two-dof", box.low.copy(), dt=5e-4).max()
+    assert 1.7 < e1 / e2 < 2.3, (e1, e2)
+
+
+def test_without_compensator_is_plain_ctc(small_design, sr60):
+    _, path = small_design
+    ctrl = load_controller(path, structure=None)
+    q, qd, r = np.array([0.1, 0.2, 0.05, 0.3]), np.array([0.5, -0.2, 0.1, 0.0]), np.zeros(4)
+    from scara_robust.ctc import ComputedTorque
+
+    ref = ComputedTorque(sr60.nominal_model, sr60.friction_nominal).torque(q, qd, r)
+    np.testing.assert_allclose(ctrl.update(q, qd, r), ref, atol=1e-12)
+
+
+def test_reset_restores_the_response(small_design):
+    _, path = small_design
+    ctrl = load_controller(path, structure="two-dof", dt=1e-3)
+    q, qd = np.zeros(4), np.zeros(4)
+    first = [ctrl.update(q, qd, np.full(4, 0.1)).copy() for _ in range(50)]
+    ctrl.reset()
+    again = [ctrl.update(q, qd, np.full(4, 0.1)).copy() for _ in range(50)]
+    np.testing.assert_array_equal(np.array(first), np.array(again))
+    assert np.linalg.norm(first[-1] - first[0]) > 0  # the compensator has dynamics
+
+
+def test_zoh_and_tustin_agree_at_low_frequency(small_design):
+    result, _ = small_design
+    from scara_robust.io import ControllerSpec
+
+    res = result.synthesis["two-dof"]
+    spec = ControllerSpec(
+        "two-dof",
+        res.A,
+        res.B,
+        res.C,
+        res.D,
+        res.input_names,
+        res.output_names,
+        res.gamma,
+        res.verified_norm,
+    )
+    dt = 1e-3
+    for method in ("tustin", "zoh"):
+        d = discretize(spec, dt, method=method)
+        z = np.exp(1j * 0.5 * dt)
+        Hd = d.Cd @ np.linalg.solve(z * np.eye(d.Ad.shape[0]) - d.Ad, d.Bd) + d.Dd
+        Hc = res.C @ np.linalg.solve(0.5j * np.eye(res.A.shape[0]) - res.A, res.B) + res.D
+        np.testing.assert_allclose(Hd, Hc, rtol=1e-2, atol=1e-3 * np.abs(Hc).max())
+
+
+def test_bad_controller_input(small_design, tmp_path):
+    _, path = small_design
+    with pytest.raises(ParameterError, match="too long for the compensator's fastest pole"):
+        load_controller(path, structure="two-dof", dt=0.1)
+    with pytest.raises(ParameterError, match="positive"):
+        load_controller(path, structure="two-dof", dt=-1.0)
+    with pytest.raises(DesignFileError, match="no 'robust' controller"):
+        load_controller(path, structure="robust")
+    with pytest.raises(DesignFileError, match="not found"):
+        load_controller(tmp_path / "missing.json")
