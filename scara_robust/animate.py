@@ -122,6 +122,9 @@ class Track:
         Draw the tool's actual path as a line as well.
     description
         Longer plain text for the page's legend (e.g. the vertex's parameter values).
+    keyframe_fps
+        Keyframes per second for this arm [1/s] (default: every frame of the animation); the
+        viewer interpolates in between. Ghosts use fewer to keep the file small.
     """
 
     name: str
@@ -134,6 +137,7 @@ class Track:
     show_label: bool = True
     show_path: bool = True
     description: str = ""
+    keyframe_fps: float | None = None
 
     def __post_init__(self) -> None:
         q = np.array(self.q, dtype=float)
@@ -157,6 +161,10 @@ class Track:
             raise RenderError(
                 f"track '{self.name}': opacity must be in (0, 1], got {self.opacity}."
             )
+        if self.keyframe_fps is not None and not (
+            math.isfinite(self.keyframe_fps) and self.keyframe_fps > 0
+        ):
+            raise RenderError(f"track '{self.name}': keyframe_fps must be > 0 frames/s.")
         if self.payload_mass is not None and not (
             math.isfinite(self.payload_mass) and self.payload_mass > 0
         ):
@@ -220,7 +228,6 @@ class AnimationResult:
 
 def _meshcat() -> Any:
     try:
-        import meshcat.animation as mc_animation
         import meshcat.commands as mc_commands
         import meshcat.geometry as mc_geometry
         import meshcat.path as mc_path
@@ -229,7 +236,7 @@ def _meshcat() -> Any:
         raise RenderError(
             f"the HTML animation needs meshcat ({exc}); install it with `pip install meshcat`."
         ) from exc
-    return mc_geometry, mc_commands, mc_animation, mc_path, umsgpack
+    return mc_geometry, mc_commands, mc_path, umsgpack
 
 
 def _slug(text: str, index: int) -> str:
@@ -399,6 +406,56 @@ def _placements(
     return poses, tool_xyz
 
 
+def _key_frames(n_frames: int, fps: float, keyframe_fps: float | None) -> NDArray[np.int64]:
+    """Indices of the frames that get a keyframe (every frame unless ``keyframe_fps < fps``)."""
+    stride = 1 if keyframe_fps is None else max(1, round(fps / keyframe_fps))
+    idx = np.arange(0, n_frames, stride)
+    if idx[-1] != n_frames - 1:
+        idx = np.append(idx, n_frames - 1)
+    return idx
+
+
+def _clip(
+    path: str,
+    fps: float,
+    frames: NDArray[np.int64],
+    position: NDArray[np.float64],
+    quaternion: NDArray[np.float64],
+) -> dict[str, Any]:
+    """One entry of meshcat's ``set_animation`` command, keyframes packed as Float32Array.
+
+    meshcat's Python side writes each keyframe as ``{"time", "value"}``; three.js's
+    ``KeyframeTrack.parse`` also takes flat ``times`` / ``values`` arrays, which msgpack carries
+    as typed arrays (meshcat's extension 0x17): several times smaller and faster to pack.
+    """
+    *_, umsgpack = _meshcat()
+
+    def f32(x: NDArray[Any]) -> Any:
+        return umsgpack.Ext(0x17, np.ascontiguousarray(x, dtype="<f4").tobytes())
+
+    return {
+        "path": path,
+        "clip": {
+            "fps": float(fps),
+            "name": "default",
+            "tracks": [
+                {
+                    "name": ".position",
+                    "type": "vector3",
+                    "times": f32(frames),
+                    "values": f32(position),
+                },
+                {
+                    "name": ".quaternion",
+                    "type": "quaternion",
+                    "times": f32(frames),
+                    "values": f32(quaternion),
+                },
+            ],
+        },
+    }
+
+
 def _quaternions_xyzw(rot: NDArray[np.float64]) -> NDArray[np.float64]:
     """Quaternions ``(F, 4)`` in three.js order (x, y, z, w), sign-continuous along frames."""
     import pinocchio as pin
@@ -419,7 +476,7 @@ def _build_scene(
     max_frames: int,
     camera_position: Sequence[float] | None,
 ) -> _Scene:
-    mcg, mcc, mca, mcp, _ = _meshcat()
+    mcg, mcc, mcp, _ = _meshcat()
     warnings: list[str] = list(robot.warnings)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -446,7 +503,7 @@ def _build_scene(
 
     root = mcp.Path(("meshcat", _SCENE_ROOT))
     commands: list[dict[str, Any]] = []
-    animation = mca.Animation(default_framerate=fps)
+    clips: list[dict[str, Any]] = []
     visual = robot.visual_model
     geometries: list[tuple[Any, Any, NDArray[np.float64], int, str]] = []
     if visual is not None:
@@ -463,23 +520,22 @@ def _build_scene(
         tk = time.perf_counter()
         arm = root.append(_slug(tr.name, ti))
         commands.append(mcc.SetTransform(_translation(tr.offset), arm).lower())
-        poses, tool_xyz = _placements(model, _resample(tr, times), tool)
+        key_frames = _key_frames(n_frames, fps, tr.keyframe_fps)
+        poses, tool_xyz = _placements(model, _resample(tr, times[key_frames]), tool)
         t_kin += time.perf_counter() - tk
         for j in range(model.njoints):
             node = arm.append(f"j{j:02d}")
             moving = j > 0
             if moving:
-                pos = poses[:, j, :3, 3]
-                quat = _quaternions_xyzw(poses[:, j, :3, :3])
-                frames = list(range(n_frames))
-                clip = mca.AnimationClip(fps=fps)
-                clip.tracks["position"] = mca.AnimationTrack(
-                    "position", "vector3", frames, pos.tolist()
+                clips.append(
+                    _clip(
+                        node.lower(),
+                        fps,
+                        key_frames,
+                        poses[:, j, :3, 3],
+                        _quaternions_xyzw(poses[:, j, :3, :3]),
+                    )
                 )
-                clip.tracks["quaternion"] = mca.AnimationTrack(
-                    "quaternion", "quaternion", list(frames), quat.tolist()
-                )
-                animation.clips[node] = clip
             commands.append(mcc.SetTransform(poses[0, j], node).lower())
             for gobj, geo, placement, parent, slug in geometries:
                 if parent != j:
@@ -506,7 +562,7 @@ def _build_scene(
                 commands.append(mcc.SetTransform(pl_pose, pl_path).lower())
         lines: list[tuple[str, NDArray[np.float64], int]] = []
         if tr.q_reference is not None:
-            _, ref_xyz = _placements(model, _resample(tr, times, "q_reference"), tool)
+            _, ref_xyz = _placements(model, _resample(tr, times[key_frames], "q_reference"), tool)
             lines.append(("reference_path", ref_xyz, 0x202020))
         if tr.show_path:
             lines.append(("tool_path", tool_xyz, 0xD62728))
@@ -544,9 +600,14 @@ def _build_scene(
         camera_position = (dist, 0.5 * dist, 0.15 * dist)
     cam = mcp.Path(("Cameras", "default", "rotated", "<object>"))
     commands.append(mcc.SetProperty("position", [float(x) for x in camera_position], cam).lower())
-    anim_cmd = mcc.SetAnimation(animation, play=True, repetitions=1).lower()
-    anim_cmd["options"]["repetitions"] = math.inf if loop else 1
-    commands.append(anim_cmd)
+    commands.append(
+        {
+            "type": "set_animation",
+            "animations": clips,
+            "options": {"play": True, "repetitions": math.inf if loop else 1},
+            "path": "",
+        }
+    )
     timings["scene"] = time.perf_counter() - te
     return _Scene(
         commands=commands,
@@ -685,15 +746,12 @@ def _render_html(
         "'sha256-" + base64.b64encode(hashlib.sha256(js.encode("utf-8")).digest()).decode() + "'"
         for js in (viewer_js, loader_js)
     )
-    csp = (
-        f"default-src 'none'; script-src {hashes}; style-src 'unsafe-inline'; "
-        "img-src data: blob:"
-    )
+    csp = f"default-src 'none'; script-src {hashes}; style-src 'unsafe-inline'; img-src data: blob:"
     return _PAGE % {
         "csp": csp,
-        "title": html.escape(title, quote=True).replace("\u2028", "&#8232;").replace(
-            "\u2029", "&#8233;"
-        ),
+        "title": html.escape(title, quote=True)
+        .replace("\u2028", "&#8232;")
+        .replace("\u2029", "&#8233;"),
         "viewer_js": viewer_js,
         "data_id": _DATA_ELEMENT_ID,
         "data_json": _json_for_script(data),
@@ -868,6 +926,7 @@ def tracks_for_views(
     spacing: float = 2.2,
     max_ghosts: int = 24,
     ghost_opacity: float = 0.18,
+    ghost_keyframe_fps: float = 10.0,
 ) -> tuple[list[Track], list[str]]:
     """The :class:`Track` list for ``views`` of a ``trajectories.npz`` content.
 
@@ -892,6 +951,8 @@ def tracks_for_views(
         At most this many ghosts per arm (spread over the range of errors).
     ghost_opacity
         Opacity of a ghost arm.
+    ghost_keyframe_fps
+        Keyframes per second of a ghost [1/s] (the viewer interpolates in between).
 
     Returns
     -------
@@ -1048,22 +1109,49 @@ def tracks_for_views(
                 opacity=ghost_opacity,
                 show_label=False,
                 show_path=False,
+                keyframe_fps=ghost_keyframe_fps,
             )
         )
     return tracks, warnings
 
 
-def _load_npz(npz_path: Path) -> dict[str, NDArray[Any]]:
-    if not npz_path.is_file():
-        raise DesignFileError(f"trajectories file not found: '{npz_path}'.")
-    try:
-        with np.load(npz_path, allow_pickle=False) as npz:
-            return {k: npz[k] for k in npz.files}
-    except (ValueError, OSError) as exc:
-        raise DesignFileError(
-            f"cannot read '{npz_path}' as a .npz of plain arrays ({exc}); object arrays are "
-            "refused for safety."
-        ) from exc
+class _NpzArrays(Mapping[str, NDArray[Any]]):
+    """Arrays of an open ``.npz``, read on first access (the unused ones are never read)."""
+
+    def __init__(self, npz_path: Path) -> None:
+        if not npz_path.is_file():
+            raise DesignFileError(f"trajectories file not found: '{npz_path}'.")
+        self._path = npz_path
+        try:
+            self._npz = np.load(npz_path, allow_pickle=False)
+        except (ValueError, OSError) as exc:
+            raise DesignFileError(f"cannot read '{npz_path}' as a .npz file ({exc}).") from exc
+        if not hasattr(self._npz, "files"):
+            raise DesignFileError(f"'{npz_path}' is a single .npy array, not a .npz of arrays.")
+        self._cache: dict[str, NDArray[Any]] = {}
+
+    def __getitem__(self, key: str) -> NDArray[Any]:
+        if key not in self._cache:
+            try:
+                self._cache[key] = self._npz[key]
+            except ValueError as exc:
+                raise DesignFileError(
+                    f"cannot read array '{key}' of '{self._path}' ({exc}); object arrays are "
+                    "refused for safety."
+                ) from exc
+        return self._cache[key]
+
+    def __iter__(self) -> Any:
+        return iter(self._npz.files)
+
+    def __len__(self) -> int:
+        return len(self._npz.files)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._npz.files
+
+    def close(self) -> None:
+        self._npz.close()
 
 
 def _urdf_from_npz(data: Mapping[str, NDArray[Any]], npz_path: Path) -> Path | None:
@@ -1132,13 +1220,49 @@ def animate_trajectories(
     URDFError, RenderError
         The robot cannot be loaded or drawn.
     """
-    from .paper import sr60_urdf_path
-    from .robot import load_robot
 
     t_start = time.perf_counter()
     npz = Path(npz_path)
     out = Path(out_html)
-    data = _load_npz(npz)
+    data = _NpzArrays(npz)
+    try:
+        return _animate(
+            data,
+            npz,
+            out,
+            urdf,
+            view,
+            fps,
+            package_map,
+            allow_outside_paths,
+            structure,
+            mass_param,
+            max_ghosts,
+            loop,
+            t_start,
+        )
+    finally:
+        data.close()
+
+
+def _animate(
+    data: _NpzArrays,
+    npz: Path,
+    out: Path,
+    urdf: str | Path | None,
+    view: ViewName | Sequence[ViewName],
+    fps: float,
+    package_map: Mapping[str, str | Path] | None,
+    allow_outside_paths: bool,
+    structure: str | None,
+    mass_param: str | None,
+    max_ghosts: int,
+    loop: bool,
+    t_start: float,
+) -> AnimationResult:
+    from .paper import sr60_urdf_path
+    from .robot import load_robot
+
     urdf_path = Path(urdf) if urdf is not None else _urdf_from_npz(data, npz)
     warnings: list[str] = []
     if urdf_path is None:

@@ -110,6 +110,14 @@ def animation_of(page: str) -> list[dict[str, Any]]:
     return anims[0]["animations"]
 
 
+def keyframes(clip: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Times [frames] and values ``(K, 3 or 4)`` of a clip's track (Float32Array-packed)."""
+    track = next(tr for tr in clip["tracks"] if tr["name"] == name)
+    times = np.frombuffer(track["times"].data, dtype="<f4")
+    values = np.frombuffer(track["values"].data, dtype="<f4").reshape(times.size, -1)
+    return times, values
+
+
 def objects_of(page: str) -> dict[str, dict[str, Any]]:
     return {c["path"]: c["object"] for c in commands(page) if c["type"] == "set_object"}
 
@@ -155,13 +163,12 @@ def test_clip_has_every_joint_at_fps(sr60):
     for anim in anims:
         clip = anim["clip"]
         assert clip["fps"] == 30
-        names = {tr["name"]: tr for tr in clip["tracks"]}
-        assert set(names) == {".position", ".quaternion"}
-        keys = names[".quaternion"]["keys"]
-        assert len(keys) == 61  # 2 s at 30 fps, both ends included; short tracks hold the end
-        assert [k["time"] for k in keys] == list(range(61))
-        q = np.array([k["value"] for k in keys])
-        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+        assert {tr["name"] for tr in clip["tracks"]} == {".position", ".quaternion"}
+        times, quat = keyframes(clip, ".quaternion")
+        # 2 s at 30 fps, both ends included; the shorter track holds its last pose
+        np.testing.assert_array_equal(times, np.arange(61))
+        np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-6)
+        assert keyframes(clip, ".position")[1].shape == (61, 3)
     data = page_data(page)
     assert data["meta"]["n_frames"] == 61
     assert data["meta"]["duration_s"] == pytest.approx(2.0)
@@ -176,11 +183,14 @@ def test_keyframes_follow_forward_kinematics(sr60):
     data = model.createData()
     jid = model.getJointId("joint4")
     anim = next(a for a in animation_of(page) if a["path"].endswith(f"j{jid:02d}"))
-    pos = {tr["name"]: tr for tr in anim["clip"]["tracks"]}[".position"]["keys"]
+    _, pos = keyframes(anim["clip"], ".position")
+    _, quat = keyframes(anim["clip"], ".quaternion")
     # frame 25 is t = 1 s: interpolate the track there and compare with Pinocchio
     q1 = np.array([np.interp(1.0, track.t, track.q[:, j]) for j in range(4)])
     pin.forwardKinematics(model, data, q1)
-    np.testing.assert_allclose(pos[25]["value"], data.oMi[jid].translation, atol=1e-5)
+    np.testing.assert_allclose(pos[25], data.oMi[jid].translation, atol=1e-5)
+    expected = pin.Quaternion(data.oMi[jid].rotation).coeffs()  # x, y, z, w as three.js
+    assert abs(float(np.dot(quat[25], expected))) == pytest.approx(1.0, abs=1e-6)
     # the arm's root carries the offset
     root = [c for c in commands(page) if c["type"] == "set_transform" and c["path"].count("/") == 3]
     assert np.reshape(root[0]["matrix"], (4, 4)).T[:3, 3].tolist() == [0.0, 1.5, 0.0]
@@ -277,9 +287,14 @@ def test_default_views_sr60(tmp_path):
 
 def test_all_vertices_as_ghosts(tmp_path):
     write_npz(tmp_path / "tr.npz", worst=0)
-    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=10)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=30)
     ghosts = [n for n in res.tracks if n.startswith("ghost")]
     assert len(ghosts) == 2 * 4  # the 4 other vertices, on both arms
+    ghost_clip = next(
+        a["clip"] for a in animation_of((tmp_path / "a.html").read_text()) if "ghost" in a["path"]
+    )
+    # ghosts get 10 keyframes/s (the viewer interpolates), the arms 30
+    np.testing.assert_array_equal(keyframes(ghost_clip, ".position")[0], np.arange(0, 121, 3))
     page = (tmp_path / "a.html").read_text()
     opacities = {
         o["materials"][0]["opacity"]
@@ -330,7 +345,12 @@ def test_urdf_from_the_file_and_mass_parameter_by_name(tmp_path):
 def test_bad_inputs(tmp_path, sr60):
     with pytest.raises(DesignFileError, match="not found"):
         animate_trajectories(tmp_path / "missing.npz", tmp_path / "a.html")
-    np.savez(tmp_path / "obj.npz", t=np.array([object()], dtype=object))
+    np.savez(
+        tmp_path / "obj.npz",
+        t=np.zeros(3),
+        q_without=np.array([object()], dtype=object),
+        y_model=np.zeros((3, 4)),
+    )
     with pytest.raises(DesignFileError, match="refused"):
         animate_trajectories(tmp_path / "obj.npz", tmp_path / "a.html")
     np.savez(tmp_path / "short.npz", t=np.zeros(3))
@@ -481,8 +501,10 @@ def chromium() -> str:
     exe = find_chromium()
     if exe is None:
         if os.environ.get("CI"):
-            pytest.fail("CI is set but no Chromium was found (install chromium or set "
-                        "SCARA_ROBUST_CHROMIUM=/path/to/chromium)")
+            pytest.fail(
+                "CI is set but no Chromium was found (install chromium or set "
+                "SCARA_ROBUST_CHROMIUM=/path/to/chromium)"
+            )
         pytest.skip("no Chromium found: install chromium or set SCARA_ROBUST_CHROMIUM")
     return exe
 

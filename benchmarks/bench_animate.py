@@ -1,0 +1,80 @@
+"""Size and speed of the HTML animation (printed, never asserted).
+
+Target (issue 6): a 20 s, two-arm animation at 30 fps is under 10 MB and generated in under 2 s.
+Run ``python benchmarks/bench_animate.py`` (add ``--keep DIR`` to keep the files). The input is a
+synthetic ``trajectories.npz`` of the bundled SR 60 with the simulation's sampling (1 ms, 20 s,
+3^5 = 243 vertices), so that loading the file is part of the figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def write_trajectories(path: Path, horizon_s: float = 20.0, dt: float = 1e-3) -> None:
+    from scara_robust import paper
+
+    t = np.arange(0.0, horizon_s + dt / 2, dt)
+    r = np.column_stack([np.sin(t), np.sin(t), 0.1 * (1 - np.cos(t)), np.sin(t)])
+    y_model = r.copy()
+    levels = [(row[2], row[1], row[3]) for row in paper.TABLE1]
+    params = np.array(list(itertools.product(*levels)))
+    rng = np.random.default_rng(0)
+    gain = rng.uniform(0.0, 0.05, size=(len(params), 1, 4))
+    q_without = y_model[None] + gain * np.sin(2.0 * t)[None, :, None]
+    q_with = y_model[None] + 0.1 * (q_without - y_model[None])
+    np.savez(
+        path,
+        t=t,
+        params=params,
+        param_names=np.array([row[0] for row in paper.TABLE1]),
+        q_without=q_without,
+        q_with=q_with,
+        r=r,
+        y_model=y_model,
+        urdf=np.array(str(paper.sr60_urdf_path())),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--keep", type=Path, default=None, help="write the files into this folder")
+    args = parser.parse_args()
+    t_import = time.perf_counter()
+    from scara_robust.animate import animate_trajectories
+
+    t_import = time.perf_counter() - t_import
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        npz = folder / "trajectories.npz"
+        write_trajectories(npz)
+        print(f"import scara_robust.animate: {t_import:.2f} s")
+        print(f"input: {npz.stat().st_size / 1e6:.1f} MB npz, 243 vertices, 20 s at 1 kHz")
+        cases = [
+            ("worst (2 arms), first call", "worst"),
+            ("worst (2 arms)", "worst"),
+            ("worst + nominal (3 arms, reproduce default)", ("worst", "nominal")),
+            ("all (2 arms + 2 x 24 ghosts)", "all"),
+        ]
+        for label, view in cases:
+            out = folder / f"animation_{'_'.join([view] if isinstance(view, str) else view)}.html"
+            t0 = time.perf_counter()
+            res = animate_trajectories(npz, out, view=view, fps=30)  # type: ignore[arg-type]
+            wall = time.perf_counter() - t0
+            stages = ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items())
+            verdict = "ok" if res.size_bytes < 10e6 and wall < 2.0 else "OVER TARGET"
+            print(
+                f"{label:46s} {res.size_bytes / 1e6:6.2f} MB  {wall:5.2f} s  "
+                f"{res.n_frames} frames  [{verdict}]  ({stages})"
+            )
+
+
+if __name__ == "__main__":
+    main()
