@@ -540,40 +540,54 @@ def hinfsyn(
         d11 = D[: C.shape[0] - nmeas, : B.shape[1] - ncon]
         floor = float(np.linalg.norm(d11, 2)) if d11.size else 0.0
         start = max(start, 2.0 * floor)
-        # With a hint the optimum is expected nearby: start with 5 % steps and square the
-        # step factor after every step; without one, use factor-2 steps.
-        step = 1.05 if gamma_hint is not None else 2.0
-        if prob.achieved(start) is not None:
-            hi, lo = start, floor
+
+        def witnessed(level: float) -> float | None:
+            # A controller verified at ``level`` with closed-loop norm ``nu`` witnesses every
+            # level >= nu: the bracket shrinks to the norm actually reached, not just to level.
+            out = prob.achieved(level)
+            return None if out is None else min(level, out[2])
+
+        # Walk from the start with 5 % steps, squaring the step factor after every step (up to
+        # a factor 2): cheap when the start (a hint, or the witnessed norm) is close.
+        step = 1.05
+        got = witnessed(start)
+        if got is not None:
+            hi, lo = got, floor
             while True:  # walk down until a level is not achieved
                 cand = hi / step
                 if cand <= floor or cand < 1e-12 * start:
                     break
-                if prob.achieved(cand) is None:
+                got = witnessed(cand)
+                if got is None:
                     lo = cand
                     break
-                hi = cand
-                step = min(step * step, 2.0) if gamma_hint is not None else step
+                hi = got
+                step = min(step * step, 2.0)
         else:
-            lo, hi = start, start * step
-            while prob.achieved(hi) is None:  # walk up until a level is achieved
-                if hi > gamma_max:
+            lo, level = start, start * step
+            while True:  # walk up until a level is achieved
+                if level > gamma_max:
                     raise InfeasibleSynthesisError(
                         f"no controller achieves a closed-loop H-infinity norm <= "
-                        f"gamma_max = {gamma_max:.6g} (largest level tried {hi:.6g}); relax the "
+                        f"gamma_max = {gamma_max:.6g} (largest level tried {lo:.6g}); relax the "
                         "performance weights (smaller We/Wu gains) or the cover (smaller W1, W2), "
                         "or raise gamma_max"
                     )
-                step = min(step * step, 2.0) if gamma_hint is not None else step
-                lo, hi = hi, hi * step
+                got = witnessed(level)
+                if got is not None:
+                    hi = got
+                    break
+                step = min(step * step, 2.0)
+                lo, level = level, level * step
+        lo = min(max(lo, hi * 1e-12), hi)
         lower = lo
-        lo = max(lo, hi * 1e-12)
         while hi / lo - 1.0 > bisect_tol:
             mid = float(np.sqrt(lo * hi))
-            if prob.achieved(mid) is None:
+            got = witnessed(mid)
+            if got is None:
                 lo = lower = mid
             else:
-                hi = mid
+                hi = max(got, lo)
         if hi > gamma_max:
             raise InfeasibleSynthesisError(
                 f"the optimal closed-loop H-infinity norm is about {hi:.6g} > gamma_max = "

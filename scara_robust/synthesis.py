@@ -407,6 +407,22 @@ def build_augmented_plant(
     return control.ss(A, B, C, D, inputs=inputs, outputs=outputs, name=f"P_{structure}")
 
 
+def _stack_joints(mats: Sequence[Matrices]) -> Matrices:
+    """Block-diagonal stack of per-joint plants with signals grouped by kind.
+
+    Joint ``j``'s input (output) ``c`` becomes input (output) ``c * n + j``, so that the stacked
+    plant has the ordering of :func:`build_augmented_plant_mimo`.
+    """
+    from scipy.linalg import block_diag
+
+    n = len(mats)
+    m, p = mats[0][1].shape[1], mats[0][2].shape[0]
+    A, B, C, D = (block_diag(*[mm[k] for mm in mats]) for k in range(4))
+    perm_in = [j * m + c for c in range(m) for j in range(n)]
+    perm_out = [j * p + c for c in range(p) for j in range(n)]
+    return A, B[:, perm_in], C[perm_out], D[np.ix_(perm_out, perm_in)]
+
+
 def _blockdiag(systems: Sequence[control.StateSpace]) -> control.StateSpace:
     mats = [_ss_arrays(s) for s in systems]
     from scipy.linalg import block_diag
@@ -911,8 +927,8 @@ def synthesize(
         W1t = _per_joint_tfs(W1, "W1", n)
         W2t = _per_joint_tfs(W2, "W2", n)
         _check_diagonal_inputs(G0t, W1t, W2t, weights, structure)
-    plant_mimo = build_augmented_plant_mimo(G0, W1, W2, weights, structure)
     if use_mimo:
+        plant_mimo = build_augmented_plant_mimo(G0, W1, W2, weights, structure)
         _check_mimo_inputs(plant_mimo, n)
         subs = [
             _Sub(
@@ -932,6 +948,13 @@ def synthesize(
             )
             subs.append(_Sub(_ss_arrays(P), nmeas_j, 1, 1, np.zeros(1, int)))
         groups = [(subs, 1)] if uncertainty == "full" else [([s], 1) for s in subs]
+        ins, outs = _signal_names(n, structure)
+        plant_mimo = control.ss(
+            *_stack_joints([s.mats for s in subs]),
+            inputs=ins,
+            outputs=outs,
+            name=f"P_{structure}",
+        )
     t_build = time.perf_counter() - t_start
 
     t_plain = t_dk = 0.0
@@ -976,17 +999,19 @@ def synthesize(
     K = control.ss(
         Ka, Kb, Kc, Kd, inputs=list(in_names), outputs=list(out_names), name=f"K_{structure}"
     )
-    Pm = _ss_arrays(plant_mimo)
-    Acl, Bcl, Ccl, Dcl = closed_loop(Pm, (Ka, Kb, Kc, Kd), nmeas_j * n, n)
+    # Unscaled norms per subproblem (the stacked closed loop is block diagonal, so its norms
+    # are the largest per-joint ones); stability of the assembled n x n loop is rechecked.
+    plain_norms, n11s = [], []
+    for s_, sol in zip(subs, final, strict=True):
+        cl = closed_loop(s_.mats, (sol.A, sol.B, sol.C, sol.D), s_.nmeas, s_.ncon)
+        plain_norms.append(hinf_norm(*cl)[0])
+        k = s_.n_unc
+        n11s.append(hinf_norm(cl[0], cl[1][:, :k], cl[2][:k], cl[3][:k, :k])[0])
+    plain_norm, n11 = max(plain_norms), max(n11s)
+    Acl = closed_loop(_ss_arrays(plant_mimo), (Ka, Kb, Kc, Kd), nmeas_j * n, n)[0]
     cl_pole = float(np.linalg.eigvals(Acl).real.max())
-    plain_norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0]
-    n11 = hinf_norm(Acl, Bcl[:, :n], Ccl[:n], Dcl[:n, :n])[0]
-    dfull = np.concatenate(d_of_sub) if not use_mimo else d_of_sub[0]
-    Acl_s, Bcl_s, Ccl_s, Dcl_s = closed_loop(
-        _scaled(Pm, dfull, 1.0 / dfull), (Ka, Kb, Kc, Kd), nmeas_j * n, n
-    )
-    verified = hinf_norm(Acl_s, Bcl_s, Ccl_s, Dcl_s)[0]
-    gamma = max(s.gamma for s in final)
+    verified = max(sol.verified_norm for sol in final)
+    gamma = max(sol.gamma for sol in final)
     if cl_pole >= -stability_tol or not verified <= gamma * (1.0 + verify_tol):
         raise VerificationError(
             f"the assembled {n}x{n} closed loop failed the final check (max pole real part "
@@ -997,7 +1022,6 @@ def synthesize(
         items = []
         for j, (s, sol, dd) in enumerate(zip(subs, final, d_of_sub, strict=True)):
             assert s.plain is not None
-            cl = closed_loop(s.mats, (sol.A, sol.B, sol.C, sol.D), s.nmeas, s.ncon)
             kin = ["r", "q"] if structure == "two-dof" else ["r"]
             items.append(
                 JointSynthesis(
@@ -1008,7 +1032,7 @@ def synthesize(
                     gamma_plain=s.plain.gamma,
                     gamma_plain_opt=s.plain.gamma_opt,
                     verified_norm=sol.verified_norm,
-                    plain_norm=hinf_norm(*cl)[0],
+                    plain_norm=plain_norms[j],
                     d=float(dd[0]),
                     order=sol.order,
                     controller_poles=sol.controller_poles,

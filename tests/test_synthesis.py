@@ -222,8 +222,12 @@ def test_mimo_agrees_with_per_joint():
 def test_full_mimo_blocks_select_mimo_problem():
     G0, W1, W2, w = _random_problem(8, n=2)
     # a coupled (non-diagonal) cover weight W2
-    W2m = control.ss(control.tf([[W2[0].num[0][0], [0.05]], [[0.02], W2[1].num[0][0]]],
-                                [[W2[0].den[0][0], [1, 3]], [[1, 4], W2[1].den[0][0]]]))
+    W2m = control.ss(
+        control.tf(
+            [[W2[0].num[0][0], [0.05]], [[0.02], W2[1].num[0][0]]],
+            [[W2[0].den[0][0], [1, 3]], [[1, 4], W2[1].den[0][0]]],
+        )
+    )
     r = sy.synthesize(G0, W1, W2m, w, "two-dof", dscale=False)
     assert r.method == "mimo" and r.per_joint == ()
     pole, norm = _independent_check(r)
@@ -274,7 +278,7 @@ def test_robust_stability_on_covered_family(paper_problem, results, structure):
 
 
 def test_robust_stability_detects_unstable_vertex(results):
-    r = results["two-dof", True]
+    results["two-dof", True]
     good = control.ss(control.tf([4.0], [1, 3.2, 4.0]))
     bad = control.ss(control.tf([1.0], [1, -1.0]))  # open-loop unstable and q not fed back ...
     fam_ok = [control.append(good, good, good, good)]
@@ -337,15 +341,15 @@ def test_order_reduction_is_reverified(paper_problem):
 def test_unstable_weight_rejected():
     w = sy.paper_weights()
     with pytest.raises(ParameterError, match="not stable"):
-        sy.PerformanceWeights(M=w.M, We=(((1.0,), (1.0, -1.0)),) + w.We[1:], Wu=w.Wu)
+        sy.PerformanceWeights(M=w.M, We=(((1.0,), (1.0, -1.0)), *w.We[1:]), Wu=w.Wu)
     with pytest.raises(ParameterError, match="not stable"):  # integrator: pole on the axis
-        sy.PerformanceWeights(M=w.M, We=(((1.0,), (1.0, 0.0)),) + w.We[1:], Wu=w.Wu)
+        sy.PerformanceWeights(M=w.M, We=(((1.0,), (1.0, 0.0)), *w.We[1:]), Wu=w.Wu)
 
 
 def test_improper_weight_rejected():
     w = sy.paper_weights()
     with pytest.raises(ParameterError, match="improper"):
-        sy.PerformanceWeights(M=w.M, We=w.We, Wu=(((1.0, 2.0, 3.0, 4.0), (1.0, 2.0)),) + w.Wu[1:])
+        sy.PerformanceWeights(M=w.M, We=w.We, Wu=(((1.0, 2.0, 3.0, 4.0), (1.0, 2.0)), *w.Wu[1:]))
 
 
 def test_unstable_g0_rejected(paper_problem):
