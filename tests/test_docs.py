@@ -25,3 +25,14 @@ def test_ci_runs_the_readme_test_command():
 def test_first_command_installs_and_runs_the_main_job():
     first = _readme_commands()[0].strip()
     assert "pip install" in first and "scara-robust " in first and "\n" not in first
+
+
+def test_api_reference_builds_without_warnings(tmp_path):
+    import pytest
+
+    sphinx_cmd = pytest.importorskip("sphinx.cmd.build")
+    status = sphinx_cmd.build_main(
+        ["-W", "--keep-going", "-q", "-b", "html", str(ROOT / "docs"), str(tmp_path / "html")]
+    )
+    assert status == 0
+    assert (tmp_path / "html" / "api.html").read_text().count("scara_robust.robot.load_robot") >= 1
