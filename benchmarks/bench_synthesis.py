@@ -98,7 +98,6 @@ def main() -> None:
         if args.quick:
             P = sy.build_augmented_plant(G0[0], W1[0], W2[0], w.M[0], w.We[0], w.Wu[0], st)
             nmeas, ncon, label = (1 if st == "prefilter" else 2), 1, "joint 1"
-            next(r for s, m, d, _, r in rows if s == st and m == "per-joint" and not d)
             t_ours, _ = best_of(lambda P=P, nmeas=nmeas: hinf.hinfsyn(P, nmeas, 1), args.repeat)
         else:
             P = sy.build_augmented_plant_mimo(G0, W1, W2, w, st)

@@ -33,6 +33,7 @@ __all__ = [
     "check_regularity",
     "closed_loop",
     "eigenvalues",
+    "freqresp",
     "hinf_norm",
     "hinfsyn",
     "sigma_max",

@@ -219,6 +219,30 @@ def test_mimo_agrees_with_per_joint():
     assert pole < 0 and norm <= mi.gamma * (1 + NORM_TOL)
 
 
+def test_mimo_dk_iteration_improves_and_verifies():
+    G0, W1, W2, w = _random_problem(9, n=2)
+    # D-K is a local method: the MIMO iteration (non-diagonal K) takes another path than the
+    # per-joint one (measured: 4.02 vs 3.66 after convergence on this seed), so only the plain
+    # optima must agree; both iterations must improve on them and stay verified.
+    pj = sy.synthesize(G0, W1, W2, w, "two-dof")
+    mi = sy.synthesize(G0, W1, W2, w, "two-dof", method="mimo")
+    assert mi.gamma_plain_opt == pytest.approx(pj.gamma_plain_opt, rel=3e-3)
+    assert mi.gamma < 0.8 * mi.gamma_plain and pj.gamma < 0.8 * pj.gamma_plain
+    pole, norm = _independent_check(mi)
+    assert pole < 0 and norm <= mi.gamma * (1 + NORM_TOL)
+
+
+def test_diagonal_uncertainty_gets_per_joint_scaling(paper_problem, results):
+    # One d per joint (diagonal Δ) has more freedom than one shared d (full Δ).
+    G0, W1, W2, w = paper_problem
+    for st in sy.STRUCTURES:
+        diag = sy.synthesize(G0, W1, W2, w, st, uncertainty="diagonal")
+        assert diag.uncertainty == "diagonal" and len(set(diag.dscaling)) == 4
+        assert diag.gamma <= results[st, True].gamma * 1.01
+        pole, norm = _independent_check(diag)
+        assert pole < 0 and norm <= diag.gamma * (1 + NORM_TOL)
+
+
 def test_full_mimo_blocks_select_mimo_problem():
     G0, W1, W2, w = _random_problem(8, n=2)
     # a coupled (non-diagonal) cover weight W2
