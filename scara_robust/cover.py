@@ -304,17 +304,21 @@ def batch_freqresp(
         idx_arr = np.asarray(idx)
         if np.any(good):
             Tg = T[good]
-            CT = C[good].astype(complex) @ Tg
-            TiB = np.linalg.solve(Tg, B[good].astype(complex))
+            CT = C[good].astype(complex) @ Tg  # (Vg, ny, nx)
+            TiB = np.linalg.solve(Tg, B[good].astype(complex))  # (Vg, nx, nu)
+            # residue matrices K[v, k, (i, j)] = CT[v, i, k] TiB[v, k, j]: the response is then
+            # one GEMM per system, r (F x nx) @ K (nx x ny nu)
+            Kres = np.einsum("vik,vkj->vkij", CT, TiB).reshape(-1, nx, ny * nu)
             lam_g = lam[good]
-            per_freq = max(1, ny * max(nx, nu))
-            chunk = max(1, max_chunk_elements // max(1, per_freq * int(good.sum())))
+            Dg = D[good][:, None, :, :]
+            vg = int(good.sum())
+            chunk = max(1, max_chunk_elements // max(1, vg * max(nx, ny * nu)))
             for f0 in range(0, omega.size, chunk):
                 sl = slice(f0, f0 + chunk)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     r = 1.0 / (s[None, sl, None] - lam_g[:, None, :])  # (Vg, Fc, nx)
-                resp = (CT[:, None, :, :] * r[:, :, None, :]) @ TiB[:, None, :, :]
-                out[idx_arr[good], sl] = resp + D[good][:, None, :, :]
+                resp = (r @ Kres).reshape(vg, -1, ny, nu)
+                out[idx_arr[good], sl] = resp + Dg
         for j in np.flatnonzero(~good):
             eye = np.eye(nx)
             for f0 in range(0, omega.size, 256):
@@ -398,12 +402,10 @@ def relative_errors(
             "plant, use kind='additive' for non-square plants"
         )
     _check_invertible(G0w, omega, g0_rcond_min)
+    G0inv = np.linalg.inv(G0w)  # F inversions, well conditioned (checked above)
     if kind == "output":
-        # E G0 = dG  <=>  G0^T E^T = dG^T
-        G0T = np.swapaxes(G0w, -1, -2)
-        ET = np.linalg.solve(G0T[None], np.swapaxes(dG, -1, -2))
-        return np.swapaxes(ET, -1, -2)
-    return np.linalg.solve(G0w[None], dG)
+        return dG @ G0inv[None]
+    return G0inv[None] @ dG
 
 
 # --------------------------------------------------------------------------------------------
@@ -417,7 +419,7 @@ def optimal_scalings(
     w2_fixed: np.ndarray | None = None,
     gap_tol: float = 1e-5,
     feas_tol: float = 1e-9,
-    add_per_round: int = 8,
+    add_per_round: int = 6,
     max_rounds: int = 12,
     newton_tol: float = 1e-7,
     max_newton: int = 50,
@@ -775,7 +777,8 @@ def fit_cover(
     order : int, optional
         Order of each diagonal weight entry (default 2, as in the paper); ``0`` = constants.
     omega : array_like, optional
-        Fit grid [rad/s], positive; default 91 points log-spaced over 1e-3 .. 1e3.
+        Fit grid [rad/s], positive; default 61 points log-spaced over 1e-3 .. 1e3 (10 per
+        decade; the check grid, not the fit grid, guarantees the cover between them).
     margin : float, optional
         Factor (≥ 1) on the per-frequency optimum before the rational fit.
     check_omega : array_like, optional
@@ -834,7 +837,7 @@ def fit_cover(
     fam = _as_ss_list(family, what="family")
     if kind != "additive":
         _check_no_imaginary_zeros(g0)
-    w_fit = np.unique(_as_omega(np.geomspace(1e-3, 1e3, 91) if omega is None else omega, False))
+    w_fit = np.unique(_as_omega(np.geomspace(1e-3, 1e3, 61) if omega is None else omega, False))
     w_chk = (
         default_check_omega(w_fit, density=check_density)
         if check_omega is None
@@ -1346,13 +1349,14 @@ def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 def _initial_active_set(En: np.ndarray) -> np.ndarray:
-    """Indices (F, K) of the vertices extreme in norm, entries, rows and columns."""
-    absE = np.abs(En)  # (F, V, p, m)
-    F, V, p, m = absE.shape
-    picks = [np.argmax((absE**2).sum(axis=(2, 3)), axis=1)[:, None]]
-    picks.append(np.argmax(absE.reshape(F, V, p * m), axis=1))
-    picks.append(np.argmax((absE**2).sum(axis=3), axis=1))
-    picks.append(np.argmax((absE**2).sum(axis=2), axis=1))
+    """Indices (F, K) of the vertices extreme in norm, diagonal entries, rows and columns."""
+    absE2 = np.abs(En) ** 2  # (F, V, p, m)
+    picks = [
+        np.argmax(absE2.sum(axis=(2, 3)), axis=1)[:, None],
+        np.argmax(np.diagonal(absE2, axis1=2, axis2=3), axis=1),
+        np.argmax(absE2.sum(axis=3), axis=1),
+        np.argmax(absE2.sum(axis=2), axis=1),
+    ]
     return np.concatenate(picks, axis=1)
 
 
@@ -1369,28 +1373,27 @@ def _ratios(En: np.ndarray, a: np.ndarray, y: np.ndarray) -> np.ndarray:
 def _sigma_max(Z: np.ndarray, group_axis: int | None = None) -> np.ndarray:
     """Largest singular value over the last two axes, computed exactly only where needed.
 
-    ``max(column norm, row norm) ≤ σ̄ ≤ ||·||_F``. The exact value (``eigvalsh`` of the Gram
-    matrix) is computed where these bounds straddle 1 (so the "covered" decision is exact)
-    and, with ``group_axis``, wherever the point could attain the maximum along that axis (so
-    the maxima are exact). Elsewhere the Frobenius norm is returned.
+    With the Gram matrix ``G = Z^H Z``: ``max_i G_ii ≤ σ̄² ≤ min(tr G, max_i Σ_j |G_ij|)``.
+    The exact value (``eigvalsh``) is computed where these bounds straddle 1 (so the
+    "covered" decision is exact) and, with ``group_axis``, wherever the point could attain
+    the maximum along that axis (so the maxima are exact). Elsewhere the upper bound is
+    returned.
     """
-    A2 = np.abs(Z) ** 2
-    fro = np.sqrt(A2.sum(axis=(-2, -1)))
     if Z.shape[-1] == 1 or Z.shape[-2] == 1:
-        return fro
-    lower = np.sqrt(np.maximum(A2.sum(axis=-2).max(axis=-1), A2.sum(axis=-1).max(axis=-1)))
-    need = (fro > 1.0) & (lower <= 1.0)
+        return np.sqrt((np.abs(Z) ** 2).sum(axis=(-2, -1)))
+    if Z.shape[-1] > Z.shape[-2]:
+        Z = np.swapaxes(Z, -1, -2)
+    G = np.conj(np.swapaxes(Z, -1, -2)) @ Z
+    dG = np.diagonal(G, axis1=-2, axis2=-1).real
+    upper2 = np.minimum(dG.sum(axis=-1), np.abs(G).sum(axis=-1).max(axis=-1))
+    lower2 = dG.max(axis=-1)
+    need = (upper2 > 1.0) & (lower2 <= 1.0)
     if group_axis is not None:
-        need |= fro >= lower.max(axis=group_axis, keepdims=True)
-    out = fro.copy()
+        need |= upper2 >= lower2.max(axis=group_axis, keepdims=True)
+    out2 = upper2.copy()
     if np.any(need):
-        Zs = Z[need]
-        if Zs.shape[-1] <= Zs.shape[-2]:
-            G = np.conj(np.swapaxes(Zs, -1, -2)) @ Zs
-        else:
-            G = Zs @ np.conj(np.swapaxes(Zs, -1, -2))
-        out[need] = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
-    return out
+        out2[need] = np.linalg.eigvalsh(G[need])[..., -1]
+    return np.sqrt(np.maximum(out2, 0.0))
 
 
 def _cholesky(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
