@@ -36,15 +36,7 @@ def _package_map(items: Sequence[str] | None) -> dict[str, str]:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from .robot import load_robot
-
-    robot = load_robot(
-        args.urdf,
-        lock=_split_names(args.lock or ""),
-        package_map=_package_map(args.package),
-        allow_outside_paths=args.allow_outside_paths,
-        allow_mimic=True,
-    )
+    robot = _load_robot_args(args, allow_mimic=True)
     doc = robot.info()
     if args.json:
         print(json.dumps(doc, indent=2))
@@ -89,7 +81,28 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_robot_args(args: argparse.Namespace) -> Any:
+def _payload_arg(path: str | None) -> Any:
+    """``--payload FILE``: a JSON payload description (``Payload.to_dict`` layout)."""
+    if path is None:
+        return "default"
+    import json
+
+    from .errors import ParameterError
+    from .robot import Payload
+
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f"payload file not found: '{p}'.")
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"payload file '{p}' is not valid JSON: {exc}.") from exc
+    if not isinstance(doc, dict):
+        raise ParameterError(f"payload file '{p}' must hold a JSON object.")
+    return Payload.from_dict(doc)
+
+
+def _load_robot_args(args: argparse.Namespace, **kwargs: Any) -> Any:
     from .robot import load_robot
 
     return load_robot(
@@ -97,7 +110,8 @@ def _load_robot_args(args: argparse.Namespace) -> Any:
         lock=_split_names(args.lock or ""),
         package_map=_package_map(args.package),
         allow_outside_paths=args.allow_outside_paths,
-        load_visuals=False,
+        payload=_payload_arg(getattr(args, "payload", None)),
+        **kwargs,
     )
 
 
@@ -107,7 +121,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from .pipeline import default_box, format_summary, run_design, staged_output, summary_document
     from .uncertainty import load_box_file
 
-    robot = _load_robot_args(args)
+    robot = _load_robot_args(args, load_visuals=False)
     if not robot.scara.is_scara and not args.force:
         from .errors import NotScaraError
 
@@ -176,7 +190,14 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_urdf_options(p: argparse.ArgumentParser) -> None:
+def _add_urdf_options(p: argparse.ArgumentParser, payload: bool = True) -> None:
+    if payload:
+        p.add_argument(
+            "--payload",
+            metavar="FILE",
+            help="payload as JSON (parent_joint, placement 4x4, mass_nominal, com, "
+            "inertia_per_kg 3x3); default: the paper's on the SR 60, 1 kg on the last joint",
+        )
     p.add_argument("--lock", metavar="NAME[,NAME]", help="joints to fix at zero (gripper fingers)")
     p.add_argument(
         "--package",
@@ -264,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="worst, nominal, all (ghosts), or a comma-separated list (default: worst,nominal)",
     )
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
-    _add_urdf_options(p)
+    _add_urdf_options(p, payload=False)
     p.set_defaults(func=_cmd_animate)
     return parser
 
