@@ -125,6 +125,9 @@ class Track:
     keyframe_fps
         Keyframes per second for this arm [1/s] (default: every frame of the animation); the
         viewer interpolates in between. Ghosts use fewer to keep the file small.
+    simple_geometry
+        Draw meshes as their bounding boxes (ghosts do, so that a mesh is embedded once per
+        solid arm only).
     """
 
     name: str
@@ -138,6 +141,7 @@ class Track:
     show_path: bool = True
     description: str = ""
     keyframe_fps: float | None = None
+    simple_geometry: bool = False
 
     def __post_init__(self) -> None:
         q = np.array(self.q, dtype=float)
@@ -256,8 +260,13 @@ def _translation(xyz: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float
     return m
 
 
-def _geometry_of(geom_obj: Any, mcg: Any, warnings: list[str]) -> tuple[Any, NDArray[np.float64]]:
-    """The meshcat geometry of a Pinocchio geometry object and its intrinsic transform."""
+def _geometry_of(
+    geom_obj: Any, mcg: Any, warnings: list[str], *, simple: bool = False
+) -> tuple[Any, NDArray[np.float64]]:
+    """The meshcat geometry of a Pinocchio geometry object and its intrinsic transform.
+
+    With ``simple``, meshes are replaced by their bounding boxes.
+    """
     import coal
 
     shape = geom_obj.geometry
@@ -276,7 +285,7 @@ def _geometry_of(geom_obj: Any, mcg: Any, warnings: list[str]) -> tuple[Any, NDA
             2.0 * float(shape.halfLength), radiusTop=0.0, radiusBottom=float(shape.radius)
         )
         return geo, _ROT_Y_TO_Z
-    if isinstance(shape, coal.BVHModelBase) and shape.num_tris > 0:
+    if isinstance(shape, coal.BVHModelBase) and shape.num_tris > 0 and not simple:
         vertices = np.asarray(shape.vertices(), dtype=float)
         tris = np.array(
             [
@@ -292,9 +301,11 @@ def _geometry_of(geom_obj: Any, mcg: Any, warnings: list[str]) -> tuple[Any, NDA
     # Capsules, convex hulls, planes...: the bounding box stands in.
     shape.computeLocalAABB()
     lo, hi = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
-    warnings.append(
-        f"visual '{name}' has a geometry of type {type(shape).__name__}, drawn as its bounding box"
-    )
+    if not (simple and isinstance(shape, coal.BVHModelBase)):
+        warnings.append(
+            f"visual '{name}' has a geometry of type {type(shape).__name__}, drawn as its "
+            "bounding box"
+        )
     return mcg.Box((hi - lo).tolist()), _translation(0.5 * (hi + lo))
 
 
@@ -458,9 +469,35 @@ def _clip(
 
 def _quaternions_xyzw(rot: NDArray[np.float64]) -> NDArray[np.float64]:
     """Quaternions ``(F, 4)`` in three.js order (x, y, z, w), sign-continuous along frames."""
-    import pinocchio as pin
-
-    quats = np.array([pin.Quaternion(r).coeffs() for r in rot])
+    m = np.asarray(rot, dtype=float)
+    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    # Shepperd's method: pivot on the largest of (trace, m00, m11, m22) for accuracy.
+    pivot = np.argmax(np.column_stack([trace, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]]), axis=1)
+    quats = np.empty((m.shape[0], 4))  # x, y, z, w
+    for case in range(4):
+        sel = pivot == case
+        if not np.any(sel):
+            continue
+        r = m[sel]
+        if case == 0:
+            s4 = 2.0 * np.sqrt(1.0 + trace[sel])
+            q = [
+                (r[:, 2, 1] - r[:, 1, 2]) / s4,
+                (r[:, 0, 2] - r[:, 2, 0]) / s4,
+                (r[:, 1, 0] - r[:, 0, 1]) / s4,
+                0.25 * s4,
+            ]
+        else:
+            i = case - 1
+            j, k = (i + 1) % 3, (i + 2) % 3
+            s4 = 2.0 * np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, k, k])
+            q = [np.empty_like(s4) for _ in range(4)]
+            q[i] = 0.25 * s4
+            q[j] = (r[:, j, i] + r[:, i, j]) / s4
+            q[k] = (r[:, k, i] + r[:, i, k]) / s4
+            q[3] = (r[:, k, j] - r[:, j, k]) / s4
+        quats[sel] = np.column_stack(q)
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
     for k in range(1, quats.shape[0]):
         if float(quats[k] @ quats[k - 1]) < 0.0:
             quats[k] = -quats[k]
@@ -505,12 +542,15 @@ def _build_scene(
     commands: list[dict[str, Any]] = []
     clips: list[dict[str, Any]] = []
     visual = robot.visual_model
-    geometries: list[tuple[Any, Any, NDArray[np.float64], int, str]] = []
+    geometry_sets: dict[bool, list[tuple[Any, Any, NDArray[np.float64], int, str]]] = {}
     if visual is not None:
-        for gi, gobj in enumerate(visual.geometryObjects):
-            geo, intrinsic = _geometry_of(gobj, mcg, warnings)
-            placement = gobj.placement.homogeneous @ intrinsic
-            geometries.append((gobj, geo, placement, int(gobj.parentJoint), _slug(gobj.name, gi)))
+        for simple in sorted({tr.simple_geometry for tr in tracks}):
+            entries = []
+            for gi, gobj in enumerate(visual.geometryObjects):
+                geo, intrinsic = _geometry_of(gobj, mcg, warnings, simple=simple)
+                placement = gobj.placement.homogeneous @ intrinsic
+                entries.append((gobj, geo, placement, int(gobj.parentJoint), _slug(gobj.name, gi)))
+            geometry_sets[simple] = entries
     else:
         warnings.append(f"robot '{robot.name}' has no visual model; only the paths are drawn")
     timings["geometry"] = time.perf_counter() - t0
@@ -537,7 +577,7 @@ def _build_scene(
                     )
                 )
             commands.append(mcc.SetTransform(poses[0, j], node).lower())
-            for gobj, geo, placement, parent, slug in geometries:
+            for gobj, geo, placement, parent, slug in geometry_sets.get(tr.simple_geometry, []):
                 if parent != j:
                     continue
                 rgba = np.asarray(gobj.meshColor, dtype=float)
@@ -853,10 +893,12 @@ def build_animation(
 
 def _rms_error(q: NDArray[np.float64], y_model: NDArray[np.float64]) -> NDArray[np.float64]:
     """RMS of ``q - y_model`` over time and joints, per vertex ``(V,)``; ``nan`` if diverged."""
-    err = q - y_model[None, :, :]
+    rms = np.empty(q.shape[0])
     with np.errstate(invalid="ignore", over="ignore"):
-        rms = np.sqrt(np.mean(err**2, axis=(1, 2)))
-    rms[~np.all(np.isfinite(q), axis=(1, 2))] = np.nan
+        for v in range(q.shape[0]):  # one vertex at a time: no (V, T, n) temporaries
+            err = np.asarray(q[v], dtype=float) - y_model
+            rms[v] = math.sqrt(float(np.einsum("ij,ij->", err, err)) / max(1, err.size))
+    rms[~np.isfinite(rms)] = np.nan
     return rms
 
 
@@ -870,7 +912,10 @@ def worst_vertex(q_without: NDArray[np.float64], y_model: NDArray[np.float64]) -
     RenderError
         Every vertex diverged.
     """
-    rms = _rms_error(np.asarray(q_without, dtype=float), np.asarray(y_model, dtype=float))
+    return _worst_of(_rms_error(np.asarray(q_without), np.asarray(y_model, dtype=float)))
+
+
+def _worst_of(rms: NDArray[np.float64]) -> int:
     if not np.any(np.isfinite(rms)):
         raise RenderError("every vertex trajectory is non-finite (diverged): nothing to animate.")
     return int(np.nanargmax(rms))
@@ -1021,51 +1066,49 @@ def tracks_for_views(
             return f"vertex {v}"
         return f"vertex {v}: " + ", ".join(f"{nm}={params[v, i]:.4g}" for i, nm in enumerate(names))
 
-    diverged = [v for v in range(n_vertices) if not np.all(np.isfinite(q_without[v]))]
-    if q_with is not None:
-        diverged_with = [v for v in range(n_vertices) if not np.all(np.isfinite(q_with[v]))]
-    else:
-        diverged_with = []
-    if diverged:
-        warnings.append(f"vertices {diverged} diverged without the compensator and are not drawn")
-    if diverged_with:
-        warnings.append(f"vertices {diverged_with} diverged with the compensator and are not drawn")
-
-    arms: list[tuple[str, NDArray[np.float64], int, float]] = []  # name, q, vertex, opacity
-    ghosts: list[tuple[int, int]] = []  # (arm slot, vertex)
     view_set = list(dict.fromkeys(views))
     for view in view_set:
         if view not in ("nominal", "worst", "all"):
             raise RenderError(f"unknown view '{view}'; choose from 'worst', 'nominal', 'all'.")
-    rms = _rms_error(q_without, y_model)
-    if "worst" in view_set or "all" in view_set:
-        w = worst_vertex(q_without, y_model)
-        arms.append(("worst vertex, without compensator", q_without[w], w, 1.0))
-        if q_with is not None and w not in diverged_with:
-            arms.append((f"worst vertex, {with_label}", q_with[w], w, 1.0))
-        elif q_with is None:
-            warnings.append(
-                "no compensated trajectories (q_with...) in the file: only 'without' is drawn"
-            )
-        else:
-            warnings.append(f"the worst vertex {w} diverged with the compensator; not drawn")
+    rms = _rms_error(q_without, y_model)  # nan where q_without diverged
+    diverged = [int(v) for v in np.flatnonzero(~np.isfinite(rms))]
+    if diverged:
+        warnings.append(f"vertices {diverged} diverged without the compensator and are not drawn")
+    skipped_with: list[int] = []
+
+    def with_ok(v: int) -> bool:
+        assert q_with is not None
+        ok = bool(np.all(np.isfinite(q_with[v])))
+        if not ok and v not in skipped_with:
+            skipped_with.append(v)
+        return ok
+
+    # (name, vertex, compensated); the nominal arm comes first, then without, then with
+    arms: list[tuple[str, int, bool]] = []
     if "nominal" in view_set:
         nominal = None
         for key in ("params_nominal", "param_nominal", "nominal"):
             if key in data:
                 nominal = np.asarray(data[key], dtype=float).reshape(-1)
         v_nom = nominal_vertex(params, nominal) if params.shape[1] else 0
-        source, label = (
-            (q_with, with_label) if q_with is not None else (q_without, "without compensator")
-        )
-        if np.all(np.isfinite(source[v_nom])):
-            arms.insert(0, (f"nominal vertex, {label}", source[v_nom], v_nom, 1.0))
-        else:
-            warnings.append(f"the nominal vertex {v_nom} diverged; not drawn")
+        if q_with is not None and with_ok(v_nom):
+            arms.append((f"nominal vertex, {with_label}", v_nom, True))
+        elif q_with is None and np.isfinite(rms[v_nom]):
+            arms.append(("nominal vertex, without compensator", v_nom, False))
+    worst = None
+    if "worst" in view_set or "all" in view_set:
+        worst = _worst_of(rms)
+        arms.append(("worst vertex, without compensator", worst, False))
+        if q_with is None:
+            warnings.append(
+                "no compensated trajectories (q_with...) in the file: only 'without' is drawn"
+            )
+        elif with_ok(worst):
+            arms.append((f"worst vertex, {with_label}", worst, True))
+    ghosts: list[tuple[int, int]] = []  # (arm slot, vertex)
     if "all" in view_set:
         order = [int(v) for v in np.argsort(np.nan_to_num(rms, nan=-1.0)) if np.isfinite(rms[v])]
-        w = worst_vertex(q_without, y_model)
-        order = [v for v in order if v != w]
+        order = [v for v in order if v != worst]
         if len(order) > max_ghosts:
             warnings.append(
                 f"{len(order)} other vertices; {max_ghosts} of them (spread over the error range) "
@@ -1073,36 +1116,39 @@ def tracks_for_views(
             )
             picks = np.unique(np.round(np.linspace(0, len(order) - 1, max_ghosts)).astype(int))
             order = [order[i] for i in picks]
-        for slot, (label, _, _, _) in enumerate(arms):
-            if label.startswith("worst"):
+        for slot, (_, vertex, _) in enumerate(arms):
+            if vertex == worst:
                 ghosts.extend((slot, v) for v in order)
 
     if not arms:
         raise RenderError("no trajectory left to draw (every selected vertex diverged).")
+
+    def q_of(v: int, compensated: bool) -> NDArray[np.float64]:
+        source = q_with if compensated else q_without
+        assert source is not None
+        return np.asarray(source[v], dtype=float)
+
     offsets = [(0.0, (i - 0.5 * (len(arms) - 1)) * spacing, 0.0) for i in range(len(arms))]
     tracks = [
         Track(
-            name=label,
-            q=q,
+            name=name,
+            q=q_of(v, comp),
             t=t,
             offset=offsets[i],
             payload_mass=mass_of(v),
-            opacity=op,
             q_reference=y_model,
             description=describe(v),
         )
-        for i, (label, q, v, op) in enumerate(arms)
+        for i, (name, v, comp) in enumerate(arms)
     ]
     for slot, v in ghosts:
-        label = arms[slot][0]
-        q_source = q_with if (q_with is not None and with_label in label) else q_without
-        assert q_source is not None
-        if not np.all(np.isfinite(q_source[v])):
+        comp = arms[slot][2]
+        if comp and not with_ok(v):
             continue
         tracks.append(
             Track(
-                name=f"ghost {describe(v)} ({'with' if with_label in label else 'without'})",
-                q=q_source[v],
+                name=f"ghost {describe(v)} ({'with' if comp else 'without'})",
+                q=q_of(v, comp),
                 t=t,
                 offset=offsets[slot],
                 payload_mass=mass_of(v),
@@ -1110,7 +1156,12 @@ def tracks_for_views(
                 show_label=False,
                 show_path=False,
                 keyframe_fps=ghost_keyframe_fps,
+                simple_geometry=True,
             )
+        )
+    if skipped_with:
+        warnings.append(
+            f"vertices {sorted(skipped_with)} diverged with the compensator and are not drawn"
         )
     return tracks, warnings
 
@@ -1130,8 +1181,52 @@ class _NpzArrays(Mapping[str, NDArray[Any]]):
             raise DesignFileError(f"'{npz_path}' is a single .npy array, not a .npz of arrays.")
         self._cache: dict[str, NDArray[Any]] = {}
 
+    def _memmap(self, key: str) -> NDArray[Any] | None:
+        """Map an uncompressed member into memory (only the vertices used are then read)."""
+        import zipfile
+
+        try:
+            zf = self._npz.zip
+            info = zf.getinfo(key + ".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                return None
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+                elif version == (2, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+                else:
+                    return None
+                header_len = fh.tell()
+            if dtype.hasobject or int(np.prod(shape)) * dtype.itemsize < (1 << 20):
+                return None
+            with open(self._path, "rb") as raw:
+                raw.seek(info.header_offset)
+                local = raw.read(30)
+            if local[:4] != b"PK\x03\x04":
+                return None
+            name_len = int.from_bytes(local[26:28], "little")
+            extra_len = int.from_bytes(local[28:30], "little")
+            offset = info.header_offset + 30 + name_len + extra_len + header_len
+            arr = np.memmap(
+                self._path,
+                dtype=dtype,
+                mode="r",
+                offset=offset,
+                shape=shape,
+                order="F" if fortran else "C",
+            )
+            return np.asarray(arr)
+        except (KeyError, ValueError, OSError, AttributeError):
+            return None
+
     def __getitem__(self, key: str) -> NDArray[Any]:
         if key not in self._cache:
+            mapped = self._memmap(key)
+            if mapped is not None:
+                self._cache[key] = mapped
+                return mapped
             try:
                 self._cache[key] = self._npz[key]
             except ValueError as exc:
@@ -1151,6 +1246,7 @@ class _NpzArrays(Mapping[str, NDArray[Any]]):
         return key in self._npz.files
 
     def close(self) -> None:
+        self._cache.clear()
         self._npz.close()
 
 

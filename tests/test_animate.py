@@ -30,6 +30,7 @@ from scara_robust.animate import (
     AnimationResult,
     Track,
     _json_for_script,
+    _quaternions_xyzw,
     animate_trajectories,
     build_animation,
     nominal_vertex,
@@ -86,7 +87,7 @@ def write_npz(
     if urdf is not None:
         arrays["urdf"] = np.array(str(urdf))
     arrays.update(extra or {})
-    np.savez(path, **arrays)
+    np.savez(path, **arrays)  # type: ignore[arg-type]
     return arrays
 
 
@@ -232,8 +233,80 @@ def test_meshes_are_embedded_as_triangles():
     assert "link1.stl" not in page and "link2.obj" not in page
 
 
+def dae_text(vertices: np.ndarray, tris: np.ndarray) -> str:
+    """A minimal COLLADA 1.4.1 file with one triangle mesh (metres, z up)."""
+    pos = " ".join(f"{x:.6f}" for x in vertices.reshape(-1))
+    idx = " ".join(str(i) for i in tris.reshape(-1))
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries><geometry id="g" name="g"><mesh>
+    <source id="g-pos"><float_array id="g-pos-array" count="{vertices.size}">{pos}</float_array>
+      <technique_common><accessor source="#g-pos-array" count="{len(vertices)}" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common></source>
+    <vertices id="g-vtx"><input semantic="POSITION" source="#g-pos"/></vertices>
+    <triangles count="{len(tris)}"><input semantic="VERTEX" source="#g-vtx" offset="0"/>
+      <p>{idx}</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="s"><node id="n"><instance_geometry url="#g"/></node>
+  </visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#s"/></scene>
+</COLLADA>
+"""
+
+
+def test_dae_mesh_is_drawn(tmp_path):
+    # a tetrahedron as the flange of the mesh arm (COLLADA, relative path)
+    vertices = 0.04 * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    tris = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    folder = tmp_path / "arm"
+    urdf = mesh_urdf(folder, "meshes/link1.stl")
+    (folder / "meshes").mkdir()
+    shutil.copy(MESH_ARM.parent / "meshes" / "link1.stl", folder / "meshes" / "link1.stl")
+    (folder / "flange.dae").write_text(dae_text(vertices, tris))
+    text = urdf.read_text().replace(
+        '<geometry><cylinder radius="0.04" length="0.03"/></geometry>',
+        '<geometry><mesh filename="flange.dae"/></geometry>',
+    )
+    urdf.write_text(text)
+    robot = load_robot(urdf)
+    assert robot.warnings == ()
+    page = build_animation(robot, [sine_track("arm")], fps=5)
+    flange = [o for p, o in objects_of(page).items() if p.endswith("link4_0")]
+    assert len(flange) == 1 and is_triangle_mesh(flange[0])
+    xyz = np.frombuffer(geometry(flange[0])["data"]["attributes"]["position"]["array"].data, "<f4")
+    assert xyz.size == 4 * 3 * 3  # 4 triangles, one vertex per corner
+    np.testing.assert_allclose(xyz.reshape(-1, 3).max(axis=0), [0.04, 0.04, 0.04], atol=1e-6)
+
+
+def test_quaternions_match_pinocchio():
+    import pinocchio as pin
+
+    rng = np.random.default_rng(3)
+    rots = np.array([pin.Quaternion(*rng.normal(size=4)).normalized().matrix() for _ in range(200)])
+    rots[:4] = [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    quats = _quaternions_xyzw(rots)
+    for r, q in zip(rots, quats, strict=True):
+        expected = pin.Quaternion(r).coeffs()
+        assert abs(float(np.dot(q, expected))) == pytest.approx(1.0, abs=1e-9)
+    # consecutive quaternions keep the same hemisphere (no flips for the interpolation)
+    assert np.all(np.sum(quats[1:] * quats[:-1], axis=1) >= 0.0)
+
+
+def test_ghosts_draw_meshes_as_boxes(tmp_path):
+    write_npz(tmp_path / "tr.npz", urdf=MESH_ARM)
+    animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=10)
+    objs = objects_of((tmp_path / "a.html").read_text())
+    meshes = [p for p, o in objs.items() if is_triangle_mesh(o)]
+    assert len(meshes) == 2 * 2  # link 1 and link 2 of the two solid arms only
+    assert not any("ghost" in p for p in meshes)
+    assert any("ghost" in p and p.endswith("link1_0") for p in objs)
+
+
 def test_package_map_and_relative_paths_resolve_to_the_same_arm():
     robot = load_robot(MESH_ARM, package_map={"mesh_arm": MESH_ARM.parent})
+    assert robot.visual_model is not None
     paths = sorted(Path(g.meshPath).name for g in robot.visual_model.geometryObjects if g.meshPath)
     assert "link1.stl" in paths and "link2.obj" in paths
 
@@ -325,7 +398,7 @@ def test_diverged_vertices_are_skipped_with_a_warning(tmp_path):
     arrays = write_npz(tmp_path / "tr.npz", worst=1)
     q = arrays["q_without"].copy()
     q[4, 50:, 0] = np.nan
-    np.savez(tmp_path / "tr.npz", **{**arrays, "q_without": q})
+    np.savez(tmp_path / "tr.npz", **{**arrays, "q_without": q})  # type: ignore[arg-type]
     res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="all", fps=10)
     assert any("[4] diverged" in w for w in res.warnings)
     assert not any("vertex 4:" in n and "without" in n for n in res.tracks)
