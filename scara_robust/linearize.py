@@ -43,6 +43,7 @@ from .uncertainty import UncertaintyBox
 __all__ = [
     "Family",
     "closed_loop_jacobians",
+    "closed_loop_offset",
     "g0",
     "linearize_family",
     "linearize_vertex",
@@ -139,6 +140,31 @@ def closed_loop_jacobians(
     return A, B
 
 
+def closed_loop_offset(
+    plant: Plant,
+    nominal_model: pin.Model,
+    friction_nominal: NDArray[np.float64],
+    gains: TrackingGains,
+    q0: NDArray[np.float64] | None = None,
+    *,
+    data_true: pin.Data | None = None,
+    data_nom: pin.Data | None = None,
+) -> NDArray[np.float64]:
+    """The affine term the linearization drops: ``qdd`` at ``(q0, qd = 0, y_r = q0)``.
+
+    Zero for the nominal plant; for a vertex it is the acceleration caused by the model mismatch
+    at rest, i.e. gravity mismatch (``-(m_true - m_nom) g / m_true`` on the SR 60's joint 3).
+    Through the nominal loop it becomes a constant offset ``offset / lambda0`` of ``q``.
+    """
+    n = nominal_model.nv
+    q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+    dt_ = data_true if data_true is not None else plant.model.createData()
+    dn_ = data_nom if data_nom is not None else nominal_model.createData()
+    zero = np.zeros(n)
+    tau = np.asarray(pin.rnea(nominal_model, dn_, q0, zero, zero))
+    return np.array(pin.aba(plant.model, dt_, q0, zero, tau))
+
+
 def to_statespace(A: NDArray[np.float64], B: NDArray[np.float64]) -> control.StateSpace:
     """``control.StateSpace`` from ``y_r`` to ``q`` with named signals."""
     n = B.shape[1]
@@ -198,6 +224,9 @@ class Family:
         The nominal closed loop.
     max_real_pole
         ``(V,)`` largest real part of each member's poles [1/s].
+    accel_offset
+        ``(V, n)`` affine term of each member at its operating point (:func:`closed_loop_offset`)
+        [rad/s^2 or m/s^2]: the constant disturbance the linear plants do not contain.
     timings
         Seconds spent per stage.
     """
@@ -210,6 +239,7 @@ class Family:
     systems: tuple[control.StateSpace, ...]
     G0: control.StateSpace
     max_real_pole: NDArray[np.float64]
+    accel_offset: NDArray[np.float64]
     timings: dict[str, float] = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -269,7 +299,7 @@ def linearize_family(
     data_nom = nominal.model.createData()
     mass_idx = box.mass_index
     models: dict[float, tuple[pin.Model, pin.Data]] = {}
-    As, Bs, q0s, ps = [], [], [], []
+    As, Bs, q0s, ps, offs = [], [], [], [], []
     for p in P:
         p = box.validate_vector(p)
         key = float(p[mass_idx]) if mass_idx is not None else 0.0
@@ -287,6 +317,17 @@ def linearize_family(
                 method=method,
                 data_true=models[key][1],
                 data_nom=data_nom,
+            )
+            offs.append(
+                closed_loop_offset(
+                    shared,
+                    nominal.model,
+                    nominal.friction,
+                    gains,
+                    q0,
+                    data_true=models[key][1],
+                    data_nom=data_nom,
+                )
             )
             As.append(A)
             Bs.append(B)
@@ -322,5 +363,6 @@ def linearize_family(
         systems=systems,
         G0=g0(gains),
         max_real_pole=max_re,
+        accel_offset=np.array(offs),
         timings={"linearize_s": t_lin - t_start, "statespace_s": t_end - t_lin},
     )

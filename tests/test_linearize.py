@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scara_robust import linearize
+from scara_robust import linearize, paper
 from scara_robust.ctc import TrackingGains
 from scara_robust.errors import ParameterError, UnstableVertexError
 from scara_robust.uncertainty import UncertaintyBox
@@ -58,3 +58,16 @@ def test_unstable_vertex_is_named(sr60):
 def test_bad_operating_point(sr60, box):
     with pytest.raises(ParameterError, match="4 entries"):
         linearize.linearize_family(sr60, box, levels=1, operating_points=[[0, 0]])
+
+
+def test_affine_offset_is_the_gravity_mismatch(sr60, box):
+    """On the SR 60 only joint 3 has an offset: (m_true - m_nom) g / (m3 + m_true).
+
+    A heavier payload than modelled sags (positive q3 points down), a lighter one rises.
+    """
+    fam = linearize.linearize_family(sr60, box, levels=3)
+    m_true = fam.params[:, 0]
+    m3, m_nom, g = paper.LINK_MASSES[2], box.nominal[0], 9.81
+    expected = (m_true - m_nom) * g / (m3 + m_true)
+    np.testing.assert_allclose(fam.accel_offset[:, 2], expected, atol=1e-9)
+    np.testing.assert_allclose(fam.accel_offset[:, [0, 1, 3]], 0, atol=1e-9)
