@@ -92,6 +92,13 @@ class HinfSolution:
     n_solves: int
     solve_time_s: float
 
+    def __post_init__(self) -> None:
+        # frozen is shallow: keep private read-only copies of the arrays as well
+        for name in ("A", "B", "C", "D", "controller_poles", "rcond"):
+            arr = np.array(getattr(self, name), copy=True)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
     @property
     def order(self) -> int:
         """Number of controller states."""

@@ -633,6 +633,13 @@ class SynthesisResult:
     verify_tol: float
     timings: SynthesisTimings
 
+    def __post_init__(self) -> None:
+        # frozen is shallow: keep private read-only copies of the arrays as well
+        for name in ("A", "B", "C", "D", "controller_poles"):
+            arr = np.array(getattr(self, name), copy=True)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
     @property
     def n_joints(self) -> int:
         """Number of joints."""

@@ -100,6 +100,8 @@ def test_paper_problem_internally_stable_and_normed(results: dict, structure: st
     assert list(r.K.input_labels) == list(r.input_names)
     assert r.order == r.A.shape[0] == sum(j.order for j in r.per_joint)
     assert np.allclose(np.asarray(r.K.A), r.A) and np.allclose(np.asarray(r.K.D), r.D)
+    with pytest.raises(ValueError):
+        r.A[0, 0] = 1.0  # results are immutable, arrays included
 
 
 @pytest.mark.parametrize("structure", sy.STRUCTURES)
