@@ -48,10 +48,19 @@ Method (and why)
    per-frequency optimum at DC and at ``hf_omega`` (numerical infinity) are constraints of the
    same LP, so the weights over-bound the DC and high-frequency gains too.
 
-3. **Refinement of ``W1`` given the fitted ``W2``.** ``W2`` is fitted first; the one-sided
-   optimum of ``W1`` given ``|W2(jω)|`` is then recomputed and ``W1`` fitted to it, so the
-   over-estimate of the ``W2`` fit is absorbed instead of doubled (``refine=False`` fits both to
-   the two-sided optimum).
+3. **How the bound is split between ``W1`` and ``W2``.** Only the cover matters, and many
+   splits give it; the trace optimum of step 1 splits every frequency *balanced*
+   (``|W1| = |W2| = sqrt(max|E|)`` for a scalar plant), so each weight must reproduce the square
+   root of the error's shape and a second-order fit of each loses twice. By default
+   (``split="left"``) ``W2`` is fitted to the one-sided optimum with ``W1 = I`` (the tightest
+   diagonal left scaling, ``E_i E_i^H ⪯ X2``), so that ``W2`` carries the frequency shape; then the
+   one-sided optimum of ``W1`` *given the fitted* ``|W2(jω)|`` is computed and ``W1`` fitted to
+   it, so ``W1`` absorbs both the fitting error of ``W2`` and what a right scaling gains on
+   coupled joints. On the SR 60-like family this gives a median gap of ~0.5 dB between
+   ``|W1,kk W2,kk|`` and the per-frequency optimum product, against ~6 dB for fitting both
+   weights to the balanced optimum (``split="balanced"``). ``passes > 1`` alternates further
+   (``W2`` given ``W1``, ``W1`` given ``W2``); it did not help on that family. The two-sided
+   optimum is still computed: it is the reference of ``bound_fit`` and ``conservatism_db``.
 
 4. **Verification and refit.** The weights are checked on a grid a decade wider on each side
    and ``check_density`` times denser than the fit grid, plus ``ω = 0`` and ``hf_omega``. If any
@@ -524,8 +533,11 @@ def optimal_scalings(
         ratio = _ratios(En[sel], a[sel], y[sel])
         worst = np.maximum(ratio.max(axis=1), 1.0)
         a[sel] = a[sel] * worst[:, None] ** 2 * (1.0 + feas_tol)
-    w1 = np.sqrt(a * scale[:, None])
-    w2 = w2f if one_sided else np.sqrt(scale[:, None] / y)
+    # undo the normalisation E = sqrt(scale) En: one-sided (X2 fixed) X1 = scale An; two-sided
+    # the problem is homogeneous, (X1, X2) -> c (X1, X2) for E -> c E, so c = sqrt(scale)
+    c = scale[:, None] if one_sided else np.sqrt(scale)[:, None]
+    w1 = np.sqrt(a * c)
+    w2 = w2f if one_sided else np.sqrt(c / y)
     w1[zero] = 0.0
     if not one_sided:
         w2[zero] = 0.0
@@ -757,7 +769,8 @@ def fit_cover(
     refit_on_validation: bool = True,
     max_refits: int = 4,
     margin_growth: float = 1.03,
-    refine: bool = True,
+    split: Literal["left", "balanced"] = "left",
+    passes: int = 1,
     tol_db: float = 0.1,
     floor: float = 1e-3,
     cover_tol: float = 1e-9,
@@ -797,8 +810,13 @@ def fit_cover(
         Refits allowed before the final uniform scaling of the weights.
     margin_growth : float, optional
         Factor applied to the margin at each refit.
-    refine : bool, optional
-        Refit ``W1`` to the one-sided optimum given the fitted ``W2`` (module docstring).
+    split : {"left", "balanced"}, optional
+        Target of the first ``W2`` fit: the one-sided optimum with ``W1 = I`` (``"left"``,
+        default: ``W2`` carries the frequency shape) or the two-sided trace optimum
+        (``"balanced"``). ``W1`` is then always fitted to the one-sided optimum given the
+        fitted ``W2`` (module docstring).
+    passes : int, optional
+        Alternations (``W2`` given ``W1``, then ``W1`` given ``W2``) after the first pair.
     tol_db : float, optional
         Log-Chebyshev bisection tolerance [dB].
     floor : float, optional
@@ -833,6 +851,8 @@ def fit_cover(
         raise ParameterError(f"margin must be a finite number >= 1, got {margin!r}")
     if max_refits < 0:
         raise ParameterError(f"max_refits must be >= 0, got {max_refits}")
+    if split not in ("left", "balanced"):
+        raise ParameterError(f"split must be 'left' or 'balanced', got {split!r}")
     g0 = _as_ss_list([G0], what="G0")[0]
     fam = _as_ss_list(family, what="family")
     if kind != "additive":
@@ -868,7 +888,7 @@ def fit_cover(
         d1, d2 = optimal_scalings(E_ext, gap_tol=gap_tol)
         timings["optimum"] += time.perf_counter() - t
         W1, W2, t_opt, t_fit = _fit_weights(
-            E_ext, w_ext, d1, d2, order, cur_margin, refine, tol_db, floor, gap_tol
+            E_ext, w_ext, d1, d2, order, cur_margin, split, passes, tol_db, floor, gap_tol
         )
         timings["optimum"] += t_opt
         timings["rational_fit"] += t_fit
@@ -1605,6 +1625,25 @@ def _coeff_magnitudes(coeffs: Sequence[TFCoeffs], omega: np.ndarray) -> np.ndarr
     return out
 
 
+def _fit_entries(
+    w_ext: np.ndarray, d: np.ndarray, order: int, margin: float, tol_db: float, floor: float
+) -> tuple[control.TransferFunction, ...]:
+    """One rational over-bound per column of ``d`` (rows: DC, fit grid..., HF)."""
+    w = w_ext[1:-1]
+    return tuple(
+        fit_magnitude_overbound(
+            w,
+            margin * d[1:-1, k],
+            order,
+            dc_magnitude=margin * d[0, k],
+            hf_magnitude=margin * d[-1, k],
+            tol_db=tol_db,
+            floor=floor,
+        )
+        for k in range(d.shape[1])
+    )
+
+
 def _fit_weights(
     E_ext: np.ndarray,
     w_ext: np.ndarray,
@@ -1612,51 +1651,46 @@ def _fit_weights(
     d2: np.ndarray,
     order: int,
     margin: float,
-    refine: bool,
+    split: str,
+    passes: int,
     tol_db: float,
     floor: float,
     gap_tol: float,
 ) -> tuple[
     tuple[control.TransferFunction, ...], tuple[control.TransferFunction, ...], float, float
 ]:
-    """Fit W2 then (refined) W1; ``w_ext`` = [0, fit grid..., hf]. Returns weights + timings."""
-    w = w_ext[1:-1]
+    """Fit W2, then W1 to the one-sided optimum given the fitted W2 (alternating ``passes``).
+
+    ``w_ext`` = [0, fit grid..., hf]. ``split="left"`` starts from the one-sided optimum of
+    ``W2`` with ``W1 = I`` (``W2`` carries the shape, ``W1`` the correction), ``"balanced"`` from
+    the two-sided trace optimum ``(d1, d2)``. Returns the weights and the time spent in
+    per-frequency optima and in rational fits.
+    """
     t_fit = 0.0
     t_opt = 0.0
-    t = time.perf_counter()
-    W2 = tuple(
-        fit_magnitude_overbound(
-            w,
-            margin * d2[1:-1, k],
-            order,
-            dc_magnitude=margin * d2[0, k],
-            hf_magnitude=margin * d2[-1, k],
-            tol_db=tol_db,
-            floor=floor,
-        )
-        for k in range(d2.shape[1])
-    )
-    t_fit += time.perf_counter() - t
-    if refine:
+    EH = np.conj(np.swapaxes(E_ext, -1, -2))
+    if split == "left":
         t = time.perf_counter()
-        w2mag = _tf_magnitudes(W2, w_ext)
-        d1r, _ = optimal_scalings(E_ext, w2_fixed=w2mag, gap_tol=gap_tol)
+        d2, _ = optimal_scalings(EH, w2_fixed=np.ones(d1.shape), gap_tol=gap_tol)
         t_opt += time.perf_counter() - t
-        d1 = d1r
     t = time.perf_counter()
-    W1 = tuple(
-        fit_magnitude_overbound(
-            w,
-            margin * d1[1:-1, k],
-            order,
-            dc_magnitude=margin * d1[0, k],
-            hf_magnitude=margin * d1[-1, k],
-            tol_db=tol_db,
-            floor=floor,
-        )
-        for k in range(d1.shape[1])
-    )
+    W2 = _fit_entries(w_ext, d2, order, margin, tol_db, floor)
     t_fit += time.perf_counter() - t
+    W1: tuple[control.TransferFunction, ...] = ()
+    for k in range(max(1, passes)):
+        if k > 0:  # W2 again, given the fitted W1
+            t = time.perf_counter()
+            d2, _ = optimal_scalings(EH, w2_fixed=_tf_magnitudes(W1, w_ext), gap_tol=gap_tol)
+            t_opt += time.perf_counter() - t
+            t = time.perf_counter()
+            W2 = _fit_entries(w_ext, d2, order, margin, tol_db, floor)
+            t_fit += time.perf_counter() - t
+        t = time.perf_counter()
+        d1, _ = optimal_scalings(E_ext, w2_fixed=_tf_magnitudes(W2, w_ext), gap_tol=gap_tol)
+        t_opt += time.perf_counter() - t
+        t = time.perf_counter()
+        W1 = _fit_entries(w_ext, d1, order, margin, tol_db, floor)
+        t_fit += time.perf_counter() - t
     return W1, W2, t_opt, t_fit
 
 
