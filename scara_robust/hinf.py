@@ -245,14 +245,26 @@ def sigma_max_batch(F: NDArray[np.complex128]) -> Array:
 
 
 def freqresp(A: Array, B: Array, C: Array, D: Array, omega: Array) -> NDArray[np.complex128]:
-    """Frequency response ``C (j omega I - A)^-1 B + D``, shape ``(len(omega), p, m)``."""
+    """Frequency response ``C (j omega I - A)^-1 B + D`` on a grid (one LU per frequency).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        Realization.
+    omega : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    ndarray of complex
+        Shape ``(len(omega), p, m)``.
+    """
     omega = np.asarray(omega, dtype=float)
     n = A.shape[0]
     if n == 0:
         return np.asarray(
             np.broadcast_to(D.astype(complex), (omega.size, *D.shape)).copy(), complex
         )
-    # Hessenberg-free but batched: one LU per frequency.
     M = 1j * omega[:, None, None] * np.eye(n) - A[None]
     X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (omega.size, *B.shape)))
     return np.asarray(C[None] @ X + D[None], complex)

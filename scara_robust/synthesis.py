@@ -89,9 +89,6 @@ Matrices = tuple[Array, Array, Array, Array]
 Structure = Literal["prefilter", "two-dof"]
 #: The two compensator structures (NOTES.md section 3 item 5).
 STRUCTURES: tuple[str, ...] = ("prefilter", "two-dof")
-#: A SISO weight as accepted by the public functions.
-SISOLike = control.TransferFunction | control.StateSpace | tuple[Sequence[float], Sequence[float]]
-
 
 # --------------------------------------------------------------------------------------------
 # Weights
@@ -270,6 +267,16 @@ def paper_cover_weights(
     """The paper's printed ``ucover`` weights ``(W1, W2)`` per joint, as TransferFunctions.
 
     For comparison and tests only: they depend on inertia data the paper does not give.
+
+    Parameters
+    ----------
+    n_joints : int, optional
+        Number of joints, 1 to 4 (the first ``n_joints`` printed entries are used).
+
+    Returns
+    -------
+    W1, W2 : tuple of control.TransferFunction
+        Output multiplicative cover weights, ``G = (I + W2 Δ W1) G0``.
     """
     if not 1 <= n_joints <= 4:
         raise ParameterError(f"the paper prints W1, W2 for 1 to 4 joints, got {n_joints}")
@@ -820,7 +827,7 @@ def synthesize(
     max_retries: int = 4,
     dscale: bool = True,
     uncertainty: str = "full",
-    dk_max_iter: int = 4,
+    dk_max_iter: int = 6,
     dk_tol: float = 0.01,
     d_bounds: tuple[float, float] = (1e-3, 1e3),
     omega: Array | None = None,
