@@ -1,11 +1,14 @@
 """Self-contained HTML animations of joint trajectories with meshcat's viewer.
 
 The file written here opens from disk with no server and no network: meshcat's JavaScript viewer
-is inlined, and the scene (the robot's visual geometry, the payload, the tool's reference path,
-labels and an animation clip) is embedded as meshcat's own msgpack-encoded scene commands,
-base64 inside a JSON data block. Nothing binds a network port while the file is written: the
-commands are built with ``meshcat.geometry`` / ``meshcat.commands`` / ``meshcat.animation`` and
-packed directly, the way meshcat's ``static_html()`` packs the commands its server recorded.
+(``main.min.js``) is inlined, and the scene (the robot's visual geometry, the payload, the tool's
+reference and actual paths, labels and one animation clip per joint) is embedded as meshcat scene
+commands, msgpack-encoded and base64'd inside a JSON data block, which a small loader script
+feeds to ``viewer.handle_command_bytearray`` -- what meshcat's ``static_html()`` does with the
+commands its server recorded, minus the server: the commands are built with
+``meshcat.geometry`` / ``meshcat.commands`` and packed in-process, no port is ever bound.
+Keyframes are packed as ``Float32Array`` ``times`` / ``values`` (which three.js's
+``KeyframeTrack.parse`` accepts), several times smaller and faster than meshcat's per-key dicts.
 
 Two levels:
 
@@ -16,13 +19,18 @@ Two levels:
   vertex, worst vertex without and with the compensator, optionally every vertex as a ghost) and
   writes the file, returning an :class:`AnimationResult`.
 
-Safety: every string that comes from a URDF or a results file (robot name, labels) reaches the
-page as data only: inside the base64 msgpack commands (drawn on a canvas by the viewer) or in a
-JSON block whose ``<``, ``>``, ``&``, U+2028 and U+2029 are written as ``\\uXXXX`` escapes, and it
-is put into the page with ``textContent``, never as markup. Scene-tree path names are reduced to
-``[A-Za-z0-9_.-]``. Mesh files are read from the robot's visual model, whose paths
-:func:`~scara_robust.robot.load_robot` has already confined to the URDF's folder and the package
-map; the geometry is embedded as triangles, so the page never refers to a file or a URL.
+Safety:
+
+* every string from a URDF or a results file (robot name, labels) reaches the page as data only:
+  inside the base64 msgpack commands (labels are drawn on a canvas by the viewer) or in a JSON
+  block whose ``<``, ``>``, ``&``, U+2028 and U+2029 are written as ``\\uXXXX`` escapes, and
+  the loader puts it into the page with ``textContent``; the ``<title>`` is HTML-escaped;
+  scene-tree path names are reduced to ``[A-Za-z0-9_.-]``;
+* a Content-Security-Policy lets only the two scripts of the page run (by their SHA-256) and
+  forbids every fetch (``default-src 'none'``), so even markup that slipped in could not act;
+* meshes are embedded as the triangles Pinocchio loaded from the paths that
+  :func:`~scara_robust.robot.load_robot` confined to the URDF's folder and the package map
+  (``allow_outside_paths`` lifts that); the page never names a file or a URL.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import json
 import math
 import re
 import time
+import warnings as _warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -212,7 +221,8 @@ class AnimationResult:
     warnings
         One sentence per problem met (missing meshes, diverged vertices, ...).
     timings
-        Wall-clock time per stage [s]: ``load``, ``kinematics``, ``encode``, ``write``, ``total``.
+        Wall-clock time per stage [s]: ``load`` (npz, URDF, view selection), ``build`` (scene
+        and page, of which ``kinematics`` and ``encode``), ``write``, ``total``.
     """
 
     path: Path
@@ -261,11 +271,17 @@ def _translation(xyz: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float
 
 
 def _geometry_of(
-    geom_obj: Any, mcg: Any, warnings: list[str], *, simple: bool = False
+    geom_obj: Any,
+    mcg: Any,
+    warnings: list[str],
+    *,
+    simple: bool = False,
+    max_triangles: int = 1_000_000,
 ) -> tuple[Any, NDArray[np.float64]]:
     """The meshcat geometry of a Pinocchio geometry object and its intrinsic transform.
 
-    With ``simple``, meshes are replaced by their bounding boxes.
+    With ``simple``, meshes are replaced by their bounding boxes; so are meshes of more than
+    ``max_triangles`` triangles (with a warning).
     """
     import coal
 
@@ -285,6 +301,12 @@ def _geometry_of(
             2.0 * float(shape.halfLength), radiusTop=0.0, radiusBottom=float(shape.radius)
         )
         return geo, _ROT_Y_TO_Z
+    if isinstance(shape, coal.BVHModelBase) and shape.num_tris > max_triangles and not simple:
+        warnings.append(
+            f"mesh of visual '{name}' has {shape.num_tris} triangles, more than "
+            f"max_mesh_triangles={max_triangles}; drawn as its bounding box"
+        )
+        simple = True
     if isinstance(shape, coal.BVHModelBase) and shape.num_tris > 0 and not simple:
         vertices = np.asarray(shape.vertices(), dtype=float)
         tris = np.array(
@@ -512,6 +534,7 @@ def _build_scene(
     loop: bool,
     max_frames: int,
     camera_position: Sequence[float] | None,
+    max_mesh_triangles: int,
 ) -> _Scene:
     mcg, mcc, mcp, _ = _meshcat()
     warnings: list[str] = list(robot.warnings)
@@ -547,7 +570,9 @@ def _build_scene(
         for simple in sorted({tr.simple_geometry for tr in tracks}):
             entries = []
             for gi, gobj in enumerate(visual.geometryObjects):
-                geo, intrinsic = _geometry_of(gobj, mcg, warnings, simple=simple)
+                geo, intrinsic = _geometry_of(
+                    gobj, mcg, warnings, simple=simple, max_triangles=max_mesh_triangles
+                )
                 placement = gobj.placement.homogeneous @ intrinsic
                 entries.append((gobj, geo, placement, int(gobj.parentJoint), _slug(gobj.name, gi)))
             geometry_sets[simple] = entries
@@ -756,7 +781,8 @@ body { margin: 0; font-family: sans-serif; }
 <body>
 <div id="meshcat-pane"></div>
 <div id="scara-info"><h1 id="scara-title"></h1><ul id="scara-legend"></ul>
-<div>Controls (top right): Animations &rarr; play / pause / time.</div>
+<div>Black line: reference path of the tool; red: its actual path. Translucent arms: other
+vertices. Controls (top right): Animations &rarr; play / pause / time / timeScale.</div>
 <div id="scara-error"></div>
 <noscript>This animation needs JavaScript and WebGL.</noscript></div>
 <script>%(viewer_js)s</script>
@@ -816,9 +842,16 @@ def _build(
     loop: bool,
     max_frames: int,
     camera_position: Sequence[float] | None,
+    max_mesh_triangles: int,
 ) -> tuple[str, _Scene]:
     scene = _build_scene(
-        robot, tracks, fps, loop=loop, max_frames=max_frames, camera_position=camera_position
+        robot,
+        tracks,
+        fps,
+        loop=loop,
+        max_frames=max_frames,
+        camera_position=camera_position,
+        max_mesh_triangles=max_mesh_triangles,
     )
     te = time.perf_counter()
     encoded = _encode(scene.commands)
@@ -842,6 +875,7 @@ def build_animation(
     loop: bool = True,
     max_frames: int = 100_000,
     camera_position: Sequence[float] | None = None,
+    max_mesh_triangles: int = 1_000_000,
 ) -> str:
     """Build the self-contained HTML page animating ``tracks`` of ``robot``.
 
@@ -863,6 +897,9 @@ def build_animation(
     camera_position
         Initial camera position in meshcat's (three.js, y-up) camera frame [m]; default: far
         enough to see every track.
+    max_mesh_triangles
+        A mesh with more triangles is drawn as its bounding box (with a warning), to keep the
+        file small (each triangle costs 36 bytes before base64, per solid arm).
 
     Returns
     -------
@@ -873,8 +910,13 @@ def build_animation(
     ------
     RenderError
         Empty ``tracks``, joint counts that do not match the robot, a bad ``fps``, too many frames.
+
+    Warns
+    -----
+    UserWarning
+        For geometry drawn by a stand-in (too many triangles, unsupported shape).
     """
-    page, _ = _build(
+    page, scene = _build(
         robot,
         tracks,
         fps,
@@ -882,7 +924,11 @@ def build_animation(
         loop=loop,
         max_frames=max_frames,
         camera_position=camera_position,
+        max_mesh_triangles=max_mesh_triangles,
     )
+    for message in scene.warnings:
+        if message not in robot.warnings:  # the robot's own are in robot.warnings already
+            _warnings.warn(message, UserWarning, stacklevel=2)
     return page
 
 
@@ -988,8 +1034,9 @@ def tracks_for_views(
         Which compensated trajectories to use (``"two_dof"``, ``"prefilter"``); default
         ``q_with``, else ``q_with_two_dof``, else ``q_with_prefilter``.
     mass_param
-        Name of the payload-mass parameter in ``param_names``; default: the paper's (``m4``)
-        or a name like ``m``, ``m<digits>``, ``mass...``.
+        Name of the payload-mass parameter in ``param_names``; default: the file's
+        ``payload_mass`` ``(V,)`` array if any, else the paper's mass parameter (``m4``) or a
+        name like ``m``, ``m<digits>``, ``mass...``.
     spacing
         Distance between the arms' bases [m] (they stand along the world y axis).
     max_ghosts
@@ -1052,14 +1099,24 @@ def tracks_for_views(
         if "param_names" in data
         else []
     )
-    mass_col = _mass_column(names, mass_param) if params.shape[1] else None
-    if mass_col is None:
-        warnings.append(
-            "no payload-mass parameter found in param_names; the payload is drawn at its nominal mass"
-        )
+    masses: NDArray[np.float64] | None = None
+    if mass_param is None and "payload_mass" in data:
+        masses = np.asarray(data["payload_mass"], dtype=float).reshape(-1)
+        if masses.shape != (n_vertices,) or not np.all(np.isfinite(masses) & (masses > 0)):
+            warnings.append("payload_mass in the file is not (V,) positive numbers; ignored")
+            masses = None
+    if masses is None:
+        mass_col = _mass_column(names, mass_param) if params.shape[1] else None
+        if mass_col is not None:
+            masses = params[:, mass_col]
+        else:
+            warnings.append(
+                "no payload-mass parameter found in param_names; the payload is drawn at its "
+                "nominal mass"
+            )
 
     def mass_of(v: int) -> float | None:
-        return None if mass_col is None else float(params[v, mass_col])
+        return None if masses is None else float(masses[v])
 
     def describe(v: int) -> str:
         if not names or params.shape[1] != len(names):
@@ -1367,6 +1424,14 @@ def _animate(
     views: tuple[ViewName, ...] = (view,) if isinstance(view, str) else tuple(view)  # type: ignore[assignment]
     if not views:
         raise RenderError("no view requested; pass view='worst', 'nominal' or 'all'.")
+    if "joint_names" in data:
+        file_joints = tuple(str(x) for x in np.asarray(data["joint_names"]).reshape(-1))
+        if file_joints != robot.joint_names:
+            raise DesignFileError(
+                f"'{npz}' holds trajectories of joints {list(file_joints)}, but the robot "
+                f"'{robot.name}' ({robot.urdf_path}) has {list(robot.joint_names)}; pass the "
+                "URDF the simulation used (urdf=...)."
+            )
     tracks, view_warnings = tracks_for_views(
         data, views, structure=structure, mass_param=mass_param, max_ghosts=max_ghosts
     )
@@ -1380,6 +1445,7 @@ def _animate(
         loop=loop,
         max_frames=100_000,
         camera_position=None,
+        max_mesh_triangles=1_000_000,
     )
     t_built = time.perf_counter()
     try:

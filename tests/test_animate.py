@@ -304,6 +304,17 @@ def test_ghosts_draw_meshes_as_boxes(tmp_path):
     assert any("ghost" in p and p.endswith("link1_0") for p in objs)
 
 
+def test_oversized_meshes_become_boxes():
+    robot = load_robot(MESH_ARM)
+    with pytest.warns(UserWarning, match="max_mesh_triangles=10"):
+        page = build_animation(robot, [sine_track("arm")], fps=5, max_mesh_triangles=10)
+    objs = objects_of(page)
+    assert not any(is_triangle_mesh(o) for o in objs.values())
+    assert (
+        geometry(next(o for p, o in objs.items() if p.endswith("link1_0")))["type"] == "BoxGeometry"
+    )
+
+
 def test_package_map_and_relative_paths_resolve_to_the_same_arm():
     robot = load_robot(MESH_ARM, package_map={"mesh_arm": MESH_ARM.parent})
     assert robot.visual_model is not None
@@ -413,6 +424,33 @@ def test_urdf_from_the_file_and_mass_parameter_by_name(tmp_path):
     write_npz(tmp_path / "tr2.npz", param_names=("a", "b", "c", "d", "e"))
     res = animate_trajectories(tmp_path / "tr2.npz", tmp_path / "b.html", fps=10)
     assert any("payload-mass parameter" in w for w in res.warnings)
+
+
+def test_payload_mass_array_and_relative_urdf(tmp_path):
+    folder = tmp_path / "results"
+    folder.mkdir()
+    shutil.copytree(MESH_ARM.parent, folder / "mesh_arm")
+    masses = np.array([1.0, 2.0, 4.0, 8.0, 16.0])
+    write_npz(
+        folder / "tr.npz",
+        urdf=Path("mesh_arm") / "mesh_arm.urdf",  # relative to the npz's folder
+        worst=4,
+        extra={
+            "payload_mass": masses,
+            "joint_names": np.array(["shoulder", "elbow", "quill", "wrist"]),
+        },
+    )
+    res = animate_trajectories(folder / "tr.npz", tmp_path / "a.html", view="worst", fps=10)
+    page = res.path.read_text()
+    assert page_data(page)["meta"]["robot"] == "mesh_arm"
+    sides = [geometry(o)["width"] for p, o in objects_of(page).items() if p.endswith("payload")]
+    np.testing.assert_allclose(sides, [(16.0 / 2700.0) ** (1 / 3)] * 2, rtol=1e-6)
+
+
+def test_trajectories_of_another_robot_are_refused(tmp_path):
+    write_npz(tmp_path / "tr.npz", extra={"joint_names": np.array(["a", "b", "c", "d"])})
+    with pytest.raises(DesignFileError, match="joints"):
+        animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html")
 
 
 def test_bad_inputs(tmp_path, sr60):
