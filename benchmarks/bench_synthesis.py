@@ -49,12 +49,14 @@ def main() -> None:
     G0 = w.M
 
     def best_of(fn, repeat: int):
-        times, out = [], None
+        best, best_out = float("inf"), None
         for _ in range(repeat):
             t = time.perf_counter()
             out = fn()
-            times.append(time.perf_counter() - t)
-        return min(times), out
+            t = time.perf_counter() - t
+            if t < best:
+                best, best_out = t, out
+        return best, best_out
 
     sy.synthesize(G0, W1, W2, w, "two-dof", dscale=False)  # warm-up (imports, caches)
     rows = []
