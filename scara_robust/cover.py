@@ -449,7 +449,8 @@ def optimal_scalings(
     w2_fixed : numpy.ndarray, optional
         Fixed ``|W2|`` magnitudes, shape ``(F, p)``, strictly positive.
     gap_tol : float, optional
-        Relative duality-gap tolerance of the barrier method (sub-optimality of the trace).
+        Relative accuracy of the barrier method: the duality gap is below ``gap_tol`` times
+        every entry of ``X1, X2`` (times ``1e-3 tr(X1 + X2)`` for smaller entries).
     feas_tol : float, optional
         A vertex counts as violated when its ratio exceeds ``1 + feas_tol``.
     add_per_round : int, optional
@@ -1547,7 +1548,11 @@ def _barrier_trace(
             a = a + alpha[:, None] * dz[:, :m]
             if not one_sided:
                 b = b + alpha[:, None] * dz[:, m:]
-        if m_bar / t < gap_tol * float(objective(a, b).min()):
+        # the barrier keeps every entry ~1/t away from its optimum: stop when that is gap_tol
+        # relative to each entry (entries below 1e-3 of the trace: relative to 1e-3 trace)
+        zmin = np.concatenate([a, b], axis=1)[:, :nv].min(axis=1)
+        ref = np.maximum(zmin, 1e-3 * objective(a, b))
+        if m_bar / t < gap_tol * float(ref.min()):
             break
         # predictor along the central path: x(μt) ≈ x(t) + (μ − 1) t dx/dt, dx/dt = −H⁻¹ c / t
         c = np.ones((F, nv))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -75,7 +76,7 @@ def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120
     fig = Figure(figsize=(11, 2.6 * (n + 1) / 2 + 1.5), layout="constrained")
     ncols = 2
     nrows = (n + 1 + ncols - 1) // ncols
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    axes: list[Any] = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
     w = data.omega
     for k in range(n):
         ax = axes[k]
