@@ -505,6 +505,7 @@ class _Problem:
     ref_grid: FloatArray  # (sub * S + 1, n) reference at every 1/sub of a step
     sub: int
     startup_iterations: int
+    order: int
     startup_grading: int
     ref_start: tuple[FloatArray, ...]  # per start-up level, r at thirds of its steps on [0, 6 h_l]
     dt: float
@@ -681,16 +682,17 @@ class _Batch:
         start-up block (nodes ``0..3`` seen from step ``m``); ``F[i]``: exact response of the linear
         part over step ``i`` to the cubic interpolating ``r`` at thirds of the step.
         """
-        phis = _phi_functions(h * L, 4)
+        p = self.prob.order
+        phis = _phi_functions(h * L, max(p, 4))
         S = (R.shape[0] - 1) // 3
         Wr = _quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])
         F = sum(R[i : i + 3 * S : 3] @ (Wr[i] @ Bf).T for i in range(4))
         return {
             "ET": np.ascontiguousarray(phis[0].T),
-            "W_ab": self._stack(_quadrature_weights(phis, h, [0, -1, -2, -3]), sl),
+            "W_ab": self._stack(_quadrature_weights(phis, h, [-i for i in range(p)]), sl),
             "W_start": [
-                self._stack(_quadrature_weights(phis, h, [-m, 1 - m, 2 - m, 3 - m]), sl)
-                for m in range(3)
+                self._stack(_quadrature_weights(phis, h, [i - m for i in range(p)]), sl)
+                for m in range(p - 1)
             ],
             "F": F,
             "yr": R[::3] @ D_r.T,
@@ -755,25 +757,26 @@ class _Batch:
         ``J = c / 2`` (``J = 3`` without start-up levels).
         """
         c = self.prob.startup_grading
+        p = self.prob.order
         lev = self.levels[0]
         g0 = self.g_at(z0, lev["yr"][0])
-        gs = [g0, g0, g0, g0]
-        zs = [z0, z0, z0, z0]
+        gs = [g0] * p
+        zs = [z0] * p
         for _ in range(self.prob.startup_iterations):
             hist = np.hstack(gs)
             zs = [z0]
-            for m in range(3):
+            for m in range(p - 1):
                 zs.append(zs[m] @ lev["ET"] + hist @ lev["W_start"][m] + lev["F"][m])
-            gs = [g0] + [self.g_at(zs[m], lev["yr"][m]) for m in range(1, 4)]
+            gs = [g0] + [self.g_at(zs[m], lev["yr"][m]) for m in range(1, p)]
         for lev in self.levels[:-1]:
             # points 0..len-1 of this level are known; advance to point c
             for i in range(len(zs) - 1, c):
-                hist = np.hstack([gs[i], gs[i - 1], gs[i - 2], gs[i - 3]])
+                hist = np.hstack(gs[i - p + 1 : i + 1][::-1])
                 zs.append(zs[i] @ lev["ET"] + hist @ lev["W_ab"] + lev["F"][i])
                 gs.append(self.g_at(zs[i + 1], lev["yr"][i + 1]))
             zs, gs = zs[::2], gs[::2]
         J = len(zs) - 1
-        return zs[1:], [gs[J], gs[J - 1], gs[J - 2], gs[J - 3]]
+        return zs[1:], gs[J - p + 1 : J + 1][::-1]
 
     def step_ab(self, z: FloatArray, j: int, hist: FloatArray) -> FloatArray:
         """One exponential Adams-Bashforth step from step ``j`` (``hist = [g_j .. g_j-3]``)."""
@@ -853,7 +856,7 @@ def _run_chunk(prob: _Problem, params: FloatArray, progress: bool = False) -> _C
                 z = start[j]
             else:
                 if j > len(start):
-                    hist = [batch.g(z, sub * j), *hist[:3]]
+                    hist = [batch.g(z, sub * j), *hist[:-1]]
                 z = batch.step_ab(z, j, np.hstack(hist))
             bad = ~np.isfinite(z).all(axis=1) | (np.abs(z[:, : 2 * n]) > bound).any(axis=1)
             bad &= alive
@@ -967,9 +970,10 @@ def simulate_grid(
     dt: float | None = None,
     output_dt: float = 0.02,
     method: Method = "etdab4",
-    step_factor: float = 0.035,
+    step_factor: float = 0.07,
     max_dt: float = 0.02,
     divergence_bound: float = 1e3,
+    order: int = 6,
     startup_iterations: int = 12,
     startup_levels: int | None = None,
     startup_grading: int = 24,
@@ -1072,6 +1076,10 @@ def simulate_grid(
         raise SimulationError(f"divergence_bound must be > 0, got {divergence_bound}.")
     if method not in ("etdab4", "etdrk4", "rk4"):
         raise SimulationError(f"unknown method '{method}'; use 'etdab4', 'etdrk4' or 'rk4'.")
+    if not (isinstance(order, int) and 2 <= order <= 10):
+        raise SimulationError(
+            f"order of the Adams method must be an integer in [2, 10], got {order}."
+        )
     if startup_iterations < 1:
         raise SimulationError(f"startup_iterations must be >= 1, got {startup_iterations}.")
 
@@ -1103,15 +1111,17 @@ def simulate_grid(
             )[1]
             for lev in range(levels)
         )
-        J = c // 2 if levels else 3
+        if c // 2 < order - 1:
+            raise SimulationError(f"startup_grading must be >= 2 (order - 1) = {2 * order - 2}.")
+        J = c // 2 if levels else order - 1
         if n_steps <= J:
             raise SimulationError(
                 f"the Adams method's start needs more than {J} steps, got {n_steps}; lower dt or "
                 "use method='etdrk4'."
             )
-        n_evals = 1 + 3 * startup_iterations + (n_steps - J - 1)
+        n_evals = 1 + (order - 1) * startup_iterations + (n_steps - J - 1)
         if levels:
-            n_evals += (c - 3) + (levels - 1) * (c // 2)
+            n_evals += (c - order + 1) + (levels - 1) * (c // 2)
     else:
         ref_start = ()
         n_evals = 4 * n_steps
@@ -1128,6 +1138,7 @@ def simulate_grid(
         ref_grid=R,
         sub=sub,
         startup_iterations=int(startup_iterations),
+        order=int(order),
         startup_grading=int(startup_grading),
         ref_start=ref_start,
         dt=dt_,
