@@ -63,6 +63,7 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import control
@@ -92,8 +93,12 @@ __all__ = [
     "coerce_compensator",
     "compare",
     "example_compensator",
+    "format_summary_table",
     "format_table",
+    "load_trajectories",
+    "plot_joint_family",
     "reference_model_response",
+    "save_trajectories",
     "simulate_grid",
     "simulate_reference",
     "simulation_summary",
@@ -1335,7 +1340,8 @@ def reference_model_response(
         ``r(t)`` (default ``sin(t)`` on every joint).
     M
         Reference model: ``None`` (the paper's ``M = wm^2/(s^2 + 2 xi wm s + wm^2)``), a SISO
-        system applied to every joint, an ``n x n`` system, or ``(num, den)`` per joint.
+        system applied to every joint, an ``n x n`` system, or one SISO system or ``(num, den)``
+        per joint.
     rtol, atol
         Tolerances of the ``solve_ivp`` (DOP853) integration of ``M``'s states.
 
@@ -1358,7 +1364,17 @@ def reference_model_response(
         entries = list(M)
         if len(entries) != n:
             raise SimulationError(f"M has {len(entries)} entries, expected one per joint ({n}).")
-        sys = control.append(*[_coeff_ss(num, den) for num, den in entries])
+        parts = []
+        for entry in entries:
+            if isinstance(entry, (control.StateSpace, control.TransferFunction)):
+                part = control.ss(entry)
+                if part.ninputs != 1 or part.noutputs != 1:
+                    raise SimulationError("each per-joint entry of M must be SISO.")
+                parts.append(part)
+            else:
+                num, den = entry
+                parts.append(_coeff_ss(num, den))
+        sys = control.append(*parts)
     if sys.ninputs != n or sys.noutputs != n:
         raise SimulationError(f"M must be {n} x {n} (or SISO), got {sys.noutputs} x {sys.ninputs}.")
     A, B, C, D = (np.array(X, dtype=float) for X in (sys.A, sys.B, sys.C, sys.D))
@@ -1472,17 +1488,67 @@ def compare(without: TrackingMetrics, with_: TrackingMetrics) -> Reduction:
 def simulation_summary(metrics: Mapping[str, TrackingMetrics]) -> dict[str, Any]:
     """The ``summary.json`` ``simulation`` section from metrics keyed by structure.
 
-    Each compensated structure also gets ``reduction`` (ratios against ``"without"``) when the
-    ``"without"`` family is present.
+    ``simulation.<without|structure>`` holds :meth:`TrackingMetrics.to_dict`; when the
+    ``"without"`` family is present, ``simulation.reduction.<structure>`` holds the ratios of
+    :func:`compare` (``without / with`` per joint).
     """
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {key: m.to_dict() for key, m in metrics.items()}
     base = metrics.get("without")
-    for key, m in metrics.items():
-        d = m.to_dict()
-        if base is not None and key != "without":
-            d["reduction"] = compare(base, m).to_dict()
-        out[key] = d
+    if base is not None:
+        out["reduction"] = {
+            key: compare(base, m).to_dict() for key, m in metrics.items() if key != "without"
+        }
     return out
+
+
+def format_summary_table(simulation: Mapping[str, Any]) -> str:
+    """:func:`format_table` from a ``simulation`` section (:func:`simulation_summary` output)."""
+    metrics = {}
+    for key, d in simulation.items():
+        if not (isinstance(d, Mapping) and "per_joint" in d):
+            continue
+        metrics[key] = TrackingMetrics(
+            structure=key,  # type: ignore[arg-type]
+            per_joint=tuple(JointMetrics(**jm) for jm in d["per_joint"]),
+            vertices=int(d.get("vertices", 0)),
+            diverged_vertices=tuple(d.get("diverged_vertices", ())),
+            diverged_at=tuple(d.get("diverged_at_s", ())),
+        )
+    return format_table(metrics)
+
+
+def save_trajectories(
+    path: str | Path,
+    *,
+    without: SimulationResult,
+    with_: Mapping[str, SimulationResult] | None = None,
+    r: ArrayLike,
+    y_model: ArrayLike,
+    include_qd: bool = False,
+    **extra: ArrayLike,
+) -> Any:
+    """Write ``trajectories.npz`` atomically; see :func:`scara_robust.trajectories.save_trajectories`."""
+    from . import trajectories
+
+    return trajectories.save_trajectories(
+        path, without=without, with_=with_, r=r, y_model=y_model, include_qd=include_qd, **extra
+    )
+
+
+def load_trajectories(path: str | Path) -> dict[str, Any]:
+    """Read ``trajectories.npz``; see :func:`scara_robust.trajectories.load_trajectories`."""
+    from . import trajectories
+
+    return trajectories.load_trajectories(path)
+
+
+def plot_joint_family(
+    result: SimulationResult, y_model: ArrayLike, path: str | Path, **kwargs: Any
+) -> Any:
+    """The paper's figure 3/4 for one family; see :func:`scara_robust.simulate_plot.plot_joint_family`."""
+    from . import simulate_plot
+
+    return simulate_plot.plot_joint_family(result, y_model, path, **kwargs)
 
 
 def format_table(metrics: Mapping[str, TrackingMetrics]) -> str:
