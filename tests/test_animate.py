@@ -658,24 +658,33 @@ def hidden_arms_copy(page: Path, out: Path) -> Path:
     return out
 
 
-def check_drawn(exe: str, page: Path, tmp_path: Path, n_arms: int, colors: dict[str, Any]) -> None:
+def column_groups(mask: np.ndarray, gap_px: int = 50) -> int:
+    """Number of groups of image columns holding ``True`` pixels, split by gaps >= gap_px."""
+    cols = np.flatnonzero(mask.any(axis=0))
+    return 0 if cols.size == 0 else 1 + int(np.sum(np.diff(cols) >= gap_px))
+
+
+def check_drawn(
+    exe: str, page: Path, tmp_path: Path, n_arms: int, colors: dict[str, Any]
+) -> dict[str, str]:
+    """Assert that the viewer started, the clip plays and the arms are drawn; the DOM marks."""
     marks = dom_marks(exe, page)
     assert marks["data-scara-status"] == "ready", marks
     assert int(marks["data-scara-clips"]) > 0
     assert float(marks["data-scara-duration"]) > 1.0
-    assert float(marks.get("data-scara-time", "0")) > 0.5  # playback advances with the clock
+    # playback has started and advances with the (virtual) clock
+    assert 0.0 < float(marks.get("data-scara-time", "0")) <= float(marks["data-scara-duration"])
     shot = screenshot(exe, page, tmp_path / "shot.png")
     empty = screenshot(exe, hidden_arms_copy(page, tmp_path / "empty.html"), tmp_path / "e.png")
-    changed = np.abs(shot - empty).sum(axis=2) > 40
-    height, width = changed.shape
+    changed = np.abs(shot - empty).sum(axis=2) > 40  # pixels that only the arms explain
     assert changed.mean() > 0.005, f"only {changed.mean():.4%} of the pixels show the robot"
-    # every arm shows up in its own share of the image, left to right
-    cols = np.flatnonzero(changed.any(axis=0))
-    assert cols.min() < width * 0.5 < cols.max()
     for name, test in colors.items():
-        hits = test(shot[changed])
-        assert hits.sum() > 30, f"no {name} pixels where the robot is drawn"
-    del height, n_arms
+        mask = np.zeros_like(changed)
+        mask[changed] = test(shot[changed])
+        assert mask.sum() > 30 * n_arms, f"too few {name} pixels where the robot is drawn"
+        # the colour shows up once per arm, side by side
+        assert column_groups(mask) == n_arms, f"{name}: expected {n_arms} arms"
+    return marks
 
 
 ORANGE = {"orange link 1": lambda px: (px[:, 0] > px[:, 1] + 40) & (px[:, 1] > px[:, 2] + 30)}
@@ -687,8 +696,7 @@ def test_browser_sr60_worst_and_nominal(chromium, tmp_path):
     write_npz(tmp_path / "tr.npz", horizon_s=6.0)
     res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "animation.html")
     assert len(res.tracks) == 3
-    check_drawn(chromium, res.path, tmp_path, 3, {**ORANGE, **BLUE})
-    marks = dom_marks(chromium, res.path)
+    marks = check_drawn(chromium, res.path, tmp_path, 3, {**ORANGE, **BLUE})
     assert int(marks["data-scara-clips"]) == 3 * 4
     assert float(marks["data-scara-duration"]) == pytest.approx(6.0, abs=0.05)
 
@@ -704,7 +712,8 @@ def test_browser_mesh_arm(chromium, tmp_path):
     )
     assert res.warnings == ()
     # link 1 (STL) is orange and link 2 (OBJ) blue: both colours prove the meshes are drawn
-    check_drawn(chromium, res.path, tmp_path, 2, {**ORANGE, **BLUE})
+    marks = check_drawn(chromium, res.path, tmp_path, 2, {**ORANGE, **BLUE})
+    assert int(marks["data-scara-clips"]) == 2 * 4
 
 
 @pytest.mark.browser
