@@ -727,3 +727,12 @@ def test_browser_hostile_name_runs_no_script(chromium, tmp_path):
     dom = run_chromium(chromium, res.path, "--dump-dom")
     title = re.search(r'<h1 id="scara-title">(.*?)</h1>', dom, re.S)
     assert title is not None and "&lt;/script&gt;" in title.group(1)  # shown as text
+
+
+@pytest.mark.browser
+def test_browser_without_webgl_explains_itself(chromium, tmp_path):
+    write_npz(tmp_path / "tr.npz", horizon_s=1.0)
+    res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", view="nominal")
+    dom = run_chromium(chromium, res.path, "--disable-webgl", "--dump-dom")
+    assert 'data-scara-status="error"' in dom
+    assert re.search(r'<div id="scara-error">[^<]*needs a browser with WebGL', dom)
