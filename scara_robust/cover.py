@@ -449,8 +449,9 @@ def optimal_scalings(
     w2_fixed : numpy.ndarray, optional
         Fixed ``|W2|`` magnitudes, shape ``(F, p)``, strictly positive.
     gap_tol : float, optional
-        Relative accuracy of the barrier method: the duality gap is below ``gap_tol`` times
-        every entry of ``X1, X2`` (times ``1e-3 tr(X1 + X2)`` for smaller entries).
+        Relative duality gap of the barrier method on ``tr(X1 + X2)``. Every iterate is strictly
+        feasible, so the bounds err on the safe side; an entry that is a small share ``r`` of
+        the trace is accurate to about ``gap_tol / r`` relative.
     feas_tol : float, optional
         A vertex counts as violated when its ratio exceeds ``1 + feas_tol``.
     add_per_round : int, optional
@@ -1530,33 +1531,35 @@ def _barrier_trace(
             if not active.any():
                 break
             dz[~active] = 0.0
-            # backtracking from the full Newton step (feasibility + Armijo)
-            val0 = barrier_value(a, b, t)
-            slope = (g * dz).sum(axis=1)
+            # inside the quadratic-convergence region (λ < 1/4) the full step of a
+            # self-concordant function stays in the Dikin ellipsoid (feasible) and decreases the
+            # barrier: take it without evaluating anything. Elsewhere backtrack from the full
+            # step (feasibility + Armijo).
+            lam = np.sqrt(np.maximum(lam2, 0.0))
             alpha = np.ones(F)
-            ok = ~active
-            for _ in range(40):
-                a_new = a + alpha[:, None] * dz[:, :m]
-                b_new = b if one_sided else b + alpha[:, None] * dz[:, m:]
-                val = barrier_value(a_new, b_new, t)
-                ok = (val <= val0 + 0.25 * alpha * slope) | ~active
-                if ok.all():
-                    break
-                alpha = np.where(ok, alpha, 0.5 * alpha)
+            ok = ~active | (lam < 0.25)
+            if not ok.all():
+                val0 = barrier_value(a, b, t)
+                slope = (g * dz).sum(axis=1)
+                far = ~ok
+                for _ in range(40):
+                    a_new = a + alpha[:, None] * dz[:, :m]
+                    b_new = b if one_sided else b + alpha[:, None] * dz[:, m:]
+                    val = barrier_value(a_new, b_new, t)
+                    ok = (val <= val0 + 0.25 * alpha * slope) | ~far
+                    if ok.all():
+                        break
+                    alpha = np.where(ok, alpha, 0.5 * alpha)
             stalled |= ~ok
             alpha = np.where(ok, alpha, 0.0)
             a = a + alpha[:, None] * dz[:, :m]
             if not one_sided:
                 b = b + alpha[:, None] * dz[:, m:]
-        # the barrier keeps every entry ~1/t away from its optimum: stop when that is gap_tol
-        # relative to each entry (entries below 1e-3 of the trace: relative to 1e-3 trace)
-        zmin = np.concatenate([a, b], axis=1)[:, :nv].min(axis=1)
-        ref = np.maximum(zmin, 1e-3 * objective(a, b))
-        if m_bar / t < gap_tol * float(ref.min()):
+        if m_bar / t < gap_tol * float(objective(a, b).min()):
             break
         # predictor along the central path: x(μt) ≈ x(t) + (μ − 1) t dx/dt, dx/dt = −H⁻¹ c / t
         c = np.ones((F, nv))
-        dx = -np.linalg.solve(H, c[..., None])[..., 0] * (mu - 1.0)
+        dx = -np.linalg.solve(H, c[..., None])[..., 0] * ((mu - 1.0) * t)
         beta = np.ones(F)
         t_new = t * mu
         val_c = barrier_value(a, b, t_new)

@@ -65,8 +65,14 @@ def test_batch_freqresp_matches_python_control() -> None:
     rng = np.random.default_rng(0)
     systems = [control.rss(n, 2, 3, strictly_proper=False) for n in (3, 5, 5)]
     # a defective A (Jordan block): the eigendecomposition path must not be used for it
-    systems.append(control.ss([[-2.0, 1.0], [0.0, -2.0]], rng.normal(size=(2, 3)),
-                              rng.normal(size=(2, 2)), rng.normal(size=(2, 3))))
+    systems.append(
+        control.ss(
+            [[-2.0, 1.0], [0.0, -2.0]],
+            rng.normal(size=(2, 3)),
+            rng.normal(size=(2, 2)),
+            rng.normal(size=(2, 3)),
+        )
+    )
     omega = np.concatenate([[0.0], np.geomspace(1e-3, 1e3, 50)])
     out = cv.batch_freqresp(systems, omega)
     assert out.shape == (4, 51, 2, 3)
@@ -120,7 +126,11 @@ def test_diagonal_family_optimum_is_per_joint_maximum() -> None:
     E[:, :, 2, 2] *= 1e-3  # very different scales per joint
     w1, w2 = cv.optimal_scalings(E)
     expected = np.abs(E[:, :, idx, idx]).max(axis=0)
-    assert np.allclose(w1 * w2, expected, rtol=1e-4)
+    ratio = w1 * w2 / expected
+    assert np.all(ratio >= 1 - 1e-9)  # strictly feasible barrier iterate: never below
+    # accuracy gap_tol relative to the trace: 1e-4 on the large joints, looser on the small
+    assert np.all(ratio[:, :2] <= 1 + 1e-4)
+    assert np.all(ratio[:, 2] <= 1 + 5e-3)
 
 
 def test_coupled_optimum_matches_cvxpy_sdp() -> None:
@@ -203,7 +213,9 @@ def test_corner_cover_is_verified(corners: cv.ExampleFamily, corner_cover: cv.Co
     # the check grid is wider and denser than the fit grid and includes DC and "infinity"
     w = res.check.omega
     assert w.min() == 0.0 and w.max() >= 1e5
-    assert w[w > 0].min() <= 1e-3 / 10 and np.sum((w >= 1e-3) & (w <= 1e3)) >= 3 * res.omega_fit.size
+    assert (
+        w[w > 0].min() <= 1e-3 / 10 and np.sum((w >= 1e-3) & (w <= 1e3)) >= 3 * res.omega_fit.size
+    )
     assert res.check.dc_max_ratio <= 1.0 and res.check.hf_max_ratio <= 1.0
     assert res.check.n_points == len(corners.vertices) * w.size
     # conservatism is reported and small for this family (~0.5 dB measured)
@@ -238,9 +250,7 @@ def test_check_detects_undersized_weights(
 
 def test_refit_always_returns_a_verified_cover(corners: cv.ExampleFamily) -> None:
     # a fit grid far too coarse: the check grid fails, the refit loop must repair it
-    res = cv.fit_cover(
-        corners.G0, corners.vertices, omega=np.geomspace(1e-3, 1e3, 5), margin=1.0
-    )
+    res = cv.fit_cover(corners.G0, corners.vertices, omega=np.geomspace(1e-3, 1e3, 5), margin=1.0)
     assert res.covered_fraction == 1.0
     assert res.refits >= 1 and len(res.refit_log) >= 1
 
@@ -312,7 +322,7 @@ def test_g0_singular_on_grid_is_rejected() -> None:
     # a 2x2 G0 of rank one at every frequency: the multiplicative error is undefined
     g = control.tf([1.0], [1.0, 1.0])
     G0 = control.ss(control.tf([[g.num[0][0], g.num[0][0]]] * 2, [[g.den[0][0], g.den[0][0]]] * 2))
-    with pytest.raises(CoverError, match="singular|imaginary axis"):
+    with pytest.raises(CoverError, match=r"singular|imaginary axis"):
         cv.relative_errors(G0, [G0], np.geomspace(0.1, 10, 5))
 
 
