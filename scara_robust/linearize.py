@@ -47,6 +47,7 @@ __all__ = [
     "g0",
     "linearize_family",
     "linearize_vertex",
+    "residual_bound",
     "to_statespace",
 ]
 
@@ -163,6 +164,76 @@ def closed_loop_offset(
     zero = np.zeros(n)
     tau = np.asarray(pin.rnea(nominal_model, dn_, q0, zero, zero))
     return np.array(pin.aba(plant.model, dt_, q0, zero, tau))
+
+
+def residual_bound(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    *,
+    gains: TrackingGains | None = None,
+    q0: Sequence[float] | None = None,
+    q_amplitude: float | Sequence[float] = 1.0,
+    qd_amplitude: float | Sequence[float] = 1.5,
+    n_samples: int = 200,
+    seed: int = 0,
+) -> NDArray[np.float64]:
+    """Largest acceleration the linearization misses, per joint, over an operating envelope.
+
+    For every parameter vector and every random state of the envelope
+    ``q ∈ q0 ± q_amplitude``, ``|qd| ≤ qd_amplitude``, ``y_r ∈ q ± q_amplitude``, the residual
+    ``f(x, y_r) − A (x − x0) − B (y_r − q0)`` of the closed loop is evaluated (it contains the
+    constant offset of :func:`closed_loop_offset` and the configuration and velocity dependence
+    of the model mismatch). Its largest magnitude per joint [rad/s^2 or m/s^2] bounds the
+    disturbance a linear design must reject to hold on the nonlinear plant along motions inside
+    the envelope. Zero for the nominal plant, whose computed-torque closed loop is exactly linear.
+
+    Parameters
+    ----------
+    robot, box, params
+        The arm, the box and the ``(V, P)`` parameter vectors (e.g. the grid corners).
+    gains
+        Tracking gains (default: the paper's).
+    q0
+        Operating point of the linearization (default zero).
+    q_amplitude, qd_amplitude
+        Half-widths of the envelope [rad or m, rad/s or m/s], scalar or per joint (default: the
+        paper's unit sine reference and its initial velocity).
+    n_samples, seed
+        Random states per parameter vector and their seed.
+    """
+    gains = TrackingGains.coerce(gains, robot.n)
+    n = robot.n
+    x0q = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+    qa = np.broadcast_to(np.asarray(q_amplitude, dtype=float), (n,))
+    va = np.broadcast_to(np.asarray(qd_amplitude, dtype=float), (n,))
+    if np.any(qa < 0) or np.any(va < 0) or n_samples < 1:
+        raise ParameterError("envelope amplitudes must be >= 0 and n_samples >= 1.")
+    rng = np.random.default_rng(seed)
+    q = x0q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
+    qd = rng.uniform(-1.0, 1.0, (n_samples, n)) * va
+    yr = q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
+    v = gains.lambda0 * (yr - q) - gains.lambda1 * qd
+    nominal = robot.plant(box)
+    dn = nominal.model.createData()
+    tau = (
+        np.array([pin.rnea(nominal.model, dn, q[k], qd[k], v[k]) for k in range(n_samples)])
+        + nominal.friction * qd
+    )
+    bound = np.zeros(n)
+    for p in np.atleast_2d(np.asarray(params, dtype=float)):
+        plant = robot.plant(box, p)
+        dt_ = plant.model.createData()
+        A, B = closed_loop_jacobians(plant, nominal.model, nominal.friction, gains, x0q)
+        f = np.array(
+            [
+                pin.aba(plant.model, dt_, q[k], qd[k], tau[k] - plant.friction * qd[k])
+                for k in range(n_samples)
+            ]
+        )
+        lin = (q - x0q) @ A[n:, :n].T + qd @ A[n:, n:].T + (yr - x0q) @ B[n:].T
+        bound = np.maximum(bound, np.abs(f - lin).max(axis=0))
+    return bound
 
 
 def to_statespace(A: NDArray[np.float64], B: NDArray[np.float64]) -> control.StateSpace:

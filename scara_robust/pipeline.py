@@ -89,6 +89,8 @@ class DesignResult:
         Per structure: structured singular value bounds (robust stability / performance).
     verifications
         Every independent check made, passed or not.
+    disturbance, disturbance_bound
+        The disturbance model of the two-dof design and its size per joint [rad/s^2 or m/s^2].
     timings
         Seconds per stage.
     """
@@ -107,6 +109,8 @@ class DesignResult:
     worst_case: Mapping[str, Any]
     mu: Mapping[str, Any]
     verifications: tuple[Verification, ...]
+    disturbance: str | None = None
+    disturbance_bound: tuple[float, ...] | None = None
     timings: Mapping[str, float] = field(default_factory=dict)
 
     @property
@@ -160,7 +164,15 @@ class DesignResult:
             weights=weights,
             controllers=controllers,
             version=_version(),
-            extra={"cover": {"kind": self.cover.kind, "order": self.cover.order}},
+            extra={
+                "cover": {"kind": self.cover.kind, "order": self.cover.order},
+                "disturbance": {
+                    "model": self.disturbance,
+                    "bound": None
+                    if self.disturbance_bound is None
+                    else list(self.disturbance_bound),
+                },
+            },
         )
 
 
@@ -226,6 +238,7 @@ def run_design(
     seed: int = 0,
     cover_order: int = 2,
     dscale: bool = True,
+    disturbance: str | None = "residual",
     worst_case_starts: int = 3,
     progress: bool = False,
 ) -> DesignResult:
@@ -256,6 +269,14 @@ def run_design(
         Order of each diagonal cover weight.
     dscale
         Run the D–K scaling step after the plain synthesis.
+    disturbance
+        Beyond the paper, for the two-dof structure: ``"residual"`` (default) adds a
+        disturbance channel ``y += b_k / (s^2 + lambda1 s + lambda0) wdist`` whose size ``b_k``
+        is what the linearization misses on the grid corners over the reference envelope
+        (:func:`~scara_robust.linearize.residual_bound`: gravity mismatch, configuration and
+        velocity dependence); ``"offset"`` uses only the constant gravity-mismatch offset;
+        ``None`` is the paper's formulation. The prefilter cannot act on a disturbance and is
+        always designed as in the paper.
     worst_case_starts
         Local worst-case searches over the continuous box, started at the worst vertices.
     progress
@@ -321,10 +342,19 @@ def run_design(
             control.tf([l0], [1.0, l1, l0])
             for l0, l1 in zip(gains.lambda0, gains.lambda1, strict=True)
         ]
+        dist_bound = _disturbance_bound(robot, box, gains, family, disturbance)
         results: dict[str, synthesis.SynthesisResult] = {}
         for s in structures:
             with st.stage(f"synthesis:{s}"):
-                res = synthesis.synthesize(g0_joint, cov.W1, cov.W2, weights, s, dscale=dscale)
+                dist = None
+                if s == "two-dof" and dist_bound is not None:
+                    dist = [
+                        control.tf([float(b)], [1.0, l1, l0])
+                        for b, l0, l1 in zip(dist_bound, gains.lambda0, gains.lambda1, strict=True)
+                    ]
+                res = synthesis.synthesize(
+                    g0_joint, cov.W1, cov.W2, weights, s, dscale=dscale, disturbance=dist
+                )
             results[s] = res
             checks.append(
                 Verification(
@@ -391,8 +421,32 @@ def run_design(
         worst_case=worst,
         mu=mu,
         verifications=tuple(checks),
+        disturbance=disturbance,
+        disturbance_bound=None if dist_bound is None else tuple(float(b) for b in dist_bound),
         timings=st.timings,
     )
+
+
+def _disturbance_bound(
+    robot: Robot,
+    box: UncertaintyBox,
+    gains: TrackingGains,
+    family: linearize.Family,
+    kind: str | None,
+    floor: float = 1e-3,
+) -> NDArray[np.float64] | None:
+    """Size of the disturbance channel per joint (see :func:`run_design`), at least ``floor``."""
+    if kind is None:
+        return None
+    if kind == "offset":
+        b = np.abs(family.accel_offset).max(axis=0)
+    elif kind == "residual":
+        b = linearize.residual_bound(robot, box, box.corners(), gains=gains, q0=family.q0[0])
+    else:
+        raise ParameterError(
+            f"unknown disturbance model '{kind}'; use 'residual', 'offset' or None."
+        )
+    return np.maximum(b, floor)
 
 
 def _worst_case(

@@ -311,13 +311,18 @@ def _to_ss(x: Any, what: str) -> control.StateSpace:
 
 
 def _augmented_matrices(systems: Sequence[control.StateSpace], structure: str) -> Matrices:
-    """Matrices of the augmented plant from (G0, W1, W2, M, We, Wu), all n x n or all 1 x 1."""
+    """Matrices of the augmented plant from (G0, W1, W2, M, We, Wu[, Dy]), all n x n or 1 x 1.
+
+    With the optional seventh block ``Dy`` a disturbance input ``wdist`` is added after ``r``:
+    ``y = G0 u + W2 wΔ + Dy wdist``.
+    """
     mats = [_ss_arrays(s) for s in systems]
     ns = [m[0].shape[0] for m in mats]
     off = np.concatenate([[0], np.cumsum(ns)]).astype(int)
     N = int(off[-1])
     n = systems[0].ninputs
-    n_in = 3 * n  # [wΔ; r; u]
+    has_dist = len(systems) == 7
+    n_in = (4 if has_dist else 3) * n  # [wΔ; r (; wdist); u]
     A = np.zeros((N, N))
     B = np.zeros((N, n_in))
 
@@ -343,10 +348,12 @@ def _augmented_matrices(systems: Sequence[control.StateSpace], structure: str) -
     ) -> tuple[Array, Array]:
         return x[0] + sign * y[0], x[1] + sign * y[1]
 
-    wd, r, u = inp(0), inp(1), inp(2)
+    wd, r, u = inp(0), inp(1), inp(3 if has_dist else 2)
     y0 = feed(0, u)  # G0 u
     zd = feed(1, y0)  # W1 G0 u
     y = add(y0, feed(2, wd))  # G0 u + W2 wΔ
+    if has_dist:
+        y = add(y, feed(6, inp(2)))  # + Dy wdist
     e = add(feed(3, r), y, -1.0)  # M r - y
     ze = feed(4, e)  # We (M r - y)
     zu = feed(5, u)  # Wu u
@@ -356,11 +363,11 @@ def _augmented_matrices(systems: Sequence[control.StateSpace], structure: str) -
     return A, B, C, D
 
 
-def _signal_names(n: int, structure: str) -> tuple[list[str], list[str]]:
+def _signal_names(n: int, structure: str, disturbance: bool = False) -> tuple[list[str], list[str]]:
     def idx(base: str) -> list[str]:
         return [base] if n == 1 else [f"{base}{i + 1}" for i in range(n)]
 
-    inputs = idx("wd") + idx("r") + idx("u")
+    inputs = idx("wd") + idx("r") + (idx("wdist") if disturbance else []) + idx("u")
     outputs = idx("zd") + idx("ze") + idx("zu") + idx("r_meas")
     if structure == "two-dof":
         outputs += idx("y")
@@ -373,11 +380,18 @@ def _check_structure(structure: str) -> None:
 
 
 def build_augmented_plant(
-    G0: Any, W1: Any, W2: Any, M: Any, We: Any, Wu: Any, structure: str = "two-dof"
+    G0: Any,
+    W1: Any,
+    W2: Any,
+    M: Any,
+    We: Any,
+    Wu: Any,
+    structure: str = "two-dof",
+    Dy: Any = None,
 ) -> control.StateSpace:
     """Generalized plant of the mixed-sensitivity problem with the uncertainty channel.
 
-    ``zΔ = W1 G0 u``, ``y = G0 u + W2 wΔ``, ``ze = We (M r − y)``, ``zu = Wu u``.
+    ``zΔ = W1 G0 u``, ``y = G0 u + W2 wΔ (+ Dy wdist)``, ``ze = We (M r − y)``, ``zu = Wu u``.
 
     Parameters
     ----------
@@ -385,6 +399,9 @@ def build_augmented_plant(
         All SISO (one joint) or all ``n x n`` LTI objects (MIMO; ``(num, den)`` only for SISO).
     structure : {"prefilter", "two-dof"}, optional
         Measurements ``r`` (prefilter) or ``[r; y]`` (two-dof).
+    Dy : same kind as the other blocks, optional
+        Path of a (weighted) disturbance ``wdist`` to the joint output ``y``; adds the input
+        ``wdist`` after ``r``. ``None`` (default) is the paper's formulation.
 
     Returns
     -------
@@ -394,8 +411,10 @@ def build_augmented_plant(
         (prefilter) or ``2 n`` (two-dof) outputs the measurements.
     """
     _check_structure(structure)
-    names = ("G0", "W1", "W2", "M", "We", "Wu")
-    raw = (G0, W1, W2, M, We, Wu)
+    names: tuple[str, ...] = ("G0", "W1", "W2", "M", "We", "Wu")
+    raw: tuple[Any, ...] = (G0, W1, W2, M, We, Wu)
+    if Dy is not None:
+        names, raw = (*names, "Dy"), (*raw, Dy)
     systems = []
     for name, x in zip(names, raw, strict=True):
         if isinstance(x, control.LTI) and (x.ninputs > 1 or x.noutputs > 1):
@@ -410,7 +429,7 @@ def build_augmented_plant(
                 "same square size"
             )
     A, B, C, D = _augmented_matrices(systems, structure)
-    inputs, outputs = _signal_names(n, structure)
+    inputs, outputs = _signal_names(n, structure, Dy is not None)
     return control.ss(A, B, C, D, inputs=inputs, outputs=outputs, name=f"P_{structure}")
 
 
@@ -450,7 +469,12 @@ def _as_mimo(x: Any, n: int, what: str) -> control.StateSpace:
 
 
 def build_augmented_plant_mimo(
-    G0: Any, W1: Any, W2: Any, weights: PerformanceWeights, structure: str = "two-dof"
+    G0: Any,
+    W1: Any,
+    W2: Any,
+    weights: PerformanceWeights,
+    structure: str = "two-dof",
+    disturbance: Any = None,
 ) -> control.StateSpace:
     """The full ``n x n`` augmented plant (all joints stacked), as one StateSpace.
 
@@ -462,12 +486,14 @@ def build_augmented_plant_mimo(
         ``M``, ``We``, ``Wu`` per joint.
     structure : {"prefilter", "two-dof"}, optional
         Compensator structure.
+    disturbance : sequence of SISO weights or n x n LTI, optional
+        Path of a disturbance ``wdist`` to ``y`` (see :func:`build_augmented_plant`).
 
     Returns
     -------
     control.StateSpace
-        Inputs ``[wd1..wdn, r1..rn, u1..un]``, outputs ``[zd1..n, ze1..n, zu1..n, r_meas1..n
-        (, y1..yn)]``.
+        Inputs ``[wd1..wdn, r1..rn, (wdist1..n,) u1..un]``, outputs ``[zd1..n, ze1..n,
+        zu1..n, r_meas1..n (, y1..yn)]``.
     """
     _check_structure(structure)
     n = weights.n_joints
@@ -479,8 +505,10 @@ def build_augmented_plant_mimo(
         _blockdiag([control.ss(t) for t in weights.We]),
         _blockdiag([control.ss(t) for t in weights.Wu]),
     ]
+    if disturbance is not None:
+        systems.append(_as_mimo(disturbance, n, "disturbance"))
     A, B, C, D = _augmented_matrices(systems, structure)
-    inputs, outputs = _signal_names(n, structure)
+    inputs, outputs = _signal_names(n, structure, disturbance is not None)
     return control.ss(A, B, C, D, inputs=inputs, outputs=outputs, name=f"P_{structure}")
 
 
@@ -833,6 +861,7 @@ def synthesize(
     omega: Array | None = None,
     method: str = "auto",
     reduce_order: int | None = None,
+    disturbance: Any = None,
 ) -> SynthesisResult:
     """Synthesize the robustifying compensator ``K`` (verified, optionally D-scaled).
 
@@ -880,6 +909,13 @@ def synthesize(
     reduce_order : int, optional
         Balanced truncation of each per-joint controller (of the MIMO controller for
         ``method="mimo"``) to this order, re-verified.
+    disturbance : sequence of SISO weights or n x n LTI, optional
+        Beyond the paper: the weighted path ``Dy`` of a disturbance ``wdist`` to the joint
+        outputs, ``y = G0 u + W2 wΔ + Dy wdist``, added to the performance inputs
+        (``[wΔ; r; wdist] → [zΔ; ze; zu]``). The linearized family has no constant
+        disturbance, so without it nothing asks the two-dof feedback to keep the sensitivity
+        small at DC, and it may amplify the gravity mismatch the linearization drops. ``None``
+        is the paper's formulation.
 
     Returns
     -------
@@ -926,7 +962,9 @@ def synthesize(
         "max_retries": max_retries,
     }
 
-    per_joint_input = all(_is_per_joint(x) for x in (G0, W1, W2))
+    per_joint_input = all(_is_per_joint(x) for x in (G0, W1, W2)) and (
+        disturbance is None or _is_per_joint(disturbance)
+    )
     use_mimo = method == "mimo" or not per_joint_input
     if method == "per-joint" and not per_joint_input:
         raise ParameterError("method='per-joint' needs G0, W1, W2 given per joint (diagonal)")
@@ -941,8 +979,16 @@ def synthesize(
         W1t = _per_joint_tfs(W1, "W1", n)
         W2t = _per_joint_tfs(W2, "W2", n)
         _check_diagonal_inputs(G0t, W1t, W2t, weights, structure)
+    Dyt: tuple[control.TransferFunction | None, ...] = (None,) * n
+    if disturbance is not None and per_joint_input:
+        Dyt = _per_joint_tfs(disturbance, "disturbance", n)
+        for j, dj in enumerate(Dyt):
+            assert dj is not None
+            _check_stable(
+                dj, f"disturbance path of joint {j + 1}", "the disturbance path must be stable"
+            )
     if use_mimo:
-        plant_mimo = build_augmented_plant_mimo(G0, W1, W2, weights, structure)
+        plant_mimo = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance)
         _check_mimo_inputs(plant_mimo, n)
         subs = [
             _Sub(
@@ -958,11 +1004,18 @@ def synthesize(
         subs = []
         for j in range(n):
             P = build_augmented_plant(
-                G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure
+                G0t[j],
+                W1t[j],
+                W2t[j],
+                weights.M[j],
+                weights.We[j],
+                weights.Wu[j],
+                structure,
+                Dyt[j],
             )
             subs.append(_Sub(_ss_arrays(P), nmeas_j, 1, 1, np.zeros(1, int)))
         groups = [(subs, 1)] if uncertainty == "full" else [([s], 1) for s in subs]
-        ins, outs = _signal_names(n, structure)
+        ins, outs = _signal_names(n, structure, disturbance is not None)
         plant_mimo = control.ss(
             *_stack_joints([s.mats for s in subs]),
             inputs=ins,
@@ -1352,7 +1405,7 @@ class MuResult:
         for every ``‖Δ‖∞ ≤ 1`` of the assumed structure).
     rp : ndarray
         Upper bound of ``μ(N(jω))`` for the structure (uncertainty block, full performance block
-        from ``[ze; zu]`` to ``r``).
+        from ``[ze; zu]`` to ``r`` and, with a disturbance channel, ``wdist``).
     rs_peak, rp_peak : float
         Their maxima.
     rs_peak_omega, rp_peak_omega : float
@@ -1411,16 +1464,17 @@ def mu_analysis(
     Acl, Bcl, Ccl, Dcl = closed_loop(
         _ss_arrays(result.plant), (result.A, result.B, result.C, result.D), nmeas, n
     )
-    N = freqresp(Acl, Bcl, Ccl, Dcl, w)  # (k, 3n, 2n)
-    Z = np.zeros((w.size, 3 * n, 3 * n), complex)
-    Z[:, :, : 2 * n] = N  # zero columns: the n x 2n performance block becomes square
+    N = freqresp(Acl, Bcl, Ccl, Dcl, w)  # (k, n + 2n, n + n_perf_in)
+    n_perf = max(N.shape[1], N.shape[2]) - n  # square performance block (zero padding)
+    Z = np.zeros((w.size, n + n_perf, n + n_perf), complex)
+    Z[:, : N.shape[1], : N.shape[2]] = N
     if unc == "full":
         rs = sigma_max_batch(N[:, :n, :n])
-        nb, it = np.array([n, 2 * n]), np.array([2, 2])
+        nb, it = np.array([n, n_perf]), np.array([2, 2])
     else:
         nb_rs, it_rs = np.ones(n, int), 2 * np.ones(n, int)
         rs = np.array([_mu_upper(N[k, :n, :n], nb_rs, it_rs) for k in range(w.size)])
-        nb = np.concatenate([np.ones(n, int), [2 * n]])
+        nb = np.concatenate([np.ones(n, int), [n_perf]])
         it = 2 * np.ones(n + 1, int)
     rp = np.array([_mu_upper(Z[k], nb, it) for k in range(w.size)])
     ks, kp = int(np.argmax(rs)), int(np.argmax(rp))

@@ -71,3 +71,18 @@ def test_affine_offset_is_the_gravity_mismatch(sr60, box):
     expected = (m_true - m_nom) * g / (m3 + m_true)
     np.testing.assert_allclose(fam.accel_offset[:, 2], expected, atol=1e-9)
     np.testing.assert_allclose(fam.accel_offset[:, [0, 1, 3]], 0, atol=1e-9)
+
+
+def test_residual_bound(sr60, box):
+    corners = box.grid(2)
+    bound = linearize.residual_bound(sr60, box, corners, n_samples=50)
+    # it contains the gravity offset of joint 3 (the largest is the 2 kg corner: 9.81 / 5)
+    assert bound[2] == pytest.approx(9.81 / 5, rel=1e-9)
+    assert np.all(bound[[0, 1, 3]] > 0.05)
+    # the nominal closed loop is exactly linear: no residual at all
+    assert np.all(linearize.residual_bound(sr60, box, box.nominal[None], n_samples=50) < 1e-9)
+    # a smaller envelope misses less
+    small = linearize.residual_bound(
+        sr60, box, corners, n_samples=50, q_amplitude=0.1, qd_amplitude=0.1
+    )
+    assert np.all(small[[0, 1, 3]] < bound[[0, 1, 3]])

@@ -452,3 +452,41 @@ def test_weights_from_coefficients_match_paper():
     again = sy.PerformanceWeights(M=coeffs["M"], We=coeffs["We"], Wu=coeffs["Wu"])
     for a, b in zip(again.Wu, w.Wu, strict=True):
         assert np.allclose(a.num[0][0], b.num[0][0]) and np.allclose(a.den[0][0], b.den[0][0])
+
+
+# --------------------------------------------------------------------------------------------
+# Beyond the paper: the disturbance channel
+# --------------------------------------------------------------------------------------------
+
+
+def test_disturbance_channel_keeps_low_frequency_sensitivity_small():
+    """Without a DC disturbance in the problem, the two-dof feedback is free to amplify one.
+
+    Joint 3 of the paper's problem (printed weights, G0 = M): the plain design's sensitivity
+    1/|1 - G0 Kq| at DC is far above 1; with a disturbance path b/(s^2 + 3.2 s + 4) of the
+    size of the SR 60's gravity mismatch (b = 1.962 m/s^2) it must be small, at a modest cost
+    in gamma, and the result must still be verified.
+    """
+    import control
+
+    from scara_robust import paper, synthesis
+
+    W1, W2 = synthesis.paper_cover_weights()
+    G0 = [control.tf(*m) for m in paper.paper_M()]
+    weights = synthesis.paper_weights()
+    dist = [control.tf([b], [1.0, 3.2, 4.0]) for b in (0.5, 0.5, 1.962, 0.5)]
+    plain = synthesis.synthesize(G0, W1, W2, weights, "two-dof", dscale=False)
+    with_d = synthesis.synthesize(G0, W1, W2, weights, "two-dof", dscale=False, disturbance=dist)
+    assert with_d.verified_norm <= with_d.gamma * (1 + with_d.verify_tol)
+    assert with_d.closed_loop_max_real_pole < 0
+    assert "wdist3" in with_d.plant.input_labels
+
+    def s_dc(res, j):
+        Kq = res.per_joint[j].K[0, 1]
+        return 1.0 / abs(1.0 - (G0[j] * Kq)(1e-6j))
+
+    assert s_dc(plain, 2) > 5.0
+    assert s_dc(with_d, 2) < 0.05
+    assert with_d.gamma < 1.5 * plain.gamma
+    mu = synthesis.mu_analysis(with_d)
+    assert mu.rp_peak <= with_d.verified_norm * 1.01
