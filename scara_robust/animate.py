@@ -241,11 +241,14 @@ class AnimationResult:
 
 
 def _meshcat() -> Any:
+    """meshcat's scene-building modules (its package import also loads, unused, its server)."""
     try:
-        import meshcat.commands as mc_commands
-        import meshcat.geometry as mc_geometry
-        import meshcat.path as mc_path
-        import umsgpack
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore", DeprecationWarning)  # pyzmq's ioloop notice
+            import meshcat.commands as mc_commands
+            import meshcat.geometry as mc_geometry
+            import meshcat.path as mc_path
+            import umsgpack
     except ImportError as exc:  # pragma: no cover - meshcat is a dependency
         raise RenderError(
             f"the HTML animation needs meshcat ({exc}); install it with `pip install meshcat`."
