@@ -16,8 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+MESH_ARM = Path(__file__).resolve().parents[1] / "tests" / "data" / "mesh_arm" / "mesh_arm.urdf"
 
-def write_trajectories(path: Path, horizon_s: float = 20.0, dt: float = 1e-3) -> None:
+
+def write_trajectories(
+    path: Path, horizon_s: float = 20.0, dt: float = 1e-3, urdf: Path | None = None
+) -> None:
     from scara_robust import paper
 
     t = np.arange(0.0, horizon_s + dt / 2, dt)
@@ -38,7 +42,7 @@ def write_trajectories(path: Path, horizon_s: float = 20.0, dt: float = 1e-3) ->
         q_with=q_with,
         r=r,
         y_model=y_model,
-        urdf=np.array(str(paper.sr60_urdf_path())),
+        urdf=np.array(str(urdf or paper.sr60_urdf_path())),
     )
 
 
@@ -57,16 +61,19 @@ def main() -> None:
         write_trajectories(npz)
         print(f"import scara_robust.animate: {t_import:.2f} s")
         print(f"input: {npz.stat().st_size / 1e6:.1f} MB npz, 243 vertices, 20 s at 1 kHz")
+        mesh_npz = folder / "trajectories_mesh_arm.npz"
+        write_trajectories(mesh_npz, dt=1e-2, urdf=MESH_ARM)
         cases = [
-            ("worst (2 arms), first call", "worst"),
-            ("worst (2 arms)", "worst"),
-            ("worst + nominal (3 arms, reproduce default)", ("worst", "nominal")),
-            ("all (2 arms + 2 x 24 ghosts)", "all"),
+            ("worst (2 arms), first call", "worst", npz),
+            ("worst (2 arms)", "worst", npz),
+            ("worst + nominal (3 arms, reproduce default)", ("worst", "nominal"), npz),
+            ("all (2 arms + 2 x 24 ghosts)", "all", npz),
+            ("mesh arm (STL + OBJ), worst (2 arms), 100 Hz", "worst", mesh_npz),
         ]
-        for label, view in cases:
-            out = folder / f"animation_{'_'.join([view] if isinstance(view, str) else view)}.html"
+        for i, (label, view, source) in enumerate(cases):
+            out = folder / f"animation_{i}.html"
             t0 = time.perf_counter()
-            res = animate_trajectories(npz, out, view=view, fps=30)  # type: ignore[arg-type]
+            res = animate_trajectories(source, out, view=view, fps=30)  # type: ignore[arg-type]
             wall = time.perf_counter() - t0
             stages = ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items())
             verdict = "ok" if res.size_bytes < 10e6 and wall < 2.0 else "OVER TARGET"
