@@ -1093,6 +1093,9 @@ def tracks_for_views(
     with_label = "with compensator"
     if with_key is not None and with_key != "q_with":
         with_label += f" ({with_key.removeprefix('q_with_').replace('_', '-')})"
+    elif with_key == "q_with" and "q_with_structure" in data:
+        main = str(np.asarray(data["q_with_structure"]).reshape(-1)[0])
+        with_label += f" ({re.sub(r'[^A-Za-z0-9_-]+', '', main)[:20]})" if main else ""
 
     params = (
         np.asarray(data["params"], dtype=float) if "params" in data else np.zeros((n_vertices, 0))

@@ -405,6 +405,23 @@ def test_structure_specific_keys_and_nominal_only(tmp_path):
         animate_trajectories(tmp_path / "tr.npz", tmp_path / "c.html", structure="bogus")
 
 
+def test_file_written_by_the_simulation_layer(tmp_path):
+    # the layout of scara_robust.trajectories.save_trajectories: q_with is the main structure
+    from scara_robust.trajectories import write_npz_atomic
+
+    arrays = write_npz(tmp_path / "x.npz", with_keys=("q_with_two_dof", "q_with_prefilter"))
+    arrays["q_with"] = arrays["q_with_two_dof"]
+    arrays["q_with_structure"] = np.array("two-dof")
+    arrays["payload_mass"] = arrays["params"][:, 0]
+    arrays["urdf"] = np.array(str(paper.sr60_urdf_path()))
+    arrays["joint_names"] = np.array(paper.JOINT_NAMES)
+    arrays["diverged_without"] = np.zeros(5, dtype=bool)
+    write_npz_atomic(tmp_path / "trajectories.npz", arrays)
+    res = animate_trajectories(tmp_path / "trajectories.npz", tmp_path / "a.html")
+    assert res.tracks[-1] == "worst vertex, with compensator (two-dof)"
+    assert res.warnings == ()
+
+
 def test_diverged_vertices_are_skipped_with_a_warning(tmp_path):
     arrays = write_npz(tmp_path / "tr.npz", worst=1)
     q = arrays["q_without"].copy()
