@@ -560,7 +560,7 @@ def fit_magnitude_overbound(
     hf_magnitude: float = 0.0,
     tol_db: float = 0.1,
     floor: float = 1e-3,
-    spectral_points: int = 120,
+    spectral_points: int = 60,
     spectral_extend_decades: float = 2.0,
 ) -> control.TransferFunction:
     """Stable, minimum-phase ``W`` of a given order with ``|W(jω)| ≥ magnitude`` (log-Chebyshev).
@@ -652,19 +652,24 @@ def fit_magnitude_overbound(
     cost = np.concatenate([np.zeros(r + 1), (Vs / s_prof[:, None]).sum(axis=0)])
     del zeros_f
 
-    def solve(gamma: float) -> np.ndarray | None:
-        A_up = np.vstack(
-            [
-                np.hstack([Vx, -gamma * L[:, None] * Vx]),  # N <= gamma L D
-                np.hstack([e_lead, -gamma * max(L_hf, L[-1]) * e_lead])[None],
-            ]
-        )
-        A = np.vstack([A_base, A_up])
-        b = np.concatenate([base_b, np.zeros(A_up.shape[0])])
+    L_top = max(L_hf, L[-1])
+
+    def solve(gamma: float | None, c: np.ndarray = cost) -> np.ndarray | None:
+        if gamma is None:
+            A, b = A_base, base_b
+        else:
+            A_up = np.vstack(
+                [
+                    np.hstack([Vx, -gamma * L[:, None] * Vx]),  # N <= gamma L D
+                    np.hstack([e_lead, -gamma * L_top * e_lead])[None],
+                ]
+            )
+            A = np.vstack([A_base, A_up])
+            b = np.concatenate([base_b, np.zeros(A_up.shape[0])])
         rs = np.abs(A).max(axis=1)
         rs[rs == 0] = 1.0
         res = linprog(
-            cost,
+            c,
             A_ub=A / rs[:, None],
             b_ub=b / rs,
             bounds=[(None, None)] * (2 * r + 2),
@@ -674,9 +679,25 @@ def fit_magnitude_overbound(
             return None
         return np.asarray(res.x)
 
-    g_hi = max(L.max(), L_hf, L_dc) / min(L.min(), L_hf if L_hf > 0 else L.min())
-    g_hi = max(g_hi, 1.0) * 1.05
-    best = solve(g_hi)
+    # bracket: one LP minimising the relative over-bound (N - L D) / (L s) summed over the
+    # grid gives a feasible level gamma0 close to the optimum; the constant weight is the
+    # fallback (always feasible)
+    s_fit = (1.0 + x) ** r
+    c_l1 = np.concatenate(
+        [(Vx / (L * s_fit)[:, None]).sum(axis=0), -(Vx / s_fit[:, None]).sum(axis=0)]
+    )
+    best = solve(None, c_l1)
+    g_hi = math.inf
+    if best is not None:
+        Nv, Dv = Vx @ best[: r + 1], Vx @ best[r + 1 :]
+        if np.all(Dv > 0) and best[-1] > 0:
+            g_hi = max(float(np.max(Nv / (L * Dv))), best[r] / (L_top * best[-1]), 1.0)
+            g_hi *= 1.0 + 1e-9
+            best = solve(g_hi)
+    if best is None or not math.isfinite(g_hi):
+        g_hi = max(L.max(), L_hf, L_dc) / min(L.min(), L_hf)
+        g_hi = max(g_hi, 1.0) * 1.05
+        best = solve(g_hi)
     if best is None:
         best = solve(g_hi * 10.0)
         if best is None:
