@@ -257,10 +257,10 @@ def g0(gains: TrackingGains) -> control.StateSpace:
 def linearize_vertex(
     robot: Robot,
     box: UncertaintyBox | None = None,
-    params: Sequence[float] | None = None,
+    params: Sequence[float] | NDArray[np.float64] | None = None,
     *,
     gains: TrackingGains | None = None,
-    q0: Sequence[float] | None = None,
+    q0: Sequence[float] | NDArray[np.float64] | None = None,
     method: Method = "analytic",
 ) -> control.StateSpace:
     """Linearized closed loop at one parameter vector (nominal when omitted)."""

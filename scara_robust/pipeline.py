@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import cover as cover_mod
-from . import linearize, paper, synthesis
+from . import linearize, paper
+from . import synthesis as syn
 from .ctc import TrackingGains
 from .errors import ParameterError, ScaraRobustError
 from .io import (
@@ -80,7 +81,7 @@ class DesignResult:
     weights
         The performance weights ``M``, ``We``, ``Wu``.
     synthesis
-        One :class:`~scara_robust.synthesis.SynthesisResult` per structure.
+        One :class:`~scara_robust.syn.SynthesisResult` per structure.
     robust_stability
         Per structure: the compensator against every grid vertex and every validation point.
     worst_case
@@ -102,10 +103,10 @@ class DesignResult:
     family: linearize.Family
     validation: linearize.Family | None
     cover: cover_mod.CoverResult
-    weights: synthesis.PerformanceWeights
-    synthesis: Mapping[str, synthesis.SynthesisResult]
-    robust_stability: Mapping[str, synthesis.RobustStabilityResult]
-    robust_stability_validation: Mapping[str, synthesis.RobustStabilityResult]
+    weights: syn.PerformanceWeights
+    synthesis: Mapping[str, syn.SynthesisResult]
+    robust_stability: Mapping[str, syn.RobustStabilityResult]
+    robust_stability_validation: Mapping[str, syn.RobustStabilityResult]
     worst_case: Mapping[str, Any]
     mu: Mapping[str, Any]
     verifications: tuple[Verification, ...]
@@ -232,7 +233,7 @@ def run_design(
     levels: int | Sequence[int] = 3,
     structures: Sequence[str] = STRUCTURES,
     gains: TrackingGains | None = None,
-    weights: synthesis.PerformanceWeights | None = None,
+    weights: syn.PerformanceWeights | None = None,
     operating_points: Sequence[Sequence[float]] | None = None,
     n_validation: int = 200,
     seed: int = 0,
@@ -288,7 +289,7 @@ def run_design(
     box = default_box(robot) if box is None else box
     robot.check_box(box)
     gains = TrackingGains.coerce(gains, robot.n)
-    weights = synthesis.paper_weights(robot.n) if weights is None else weights
+    weights = syn.paper_weights(robot.n) if weights is None else weights
     names = ["linearize", "cover", *[f"synthesis:{s}" for s in structures], "robustness"]
     st = _Stages(names, progress, "design")
     checks: list[Verification] = []
@@ -343,7 +344,7 @@ def run_design(
             for l0, l1 in zip(gains.lambda0, gains.lambda1, strict=True)
         ]
         dist_bound = _disturbance_bound(robot, box, gains, family, disturbance)
-        results: dict[str, synthesis.SynthesisResult] = {}
+        results: dict[str, syn.SynthesisResult] = {}
         for s in structures:
             with st.stage(f"synthesis:{s}"):
                 dist = None
@@ -352,7 +353,7 @@ def run_design(
                         control.tf([float(b)], [1.0, l1, l0])
                         for b, l0, l1 in zip(dist_bound, gains.lambda0, gains.lambda1, strict=True)
                     ]
-                res = synthesis.synthesize(
+                res = syn.synthesize(
                     g0_joint, cov.W1, cov.W2, weights, s, dscale=dscale, disturbance=dist
                 )
             results[s] = res
@@ -367,13 +368,13 @@ def run_design(
                     f"closed-loop max real pole {res.closed_loop_max_real_pole:.3g}",
                 )
             )
-        rs: dict[str, synthesis.RobustStabilityResult] = {}
-        rs_val: dict[str, synthesis.RobustStabilityResult] = {}
+        rs: dict[str, syn.RobustStabilityResult] = {}
+        rs_val: dict[str, syn.RobustStabilityResult] = {}
         worst: dict[str, Any] = {}
         mu: dict[str, Any] = {}
         with st.stage("robustness"):
             for s, res in results.items():
-                rs[s] = synthesis.robust_stability(res, family.systems, s)
+                rs[s] = syn.robust_stability(res, family.systems, s)
                 checks.append(
                     Verification(
                         f"robust_stability_{s}",
@@ -383,7 +384,7 @@ def run_design(
                     )
                 )
                 if validation is not None:
-                    rs_val[s] = synthesis.robust_stability(res, validation.systems, s)
+                    rs_val[s] = syn.robust_stability(res, validation.systems, s)
                     checks.append(
                         Verification(
                             f"robust_stability_validation_{s}",
@@ -392,7 +393,7 @@ def run_design(
                             "samples stable with K",
                         )
                     )
-                mu[s] = synthesis.mu_analysis(res)
+                mu[s] = syn.mu_analysis(res)
                 worst[s] = _worst_case(robot, box, gains, family, res, s, worst_case_starts)
                 if worst[s]:
                     top = max(worst[s], key=lambda w: w.max_real_pole)
@@ -454,14 +455,14 @@ def _worst_case(
     box: UncertaintyBox,
     gains: TrackingGains,
     family: linearize.Family,
-    res: synthesis.SynthesisResult,
+    res: syn.SynthesisResult,
     structure: str,
     n_starts: int,
 ) -> list[Any]:
     """Local searches for the largest closed-loop pole, started from the worst vertices."""
     if n_starts <= 0:
         return []
-    rs = synthesis.robust_stability(res, family.systems, structure)
+    rs = syn.robust_stability(res, family.systems, structure)
     order = np.argsort(-rs.max_real_pole)[:n_starts]
     q0 = family.q0[0]
 
@@ -473,7 +474,7 @@ def _worst_case(
     bounds = list(zip(box.low.tolist(), box.high.tolist(), strict=True))
     out = []
     for i in order:
-        out.append(synthesis.worst_case_pole(plant, res, structure, family.params[int(i)], bounds))
+        out.append(syn.worst_case_pole(plant, res, structure, family.params[int(i)], bounds))
     return out
 
 
@@ -503,7 +504,7 @@ def run_simulations(
             design.box,
             P,
             K=K,
-            structure=None if K is None else name,
+            structure=None if K is None else name,  # type: ignore[arg-type]
             gains=design.gains,
             x0=x0,
             horizon=horizon,
@@ -798,7 +799,7 @@ def _write_results(
     timings: dict[str, float],
 ) -> None:
     """trajectories.npz, the figures and the animation into ``stage``."""
-    from . import simulate
+    from . import cover_plot, simulate
 
     t1 = time.perf_counter()
     simulate.save_trajectories(
@@ -822,7 +823,9 @@ def _write_results(
             stage / "joints_with.png",
             title=f"with the {with_key} compensator (paper's figure 4)",
         )
-    cover_mod.plot_cover(design.cover, design.family.G0, design.family.systems, stage / "cover.png")
+    cover_plot.plot_cover(
+        design.cover, design.family.G0, design.family.systems, stage / "cover.png"
+    )
     timings["figures"] = time.perf_counter() - t1
     if animation:
         from . import animate
@@ -864,7 +867,7 @@ def simulate_design(
             d.box,
             P,
             K=K,
-            structure=None if K is None else name,
+            structure=None if K is None else name,  # type: ignore[arg-type]
             gains=gains,
             progress=progress,
         )

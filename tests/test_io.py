@@ -104,5 +104,13 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
         atomic_write(target, fail)
     assert target.read_bytes() == b"old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bin"]
+
+    import os
+    import stat
+
+    ok = atomic_write(tmp_path / "new.txt", lambda t: t.write_text("x"))
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(ok.stat().st_mode) == 0o666 & ~mask
     with pytest.raises(DesignFileError, match="does not exist"):
         atomic_write(tmp_path / "missing" / "x.json", lambda t: t.write_text("x"))
