@@ -110,6 +110,9 @@ Method = Literal["etdab4", "etdrk4", "rk4"]
 FloatArray = NDArray[np.float64]
 _STRUCTURES = ("without", "prefilter", "two-dof")
 
+#: Batches are padded to a multiple of this many vertices (bit-identical results per vertex).
+_ROW_BLOCK = 16
+
 #: RK4's stability interval on the negative real axis, |h lambda| < 2.785.
 _RK4_STABILITY = 2.785
 
@@ -828,7 +831,13 @@ def _run_chunk(prob: _Problem, params: FloatArray, progress: bool = False) -> _C
             "the robot model changed on its way to the worker (its dynamics differ from the "
             "parent's); run without an executor or use a pickle-exact transport."
         )
-    batch = _Batch(prob, params)
+    # Pad the batch to a multiple of _ROW_BLOCK rows (copies of the last vertex): BLAS kernels
+    # treat left-over rows (and single rows, via gemv) with other summation orders, so without
+    # padding a vertex's last bits would depend on the size of the chunk it is simulated in.
+    V_real = params.shape[0]
+    pad = (-V_real) % _ROW_BLOCK
+    padded = np.concatenate([params, np.repeat(params[-1:], pad, axis=0)]) if pad else params
+    batch = _Batch(prob, padded)
     n, V, N = batch.n, batch.V, batch.N
     S, every = prob.n_steps, prob.out_every
     T = S // every + 1
@@ -879,6 +888,7 @@ def _run_chunk(prob: _Problem, params: FloatArray, progress: bool = False) -> _C
                 YR[alive, i] = batch.output_yr(z, sub * (j + 1))[alive]
     inv = np.empty(V, dtype=int)
     inv[batch.order] = np.arange(V)
+    inv = inv[:V_real]
     return _ChunkOut(
         q=Q[inv],
         qd=QD[inv],

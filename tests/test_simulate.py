@@ -1,0 +1,339 @@
+"""Batched nonlinear simulation: accuracy against solve_ivp, determinism, compensators,
+divergence, bad input, outputs and scale-out."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import multiprocessing
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from scara_robust import paper, simulate
+from scara_robust.errors import DivergenceError, SimulationError
+from scara_robust.uncertainty import UncertaintyBox
+
+STRUCTURES = ("without", "prefilter", "two-dof")
+
+
+def _K(structure: str, **kw: float) -> control.StateSpace | None:
+    return None if structure == "without" else simulate.example_compensator(structure, 4, **kw)
+
+
+@pytest.fixture(scope="module")
+def three_vertices(box):
+    """Nominal vertex and two opposite corners of Table 1."""
+    return np.array([box.nominal, box.low, box.high])
+
+
+# ----------------------------------------------------------------------------------------------
+# accuracy and determinism
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_batched_matches_tight_solve_ivp(sr60, box, three_vertices, structure):
+    # Reference: one DOP853 solve per vertex at rtol 1e-10 (simulate_reference). The test
+    # compensator's 50 rad/s roll-off keeps the reference affordable; the stiff case is below.
+    K = _K(structure, fast_pole=50.0)
+    res = simulate.simulate_grid(sr60, box, three_vertices, K=K)
+    q_ref, _ = simulate.simulate_reference(sr60, box, three_vertices, res.t, K=K, rtol=1e-10)
+    err = np.abs(res.q - q_ref).max(axis=1)  # (3 vertices, 4 joints), rad or m
+    assert err.max() < 1e-6, err
+    assert res.n_diverged == 0
+    assert res.t[-1] == pytest.approx(paper.SIM_HORIZON_S)
+
+
+@pytest.mark.parametrize("structure", ["prefilter", "two-dof"])
+def test_stiff_compensator_is_integrated_exactly(sr60, box, three_vertices, structure):
+    # A 1000 rad/s pole: classical RK4 at the robot's step (10 ms) would be unstable
+    # (|h lambda| = 10 > 2.8); the exponential scheme takes it in its linear part.
+    K = _K(structure, fast_pole=1000.0)
+    P = three_vertices[1:]
+    res = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0)
+    assert res.dt >= 0.005
+    q_ref, _ = simulate.simulate_reference(sr60, box, P, res.t, K=K, rtol=1e-10)
+    assert np.abs(res.q - q_ref).max() < 1e-6
+    with pytest.raises(DivergenceError):
+        simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0, method="rk4", dt=0.01)
+
+
+def test_check_accuracy_reports_the_deviation(sr60, box, three_vertices):
+    res = simulate.simulate_grid(sr60, box, three_vertices, horizon=5.0)
+    rep = simulate.check_accuracy(res, sr60, box, [0, 2], tolerance=1e-6)
+    assert rep.ok and rep.max_error.shape == (2, 4)
+    coarse = simulate.simulate_grid(sr60, box, three_vertices, horizon=5.0, dt=0.05, order=3)
+    rep2 = simulate.check_accuracy(coarse, sr60, box, [2], tolerance=1e-6)
+    assert not rep2.ok  # a coarse low-order run is caught
+
+
+def test_runs_are_bit_identical(sr60, box):
+    P = box.grid(2)[::5]
+    K = _K("two-dof")
+    a = simulate.simulate_grid(sr60, box, P, K=K, horizon=3.0)
+    b = simulate.simulate_grid(sr60, box, P, K=K, horizon=3.0)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd)
+    # at the same step, a vertex's result does not depend on the batch it is simulated in (the
+    # automatic step does: it follows the fastest pole of the batch)
+    c = simulate.simulate_grid(sr60, box, P[2:4], K=K, horizon=3.0, dt=a.dt)
+    assert np.array_equal(c.q, a.q[2:4])
+
+
+def test_nominal_vertex_follows_the_linear_closed_loop(sr60, box):
+    # On the nominal plant computed torque is exact: q = G0 y_r = M r plus the response to x0.
+    res = simulate.simulate_grid(sr60, box, box.nominal[None], horizon=10.0)
+    _, y_model = simulate.reference_model_response(res.t, 4)
+    G0 = control.ss([[0, 1], [-4, -3.2]], [[0], [4]], [[1, 0]], [[0]])
+    free = control.initial_response(G0, res.t, [0.0, 1.0]).outputs
+    expected = y_model + np.outer(free, [1.0, 1.0, 1.0, 0.0])
+    # joint 3 is offset by nothing at the nominal payload (gravity is compensated exactly)
+    assert np.abs(res.q[0] - expected).max() < 1e-7
+
+
+# ----------------------------------------------------------------------------------------------
+# compensators
+# ----------------------------------------------------------------------------------------------
+
+
+def test_two_dof_compensator_reduces_the_worst_rms_error(sr60, box):
+    P = box.grid(2)
+    base = simulate.simulate_grid(sr60, box, P)
+    comp = simulate.simulate_grid(sr60, box, P, K=_K("two-dof"))
+    assert comp.structure == "two-dof"
+    _, ym = simulate.reference_model_response(base.t, 4)
+    m0 = simulate.tracking_metrics(base, ym)
+    m1 = simulate.tracking_metrics(comp, ym)
+    red = simulate.compare(m0, m1)
+    assert all(x > 1.2 for x in red.worst_rms_error), red
+    # the integral action removes joint 3's gravity offset
+    assert abs(m0.per_joint[2].final_offset) > 0.2
+    assert abs(m1.per_joint[2].final_offset) < 0.5 * abs(m0.per_joint[2].final_offset)
+
+
+def test_structure_is_inferred_or_checked():
+    n = 4
+    pre = simulate.coerce_compensator(_K("prefilter"), n)
+    two = simulate.coerce_compensator(_K("two-dof"), n)
+    assert (pre.structure, two.structure) == ("prefilter", "two-dof")
+    assert simulate.coerce_compensator(None, n).structure == "without"
+    assert np.array_equal(two.B_q, np.asarray(_K("two-dof").B)[:, n:])
+    with pytest.raises(SimulationError, match="needs K with 4 inputs"):
+        simulate.coerce_compensator(_K("two-dof"), n, "prefilter")
+    with pytest.raises(SimulationError, match="8 inputs"):
+        simulate.coerce_compensator(_K("prefilter"), n, "two-dof")
+    with pytest.raises(SimulationError, match="needs a compensator"):
+        simulate.coerce_compensator(None, n, "two-dof")
+
+
+@pytest.mark.parametrize(
+    "K, match",
+    [
+        (control.ss(-np.eye(2), np.ones((2, 12)), np.ones((4, 2)), np.zeros((4, 12))), "12 inputs"),
+        (control.ss(-np.eye(2), np.ones((2, 4)), np.ones((3, 2)), np.zeros((3, 4))), "3 outputs"),
+        (
+            control.ss(-np.eye(2), np.ones((2, 4)), np.ones((4, 2)), np.zeros((4, 4)), 0.01),
+            "discrete",
+        ),
+        ("not a system", "StateSpace"),
+    ],
+)
+def test_bad_compensator_is_refused(sr60, box, K, match):
+    with pytest.raises(SimulationError, match=match):
+        simulate.simulate_grid(sr60, box, box.nominal[None], K=K, horizon=1.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# bad input and divergence
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"x0": [0.0] * 7}, "x0 has 7 entries"),
+        ({"x0": [0.0, 0, 0, np.nan, 1, 1, 1, 0]}, "non-finite"),
+        ({"horizon": 0.0}, "horizon"),
+        ({"horizon": -1.0}, "horizon"),
+        (
+            {"reference": lambda t: np.array([np.sin(t), 0, np.inf if t > 0.5 else 0, 0])},
+            "not finite",
+        ),
+        ({"reference": lambda t: np.zeros(3)}, "4 joint positions"),
+        ({"dt": -0.01}, "dt"),
+        ({"method": "euler"}, "unknown method"),
+    ],
+)
+def test_bad_input_is_refused(sr60, box, kwargs, match):
+    with pytest.raises(SimulationError, match=match):
+        simulate.simulate_grid(sr60, box, box.nominal[None], **{"horizon": 1.0, **kwargs})
+
+
+def test_bad_params_are_refused(sr60, box):
+    with pytest.raises(SimulationError, match="params must have shape"):
+        simulate.simulate_grid(sr60, box, np.zeros((2, 3)), horizon=1.0)
+
+
+def _friction_box() -> UncertaintyBox:
+    # nominal friction on joint 4 of 40 N m s/rad: at the 0 end, computed torque injects
+    # -40 N m s/rad of damping into a joint with about 0.25 kg m^2: unstable.
+    return UncertaintyBox.from_rows(
+        [("m4", 3.0, 2.0, 4.0, "mass", None), ("Fv4", 40.0, 0.0, 40.0, "friction", 3)]
+    )
+
+
+def test_diverging_vertex_is_marked_and_the_others_finish(sr60, tmp_path):
+    fbox = _friction_box()
+    P = np.array([[3.0, 40.0], [3.0, 0.0], [2.0, 40.0]])
+    res = simulate.simulate_grid(sr60, fbox, P, horizon=1.0, divergence_bound=50.0)
+    assert res.diverged.tolist() == [False, True, False]
+    t_div = res.diverged_at[1]
+    assert 0 < t_div < 1.0 and np.isnan(res.diverged_at[[0, 2]]).all()
+    assert np.isfinite(res.q[[0, 2]]).all()
+    after = res.t > t_div
+    assert np.isnan(res.q[1, after]).all() and np.isfinite(res.q[1, ~after]).all()
+    _, ym = simulate.reference_model_response(res.t, 4)
+    m = simulate.tracking_metrics(res, ym)
+    assert m.diverged_vertices == (1,) and m.diverged == 1
+    assert all(np.isfinite(j.worst_rms_error) for j in m.per_joint)
+    doc = simulate.simulation_summary({"without": m})
+    assert doc["without"]["diverged"] == 1 and doc["without"]["diverged_at_s"] == [t_div]
+    assert "1 of 3 vertices diverged" in simulate.format_table({"without": m})
+    png = simulate.plot_joint_family(res, ym, tmp_path / "div.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(DivergenceError, match="every one of the 1 vertices"):
+        simulate.simulate_grid(sr60, fbox, P[1:2], horizon=1.0, divergence_bound=50.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# reference model, metrics, files
+# ----------------------------------------------------------------------------------------------
+
+
+def test_reference_model_response_is_exact():
+    t = np.linspace(0.0, 20.0, 20001)
+    r, ym = simulate.reference_model_response(t, 4)
+    np.testing.assert_allclose(r, np.sin(t)[:, None] * np.ones(4), atol=1e-15)
+    # closed form of wm^2 / (s^2 + 2 xi wm s + wm^2) driven by sin(t) from rest (wm 2, xi 0.8):
+    # steady state |M(j)| sin(t + arg M(j)) plus the free response fixing y(0) = y'(0) = 0
+    Mj = 4.0 / (-1.0 + 3.2j + 4.0)
+    a, ph = abs(Mj), np.angle(Mj)
+    sig, wd = 1.6, np.sqrt(4.0 - 1.6**2)
+    y0, yd0 = -a * np.sin(ph), -a * np.cos(ph)
+    c1 = y0
+    c2 = (yd0 + sig * c1) / wd
+    exact = a * np.sin(t + ph) + np.exp(-sig * t) * (c1 * np.cos(wd * t) + c2 * np.sin(wd * t))
+    np.testing.assert_allclose(ym, exact[:, None] * np.ones(4), atol=1e-10)
+    # per-joint (num, den) and transfer functions give the same
+    _, ym2 = simulate.reference_model_response(
+        t[:200], 4, M=[control.tf([4.0], [1.0, 3.2, 4.0])] * 4
+    )
+    np.testing.assert_allclose(ym2, ym[:200], atol=1e-12)
+
+
+def test_metrics_on_known_trajectories(sr60, box):
+    res = simulate.simulate_grid(sr60, box, box.grid(2)[:3], horizon=1.0)
+    _, ym = simulate.reference_model_response(res.t, 4)
+    offsets = np.array([0.1, -0.3, 0.2])
+    q = ym[None] + offsets[:, None, None] * np.array([1.0, 2.0, 3.0, 4.0])
+    fake = dataclasses.replace(res, q=q)
+    m = simulate.tracking_metrics(fake, ym)
+    for j, jm in enumerate(m.per_joint):
+        assert jm.worst_rms_error == pytest.approx(0.3 * (j + 1))
+        assert jm.max_spread == pytest.approx(0.5 * (j + 1))
+        assert jm.final_offset == pytest.approx(-0.3 * (j + 1))
+        assert jm.worst_vertex == 1
+    assert [jm.unit for jm in m.per_joint] == ["rad", "rad", "m", "rad"]
+    half = dataclasses.replace(fake, q=ym[None] + 0.5 * (q - ym[None]), structure="two-dof")
+    red = simulate.compare(m, simulate.tracking_metrics(half, ym))
+    assert red.worst_rms_error == pytest.approx((2.0,) * 4)
+    assert red.max_spread == pytest.approx((2.0,) * 4)
+
+
+def test_trajectories_file_and_figures(sr60, box, tmp_path):
+    P = box.grid(2)[:4]
+    fams = {s: simulate.simulate_grid(sr60, box, P, K=_K(s), horizon=2.0) for s in STRUCTURES}
+    r, ym = simulate.reference_model_response(fams["without"].t, 4)
+    path = simulate.save_trajectories(
+        tmp_path / "trajectories.npz",
+        without=fams["without"],
+        with_={"prefilter": fams["prefilter"], "two-dof": fams["two-dof"]},
+        r=r,
+        y_model=ym,
+        include_qd=True,
+    )
+    d = simulate.load_trajectories(path)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    T = fams["without"].t.size
+    assert d["t"].shape == (T,) and d["params"].shape == (4, 5)
+    assert d["param_names"].tolist() == list(box.names)
+    for key in ("q_without", "q_with", "q_with_prefilter", "q_with_two_dof", "qd_without"):
+        assert d[key].shape == (4, T, 4), key
+    assert np.array_equal(d["q_with"], fams["two-dof"].q)
+    assert np.array_equal(d["q_with_prefilter"], fams["prefilter"].q)
+    assert d["r"].shape == d["y_model"].shape == (T, 4)
+    assert d["payload_mass"].tolist() == P[:, 0].tolist()
+    assert str(d["urdf"]) == str(sr60.urdf_path)
+    for name in ("joints_without.png", "joints_with.png"):
+        fam = fams["without"] if "without" in name else fams["two-dof"]
+        png = simulate.plot_joint_family(fam, ym, tmp_path / name)
+        assert png.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(SimulationError, match="other time grid"):
+        short = simulate.simulate_grid(sr60, box, P, horizon=1.0)
+        simulate.save_trajectories(
+            tmp_path / "x.npz", without=fams["without"], with_={"two-dof": short}, r=r, y_model=ym
+        )
+
+
+def test_summary_section_follows_the_contract(sr60, box):
+    P = box.grid(2)[:2]
+    fams = {s: simulate.simulate_grid(sr60, box, P, K=_K(s), horizon=1.0) for s in STRUCTURES}
+    _, ym = simulate.reference_model_response(fams["without"].t, 4)
+    metrics = {k: simulate.tracking_metrics(v, ym) for k, v in fams.items()}
+    doc = simulate.simulation_summary(metrics)
+    for s in STRUCTURES:
+        per = doc[s]["per_joint"]
+        assert len(per) == 4
+        assert {"worst_rms_error", "max_spread", "final_offset"} <= set(per[0])
+    assert set(doc["reduction"]) == {"prefilter", "two-dof"}
+    table = simulate.format_summary_table(doc)
+    assert table == simulate.format_table(metrics)
+    assert "two-dof" in table and "joint4" in table
+
+
+# ----------------------------------------------------------------------------------------------
+# scale-out
+# ----------------------------------------------------------------------------------------------
+
+
+def test_process_pool_gives_identical_results(sr60, box):
+    P = box.grid(2)[::4]
+    K = _K("two-dof")
+    single = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0)
+    ctx = multiprocessing.get_context("spawn")  # OpenMP in the parent does not survive fork
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:
+        split = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0, executor=pool, chunk_size=3)
+    assert np.array_equal(single.q, split.q)
+    assert np.array_equal(single.y_r, split.y_r)
+    assert np.array_equal(single.diverged_at, split.diverged_at, equal_nan=True)
+
+
+def test_dask_cluster_gives_identical_results(sr60, box):
+    distributed = pytest.importorskip(
+        "dask.distributed",
+        reason="dask[distributed] is an optional extra: pip install 'dask[distributed]'",
+    )
+    P = box.grid(2)[1::5]
+    single = simulate.simulate_grid(sr60, box, P, horizon=2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with (
+            distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster,
+            distributed.Client(cluster) as client,
+        ):
+            split = simulate.simulate_grid(sr60, box, P, horizon=2.0, executor=client, chunk_size=2)
+    assert np.array_equal(single.q, split.q)
