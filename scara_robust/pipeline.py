@@ -757,10 +757,8 @@ def reproduce(
     r, y_model = simulate.reference_model_response(first.t, robot.n)
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     with staged_output(out_dir) as stage:
-        t_files = time.perf_counter()
         save_design(design.to_design(Path(out_dir)), stage / "design.json")
         _write_results(stage, design, sims, r, y_model, animation=animation, timings=timings)
-        timings["files"] = time.perf_counter() - t_files
         timings["total"] = time.perf_counter() - t0
         doc = summary_document(design, sims, metrics, timings)
         doc["passed"] = design.passed and _simulation_checks(doc)
@@ -801,7 +799,7 @@ def _write_results(
     """trajectories.npz, the figures and the animation into ``stage``."""
     from . import cover_plot, simulate
 
-    t1 = time.perf_counter()
+    t0 = time.perf_counter()
     simulate.save_trajectories(
         stage / "trajectories.npz",
         without=sims["without"],
@@ -809,6 +807,8 @@ def _write_results(
         r=r,
         y_model=y_model,
     )
+    t1 = time.perf_counter()
+    timings["trajectories"] = t1 - t0
     simulate.plot_joint_family(
         sims["without"],
         y_model,
