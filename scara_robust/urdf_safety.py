@@ -183,6 +183,21 @@ def resolve_mesh_path(
                     f"and not found near '{urdf_dir}'. Pass package_map={{'{pkg}': '/path/to/{pkg}'}} "
                     "(CLI: --package NAME=DIR)."
                 )
+            # A folder found by name above the URDF's folder is taken for a package only if it has
+            # a ROS manifest: otherwise 'package://home/...' or 'package://tmp/...' would open the
+            # whole of /home or /tmp.
+            if (
+                not allow_outside
+                and not _is_within(base, [urdf_dir])
+                and not (base / "package.xml").is_file()
+            ):
+                raise UnsafePathError(
+                    f"mesh '{filename}' names package '{pkg}', found as the folder '{base}' outside "
+                    f"the URDF folder '{urdf_dir}'; that folder has no package.xml, so it is not "
+                    f"taken for a package. Pass package_map={{'{pkg}': '/path/to/{pkg}'}} (CLI: "
+                    "--package NAME=DIR) or allow it explicitly (allow_outside_paths=True, CLI "
+                    "--allow-outside-paths)."
+                )
             roots.append(base)
         candidate = (base / rel).resolve()
     elif parsed.scheme == "file":
