@@ -574,7 +574,7 @@ def mesh_urdf(folder: Path, filename: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("kind", ["dotdot", "absolute", "package"])
+@pytest.mark.parametrize("kind", ["dotdot", "absolute", "package", "package_ancestor"])
 def test_mesh_paths_outside_the_urdf_folder_are_refused(tmp_path, kind):
     secret = tmp_path / "private" / "secret.stl"
     secret.parent.mkdir()
@@ -583,6 +583,8 @@ def test_mesh_paths_outside_the_urdf_folder_are_refused(tmp_path, kind):
         "dotdot": "../../private/secret.stl",
         "absolute": str(secret),
         "package": "package://arm/../../private/secret.stl",
+        # a "package" found by name above the URDF (here: the test's temporary folder)
+        "package_ancestor": f"package://{tmp_path.name}/private/secret.stl",
     }[kind]
     urdf = mesh_urdf(tmp_path / "shared" / "arm", filename)
     write_npz(tmp_path / "tr.npz", urdf=urdf)
@@ -596,6 +598,31 @@ def test_mesh_paths_outside_the_urdf_folder_are_refused(tmp_path, kind):
     )
     meshes = [p for p, o in objects_of(out.read_text()).items() if is_triangle_mesh(o)]
     assert res.size_bytes > 0 and any(p.endswith("link1_0") for p in meshes)
+
+
+@pytest.mark.parametrize("manifest", [True, False])
+def test_sibling_ros_package_needs_a_manifest(tmp_path, manifest):
+    # a catkin-style workspace: src/arm_description/urdf/arm.urdf uses package://arm_meshes/...
+    meshes = tmp_path / "ws" / "src" / "arm_meshes"
+    meshes.mkdir(parents=True)
+    shutil.copy(MESH_ARM.parent / "meshes" / "link1.stl", meshes / "link1.stl")
+    if manifest:
+        (meshes / "package.xml").write_text("<package><name>arm_meshes</name></package>")
+    urdf = mesh_urdf(
+        tmp_path / "ws" / "src" / "arm_description" / "urdf", "package://arm_meshes/link1.stl"
+    )
+    write_npz(tmp_path / "tr.npz", urdf=urdf)
+    if manifest:
+        res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
+        assert res.warnings == ()
+    else:
+        with pytest.raises(UnsafePathError, match=r"package\.xml"):
+            animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
+        # the package map says where the package is: fine
+        res = animate_trajectories(
+            tmp_path / "tr.npz", tmp_path / "a.html", fps=10, package_map={"arm_meshes": meshes}
+        )
+        assert res.warnings == ()
 
 
 def test_missing_mesh_warns_and_draws_a_box(tmp_path):
