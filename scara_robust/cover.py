@@ -42,8 +42,11 @@ Method (and why)
 2. **Rational over-bound per diagonal entry.** For each target magnitude ``d(ω)`` we fit
    ``|W(jω)|² = N(ω²)/D(ω²)`` with ``N, D`` polynomials of degree ``order`` and solve the
    log-Chebyshev problem ``min γ  s.t.  d² ≤ N/D ≤ γ d²`` on the fit grid by bisection on ``γ``,
-   each step a small linear program (HiGHS); ``N, D > 0`` on a wider grid and at ``ω = 0`` and
-   ``ω → ∞`` makes them spectrally factorizable, and the factor with left-half-plane roots
+   each step a small linear program (HiGHS) bracketed by one first LP; among the feasible
+   points of a level the LP picks the one with the smallest summed relative over-bound
+   ``(N − d² D)/(d² D_ref)``, so the weight is tight in the median and not only at its worst
+   frequency; ``N, D > 0`` on a wider grid and at ``ω = 0`` and ``ω → ∞`` makes them
+   spectrally factorizable, and the factor with left-half-plane roots
    gives a stable, minimum-phase ``W`` of the chosen order. The asymptotic values of the
    per-frequency optimum at DC and at ``hf_omega`` (numerical infinity) are constraints of the
    same LP, so the weights over-bound the DC and high-frequency gains too.
@@ -56,7 +59,7 @@ Method (and why)
    diagonal left scaling, ``E_i E_i^H ⪯ X2``), so that ``W2`` carries the frequency shape; then the
    one-sided optimum of ``W1`` *given the fitted* ``|W2(jω)|`` is computed and ``W1`` fitted to
    it, so ``W1`` absorbs both the fitting error of ``W2`` and what a right scaling gains on
-   coupled joints. On the SR 60-like family this gives a median gap of ~0.5 dB between
+   coupled joints. On the SR 60 family this gives a median gap of ~0.25 dB between
    ``|W1,kk W2,kk|`` and the per-frequency optimum product, against ~6 dB for fitting both
    weights to the balanced optimum (``split="balanced"``). ``passes > 1`` alternates further
    (``W2`` given ``W1``, ``W1`` given ``W2``); it did not help on that family. The two-sided
@@ -620,6 +623,9 @@ def fit_magnitude_overbound(
     if r == 0:
         k = math.sqrt(max(L.max(), L_dc, L_hf))
         return control.tf([k], [1.0])
+    # work with targets normalised to a peak of 1 (LP tolerances are absolute)
+    unit = max(float(L.max()), L_dc, L_hf)
+    L, L_dc, L_hf = L / unit, L_dc / unit, L_hf / unit
 
     wc = math.sqrt(float(omega.min()) * float(omega.max()))
     x = (omega / wc) ** 2
@@ -649,12 +655,20 @@ def fit_magnitude_overbound(
         [np.zeros(x.size), np.zeros(xs.size), -s_prof, np.zeros(4)],
     )
     A_base = np.vstack(base_rows)
-    cost = np.concatenate([np.zeros(r + 1), (Vs / s_prof[:, None]).sum(axis=0)])
     del zeros_f
 
     L_top = max(L_hf, L[-1])
+    # among the feasible points of a level, prefer the one with the smallest relative
+    # over-bound (N - L D) / (L s) summed over the grid (tight in the median, not only in the max)
+    s_fit = (1.0 + x) ** r
+    c_l1 = np.concatenate(
+        [(Vx / (L * s_fit)[:, None]).sum(axis=0), -(Vx / s_fit[:, None]).sum(axis=0)]
+    )
 
-    def solve(gamma: float | None, c: np.ndarray = cost) -> np.ndarray | None:
+    # minimal D (relative to its normalisation): bounded, a valid selector of last resort
+    c_feas = np.concatenate([np.zeros(r + 1), (Vs / s_prof[:, None]).sum(axis=0)])
+
+    def solve(gamma: float | None, c: np.ndarray = c_l1) -> np.ndarray | None:
         if gamma is None:
             A, b = A_base, base_b
         else:
@@ -668,25 +682,24 @@ def fit_magnitude_overbound(
             b = np.concatenate([base_b, np.zeros(A_up.shape[0])])
         rs = np.abs(A).max(axis=1)
         rs[rs == 0] = 1.0
-        res = linprog(
-            c,
-            A_ub=A / rs[:, None],
-            b_ub=b / rs,
-            bounds=[(None, None)] * (2 * r + 2),
-            method="highs",
-        )
-        if res.status != 0 or res.x is None:
-            return None
-        return np.asarray(res.x)
+        for cost in (c, c_feas):  # c_feas: plain feasibility, if HiGHS calls c unbounded
+            res = linprog(
+                cost,
+                A_ub=A / rs[:, None],
+                b_ub=b / rs,
+                bounds=[(None, None)] * (2 * r + 2),
+                method="highs",
+            )
+            if res.status == 0 and res.x is not None:
+                return np.asarray(res.x)
+            if res.status != 3:  # infeasible (or failed): the other cost will not help
+                return None
+        return None
 
     # bracket: one LP minimising the relative over-bound (N - L D) / (L s) summed over the
     # grid gives a feasible level gamma0 close to the optimum; the constant weight is the
     # fallback (always feasible)
-    s_fit = (1.0 + x) ** r
-    c_l1 = np.concatenate(
-        [(Vx / (L * s_fit)[:, None]).sum(axis=0), -(Vx / s_fit[:, None]).sum(axis=0)]
-    )
-    best = solve(None, c_l1)
+    best = solve(None)
     g_hi = math.inf
     if best is not None:
         Nv, Dv = Vx @ best[: r + 1], Vx @ best[r + 1 :]
@@ -714,8 +727,12 @@ def fit_magnitude_overbound(
             lo = mid
         else:
             hi, best = mid, sol
-    n_c, d_c = best[: r + 1], best[r + 1 :]
-    num = _spectral_factor(n_c, xs)
+    n_c, d_c = best[: r + 1].copy(), best[r + 1 :]
+    # enforce the asymptotic constraints exactly (the LP meets them only to its tolerance);
+    # raising n_0 or n_r only raises N(x) for x >= 0, so the over-bound is kept
+    n_c[-1] = max(n_c[-1], L_hf * d_c[-1])
+    n_c[0] = max(n_c[0], L_dc * d_c[0])
+    num = _spectral_factor(n_c, xs) * math.sqrt(unit)
     den = _spectral_factor(d_c, xs)
     # back to s: polynomials in sigma = s / wc, highest power first
     num_s = num / wc ** np.arange(num.size - 1, -1, -1)
@@ -1493,12 +1510,14 @@ def _barrier_trace(
     ``E`` has shape (F, K, p, m) and is normalised so that ``max_k ||E_k||_F = 1``. The barrier
     ``−log det [diag(a) E^H; E diag(b)] = −Σ log b − log det(diag(a) − E^H diag(1/b) E)`` is
     evaluated through the m×m Schur complement (self-concordant, so Newton needs few steps).
-    With ``one_sided`` the ``b`` are fixed to 1. Returns ``a`` (F, m) and ``y = 1/b`` (F, p).
+    Every frequency follows its own central path (its own ``t``) and drops out of the batch
+    when its duality gap ``K(m + p)/t`` is below ``gap_tol`` times its objective. With
+    ``one_sided`` the ``b`` are fixed to 1. Returns ``a`` (F, m) and ``y = 1/b`` (F, p).
     """
     F, K, p, m = E.shape
-    EH = np.conj(np.swapaxes(E, -1, -2))  # (F, K, m, p)
+    EH_all = np.conj(np.swapaxes(E, -1, -2))  # (F, K, m, p)
     # outer products of the rows of E, so that E^H diag(y) E = outer @ y
-    outer = np.einsum("fkpi,fkpj->fkijp", np.conj(E), E).reshape(F, K * m * m, p)
+    outer_all = np.einsum("fkpi,fkpj->fkijp", np.conj(E), E).reshape(F, K * m * m, p)
     a = np.full((F, m), 2.0)
     b = np.ones((F, p))
     nv = m if one_sided else m + p
@@ -1506,96 +1525,116 @@ def _barrier_trace(
     eye_m = np.eye(m)
     diag_p = np.arange(p)
 
-    def slack(a_: np.ndarray, b_: np.ndarray) -> np.ndarray:
-        M = (outer @ (1.0 / b_)[:, :, None].astype(complex)).reshape(F, K, m, m)
-        return eye_m * a_[:, None, None, :] - M
-
     def objective(a_: np.ndarray, b_: np.ndarray) -> np.ndarray:
         return a_.sum(axis=1) + (0.0 if one_sided else b_.sum(axis=1))
 
-    def barrier_value(a_: np.ndarray, b_: np.ndarray, t_: float) -> np.ndarray:
+    def slack(outer_: np.ndarray, a_: np.ndarray, b_: np.ndarray) -> np.ndarray:
+        M = (outer_ @ (1.0 / b_)[:, :, None].astype(complex)).reshape(-1, K, m, m)
+        return eye_m * a_[:, None, None, :] - M
+
+    def barrier_value(
+        outer_: np.ndarray, a_: np.ndarray, b_: np.ndarray, t_: np.ndarray
+    ) -> np.ndarray:
         good = (a_.min(axis=1) > 0) & (b_.min(axis=1) > 0)
         b_safe = np.where(good[:, None], b_, 1.0)
-        _, ok, ld = _cholesky(slack(np.where(good[:, None], a_, 1.0), b_safe))
+        _, ok, ld = _cholesky(slack(outer_, np.where(good[:, None], a_, 1.0), b_safe))
         val = t_ * objective(a_, b_) - ld.sum(axis=1)
         if not one_sided:
             val = val - K * np.log(b_safe).sum(axis=1)
         return np.where(good & ok.all(axis=1), val, np.inf)
 
-    f0 = objective(a, b)
-    t = float(m_bar / max(float(f0.min()), 1e-12))
-    for _ in range(60):
-        stalled = np.zeros(F, dtype=bool)
-        for _ in range(max_newton):
-            Lc, _, _ = _cholesky(slack(a, b))
-            Q = _hpd_inverse(Lc)  # (F, K, m, m)
-            g = np.empty((F, nv))
-            H = np.empty((F, nv, nv))
-            g[:, :m] = t - np.einsum("fkjj->fj", Q).real
-            H[:, :m, :m] = (np.abs(Q) ** 2).sum(axis=1)
-            if not one_sided:
-                ib = 1.0 / b
-                P = _mm(Q, EH)  # (F, K, m, p)
-                R = _mm(E, P)  # (F, K, p, p): E Q E^H
-                Rd = np.einsum("fkii->fi", R).real
-                g[:, m:] = t - K * ib - Rd * ib**2
-                Hab = (np.abs(P) ** 2).sum(axis=1) * ib[:, None, :] ** 2
-                H[:, :m, m:] = Hab
-                H[:, m:, :m] = np.swapaxes(Hab, -1, -2)
-                H[:, m:, m:] = (
-                    (np.abs(R) ** 2).sum(axis=1) * ib[:, :, None] ** 2 * ib[:, None, :] ** 2
-                )
-                H[:, m + diag_p, m + diag_p] += K * ib**2 + 2.0 * Rd * ib**3
-            dz = -np.linalg.solve(H, g[..., None])[..., 0]
-            lam2 = -(g * dz).sum(axis=1)
-            active = (lam2 / 2.0 > newton_tol) & ~stalled
-            if not active.any():
-                break
-            dz[~active] = 0.0
-            # inside the quadratic-convergence region (λ < 1/4) the full step of a
-            # self-concordant function stays in the Dikin ellipsoid (feasible) and decreases the
-            # barrier: take it without evaluating anything. Elsewhere backtrack from the full
-            # step (feasibility + Armijo).
-            lam = np.sqrt(np.maximum(lam2, 0.0))
-            alpha = np.ones(F)
-            ok = ~active | (lam < 0.25)
-            if not ok.all():
-                val0 = barrier_value(a, b, t)
-                slope = (g * dz).sum(axis=1)
-                far = ~ok
-                for _ in range(40):
-                    a_new = a + alpha[:, None] * dz[:, :m]
-                    b_new = b if one_sided else b + alpha[:, None] * dz[:, m:]
-                    val = barrier_value(a_new, b_new, t)
-                    ok = (val <= val0 + 0.25 * alpha * slope) | ~far
-                    if ok.all():
-                        break
-                    alpha = np.where(ok, alpha, 0.5 * alpha)
-            stalled |= ~ok
-            alpha = np.where(ok, alpha, 0.0)
-            a = a + alpha[:, None] * dz[:, :m]
-            if not one_sided:
-                b = b + alpha[:, None] * dz[:, m:]
-        if m_bar / t < gap_tol * float(objective(a, b).min()):
+    t = m_bar / np.maximum(objective(a, b), 1e-12)
+    done = np.zeros(F, dtype=bool)
+    stalled = np.zeros(F, dtype=bool)
+    beta_mem = np.full(F, 1.0 / 16.0)  # last accepted predictor length, per frequency
+    for _ in range(60 * max_newton):
+        act = np.flatnonzero(~done)
+        if act.size == 0:
             break
-        # predictor along the central path: x(μt) ≈ x(t) + (μ − 1) t dx/dt, dx/dt = −H⁻¹ c / t
-        c = np.ones((F, nv))
-        dx = -np.linalg.solve(H, c[..., None])[..., 0] * ((mu - 1.0) * t)
-        beta = np.ones(F)
-        t_new = t * mu
-        val_c = barrier_value(a, b, t_new)
-        for _ in range(30):
-            a_new = a + beta[:, None] * dx[:, :m]
-            b_new = b if one_sided else b + beta[:, None] * dx[:, m:]
-            ok = barrier_value(a_new, b_new, t_new) <= val_c
-            if ok.all():
-                break
-            beta = np.where(ok, beta, 0.5 * beta)
-        beta = np.where(ok, beta, 0.0)
-        a = a + beta[:, None] * dx[:, :m]
+        Ea, EHa, outer = E[act], EH_all[act], outer_all[act]
+        aa, ba, ta = a[act], b[act], t[act]
+        n_act = act.size
+
+        Lc, _, ld_cur = _cholesky(slack(outer, aa, ba))
+        Q = _hpd_inverse(Lc)  # (n, K, m, m)
+        barrier_cur = -ld_cur.sum(axis=1) - (0.0 if one_sided else K * np.log(ba).sum(axis=1))
+        obj_cur = objective(aa, ba)
+        g = np.empty((n_act, nv))
+        H = np.empty((n_act, nv, nv))
+        g[:, :m] = ta[:, None] - np.einsum("fkjj->fj", Q).real
+        H[:, :m, :m] = (np.abs(Q) ** 2).sum(axis=1)
         if not one_sided:
-            b = b + beta[:, None] * dx[:, m:]
-        t = t_new
+            ib = 1.0 / ba
+            P = _mm(Q, EHa)  # (n, K, m, p)
+            R = _mm(Ea, P)  # (n, K, p, p): E Q E^H
+            Rd = np.einsum("fkii->fi", R).real
+            g[:, m:] = ta[:, None] - K * ib - Rd * ib**2
+            Hab = (np.abs(P) ** 2).sum(axis=1) * ib[:, None, :] ** 2
+            H[:, :m, m:] = Hab
+            H[:, m:, :m] = np.swapaxes(Hab, -1, -2)
+            H[:, m:, m:] = (np.abs(R) ** 2).sum(axis=1) * ib[:, :, None] ** 2 * ib[:, None, :] ** 2
+            H[:, m + diag_p, m + diag_p] += K * ib**2 + 2.0 * Rd * ib**3
+        dz = -np.linalg.solve(H, g[..., None])[..., 0]
+        lam2 = -(g * dz).sum(axis=1)
+        centred = (lam2 / 2.0 <= newton_tol) | stalled[act]
+        gap_ok = m_bar / ta < gap_tol * obj_cur
+        done[act[centred & gap_ok]] = True
+
+        # Newton step where not centred: inside the quadratic-convergence region (λ < 1/4) the
+        # full step of a self-concordant function stays in the Dikin ellipsoid (feasible) and
+        # decreases the barrier, take it as is; elsewhere backtrack (feasibility + Armijo)
+        mv = np.flatnonzero(~centred)
+        if mv.size:
+            lam = np.sqrt(np.maximum(lam2[mv], 0.0))
+            alpha = np.ones(mv.size)
+            far = lam >= 0.25
+            if far.any():
+                rows = mv[far]
+                dzf = dz[rows]
+                val0 = ta[rows] * obj_cur[rows] + barrier_cur[rows]
+                slope = (g[rows] * dzf).sum(axis=1)
+                # start a few halvings above the guaranteed damped step 1/(1 + λ)
+                af = np.minimum(1.0, 4.0 / (1.0 + lam[far]))
+                okf = np.zeros(rows.size, dtype=bool)
+                for _ in range(40):
+                    a_new = aa[rows] + af[:, None] * dzf[:, :m]
+                    b_new = ba[rows] if one_sided else ba[rows] + af[:, None] * dzf[:, m:]
+                    val = barrier_value(outer[rows], a_new, b_new, ta[rows])
+                    okf = val <= val0 + 0.25 * af * slope
+                    if okf.all():
+                        break
+                    af = np.where(okf, af, 0.5 * af)
+                stalled[act[rows[~okf]]] = True  # no representable decrease: centred enough
+                alpha[far] = np.where(okf, af, 0.0)
+            aa[mv] += alpha[:, None] * dz[mv, :m]
+            if not one_sided:
+                ba[mv] += alpha[:, None] * dz[mv, m:]
+
+        # centred but not accurate enough: raise t, with a predictor step along the central
+        # path x(μt) ≈ x(t) − (μ − 1) t H⁻¹ c, shortened until feasible and not worse
+        up = np.flatnonzero(centred & ~gap_ok)
+        if up.size:
+            dx = -np.linalg.solve(H[up], np.ones((up.size, nv, 1)))[..., 0]
+            dx *= ((mu - 1.0) * ta[up])[:, None]
+            t_new = ta[up] * mu
+            val_c = t_new * obj_cur[up] + barrier_cur[up]
+            beta = np.minimum(1.0, 2.0 * beta_mem[act[up]])
+            okp = np.zeros(up.size, dtype=bool)
+            for _ in range(30):
+                a_new = aa[up] + beta[:, None] * dx[:, :m]
+                b_new = ba[up] if one_sided else ba[up] + beta[:, None] * dx[:, m:]
+                okp = barrier_value(outer[up], a_new, b_new, t_new) <= val_c
+                if okp.all():
+                    break
+                beta = np.where(okp, beta, 0.5 * beta)
+            beta = np.where(okp, beta, 0.0)
+            beta_mem[act[up]] = np.maximum(beta, 1.0 / 1024.0)
+            aa[up] += beta[:, None] * dx[:, :m]
+            if not one_sided:
+                ba[up] += beta[:, None] * dx[:, m:]
+            ta[up] = t_new
+            stalled[act[up]] = False
+        a[act], b[act], t[act] = aa, ba, ta
     return a, 1.0 / b
 
 
