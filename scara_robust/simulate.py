@@ -569,6 +569,24 @@ def _phi_functions(hL: FloatArray, k_max: int = 3) -> list[FloatArray]:
     return [E[:N, k * N : (k + 1) * N] for k in range(m)]
 
 
+def _phi_times(hL: FloatArray, B: FloatArray, k_max: int) -> list[FloatArray]:
+    """``[exp(hL), phi_1(hL) B, ..., phi_kmax(hL) B]`` from the exponential of a smaller matrix.
+
+    ``exp([[hL, B, 0, ..], [0, 0, I, ..], ..., [0, ..., 0]])`` (identity blocks of ``B``'s width
+    ``m``) has these in its first block row; size ``N + k_max m`` instead of ``(k_max + 1) N``.
+    """
+    N, m = B.shape
+    size = N + k_max * m
+    W = np.zeros((size, size))
+    W[:N, :N] = hL
+    W[:N, N : N + m] = B
+    for k in range(1, k_max):
+        r0 = N + (k - 1) * m
+        W[r0 : r0 + m, r0 + m : r0 + 2 * m] = np.eye(m)
+    E = scipy.linalg.expm(W)
+    return [E[:N, :N]] + [E[:N, N + k * m : N + (k + 1) * m] for k in range(k_max)]
+
+
 def _lagrange_monomials(nodes: Sequence[float]) -> FloatArray:
     """``A[i, k]``: coefficient of ``theta^k`` in the Lagrange basis polynomial of ``nodes[i]``."""
     x = np.asarray(nodes, dtype=float)
@@ -591,6 +609,15 @@ def _quadrature_weights(
         h * sum(math.factorial(k) * A[i, k] * phis[k + 1] for k in range(deg))
         for i in range(len(nodes))
     ]
+
+
+def _frictions(robot: Robot, box: UncertaintyBox, params: FloatArray) -> FloatArray:
+    """``(V, n)`` viscous friction of each vertex (what ``robot.plant(box, p).friction`` gives)."""
+    out = np.tile(np.asarray(robot.friction_nominal, dtype=float), (params.shape[0], 1))
+    for k, par in enumerate(box.parameters):
+        if par.kind == "friction" and par.joint is not None:
+            out[:, par.joint] = params[:, k]
+    return out
 
 
 class _Batch:
@@ -618,8 +645,7 @@ class _Batch:
                 plant = robot.plant(box, self.params[start])
                 self.groups.append((start, i, pin.ModelPool(plant.model, th)))
                 start = i
-        for i in range(V):
-            frictions[i] = robot.plant(box, self.params[i]).friction
+        frictions[:] = _frictions(robot, box, self.params)
         # F_0 - F_i as (n, V) column-major, multiplied with qd^T in the torque.
         self.dF_T = np.asfortranarray((nominal.friction[None, :] - frictions).T)
         self.l0 = prob.lambda0
@@ -691,10 +717,15 @@ class _Batch:
         part over step ``i`` to the cubic interpolating ``r`` at thirds of the step.
         """
         p = self.prob.order
-        phis = _phi_functions(h * L, max(p, 4))
+        n = Bf.shape[1]
+        # phi_k(hL) applied to [P, B_f] only (P selects the qd rows that g enters)
+        Pq = np.zeros((L.shape[0], n))
+        Pq[sl] = np.eye(n)
+        phis = _phi_times(h * L, np.hstack([Pq, Bf]), max(p, 4))
         S = (R.shape[0] - 1) // 3
         Wr = _quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])
-        F = sum(R[i : i + 3 * S : 3] @ (Wr[i] @ Bf).T for i in range(4))
+        F = sum(R[i : i + 3 * S : 3] @ Wr[i][:, n:].T for i in range(4))
+        sl = slice(0, n)
         return {
             "ET": np.ascontiguousarray(phis[0].T),
             "W_ab": self._stack(_quadrature_weights(phis, h, [-i for i in range(p)]), sl),
@@ -925,7 +956,7 @@ def _robot_loop_omega(
         data = ref.model.createData()
         Minv = np.array(pin.computeMinverse(ref.model, data, q0))
         Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        fr = np.array([robot.plant(box, p).friction for p in rows])
+        fr = _frictions(robot, box, rows)
         dF = fr - ref.friction[None, :]
         Ab = np.repeat(A[None], len(rows), axis=0)
         Ab[:, n:, n:] -= Minv[None] * dF[:, None, :]
