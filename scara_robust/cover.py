@@ -24,8 +24,9 @@ Method (and why)
    and Seiler (2009) and of dkpy's ``compute_uncertainty_weight_response``. For a scalar plant
    it gives ``|W1| = |W2| = sqrt(max_i |E_i|)``, the tightest product.
 
-   Solving it with one cvxpy SDP per frequency costs ~0.1 s per frequency for 243 4x4
-   vertices, far over the budget. We use instead the equivalent formulation in
+   Solving it with one cvxpy/Clarabel SDP per frequency (243 LMIs of size 8) costs seconds per
+   frequency on the project's 2-core machine (``benchmarks/bench_cover.py``: ~5 s), minutes for
+   a fit grid, far over the budget. We use instead the equivalent formulation in
    ``(X1, Y = X2⁻¹)``: ``S_i = X1 − E_i^H Y E_i ⪰ 0`` is an LMI of size ``m`` (4, not 8), the
    objective ``tr X1 + Σ 1/y_k`` is convex, and the problem has only ``m + p`` (8) unknowns.
    A log-barrier Newton method, vectorised over all frequencies at once in numpy (batched 4x4

@@ -115,7 +115,10 @@ def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120
     ax.grid(True, which="both", alpha=0.3)
     for ax in axes[n + 1 :]:
         ax.set_visible(False)
-    fig.suptitle("Uncertainty cover: relative errors of the family and fitted bound")
+    fig.suptitle(
+        "Uncertainty cover: diagonal relative errors of the family and fitted bound "
+        "(the bound also covers the coupling terms)"
+    )
     try:
         fig.savefig(out, dpi=dpi)
     except OSError as exc:

@@ -337,3 +337,18 @@ def test_error_messages_are_value_errors(corners: cv.ExampleFamily) -> None:
     with pytest.raises(ValueError):
         cv.fit_cover(corners.G0, [])
     assert math.isfinite(1.0)
+
+
+def test_validation_outside_the_grid_is_reported_or_refitted(corners: cv.ExampleFamily) -> None:
+    # members from a different payload model (smaller radius of gyration) are not inside the
+    # cover of the corners: reported as such, or folded in and refitted
+    other = cv.example_family(levels=2, n_samples=0, radius_of_gyration=0.26).vertices[:6]
+    rep = cv.fit_cover(
+        corners.G0, corners.vertices, validation_family=other, refit_on_validation=False
+    )
+    assert rep.covered_fraction == 1.0
+    assert rep.validation is not None and rep.validation.covered_fraction < 1.0
+    assert rep.validation.max_ratio > 1.0
+    fixed = cv.fit_cover(corners.G0, corners.vertices, validation_family=other)
+    assert fixed.validation is not None and fixed.validation.covered_fraction == 1.0
+    assert any("validation" in line for line in fixed.refit_log)
