@@ -752,6 +752,10 @@ _LOADER_JS = """
     root.setAttribute("data-scara-clips", String(viewer.animator.actions.length));
     root.setAttribute("data-scara-duration", String(viewer.animator.duration));
     root.setAttribute("data-scara-status", "ready");
+    // Show the animation controls (play / pause / time) with the scene tree folded.
+    var folders = viewer.gui.__folders || {};
+    if (folders.Scene) { folders.Scene.close(); }
+    viewer.gui.open();
     window.setInterval(function () {
       root.setAttribute("data-scara-time", viewer.animator.time.toFixed(2));
     }, 250);
@@ -785,7 +789,7 @@ body { margin: 0; font-family: sans-serif; }
 <div id="meshcat-pane"></div>
 <div id="scara-info"><h1 id="scara-title"></h1><ul id="scara-legend"></ul>
 <div>Black line: reference path of the tool; red: its actual path. Translucent arms: other
-vertices. Controls (top right): Animations &rarr; play / pause / time / timeScale.</div>
+vertices. Controls (top right): Animations &rarr; play / pause / reset / time / timeScale.</div>
 <div id="scara-error"></div>
 <noscript>This animation needs JavaScript and WebGL.</noscript></div>
 <script>%(viewer_js)s</script>

@@ -702,6 +702,10 @@ def hidden_arms_copy(page: Path, out: Path) -> Path:
     return out
 
 
+#: The viewer's control panel (dat.GUI, open by default) at the top right: width, height [px].
+GUI_PANEL_PX = (250, 320)
+
+
 def column_groups(mask: np.ndarray, gap_px: int = 50) -> int:
     """Number of groups of image columns holding ``True`` pixels, split by gaps >= gap_px."""
     cols = np.flatnonzero(mask.any(axis=0))
@@ -721,6 +725,7 @@ def check_drawn(
     shot = screenshot(exe, page, tmp_path / "shot.png")
     empty = screenshot(exe, hidden_arms_copy(page, tmp_path / "empty.html"), tmp_path / "e.png")
     changed = np.abs(shot - empty).sum(axis=2) > 40  # pixels that only the arms explain
+    changed[: GUI_PANEL_PX[1], -GUI_PANEL_PX[0] :] = False  # the controls (their clock runs)
     assert changed.mean() > 0.005, f"only {changed.mean():.4%} of the pixels show the robot"
     for name, test in colors.items():
         mask = np.zeros_like(changed)
