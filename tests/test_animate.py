@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import pytest
 import umsgpack
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from scara_robust import paper
 from scara_robust.animate import (
@@ -328,7 +330,6 @@ def test_package_map_and_relative_paths_resolve_to_the_same_arm():
 
 
 def test_worst_and_nominal_vertex():
-    t = np.linspace(0, 1, 11)
     y = np.zeros((11, 2))
     q = np.zeros((3, 11, 2))
     q[1] += 0.3
@@ -339,7 +340,6 @@ def test_worst_and_nominal_vertex():
     params = np.array([[2.0, 0.2], [3.0, 0.5], [4.0, 0.8], [3.0, 0.8]])
     assert nominal_vertex(params) == 1
     assert nominal_vertex(params, nominal=[3.0, 0.8]) == 3
-    del t
 
 
 def test_default_views_sr60(tmp_path):
@@ -561,6 +561,15 @@ def test_json_for_script_escapes():
     assert not set("<>&") & set(text)
     assert "\u2028" not in text and "\u2029" not in text
     assert json.loads(text) == {"s": "</script>\u2028\u2029&<!--"}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text())
+def test_json_for_script_is_inert_for_any_text(text):
+    out = _json_for_script({"title": text, "tracks": [text]})
+    assert not set("<>&\u2028\u2029") & set(out)
+    assert out.isascii()
+    assert json.loads(out) == {"title": text, "tracks": [text]}
 
 
 def mesh_urdf(folder: Path, filename: str) -> Path:
