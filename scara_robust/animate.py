@@ -523,10 +523,10 @@ def _quaternions_xyzw(rot: NDArray[np.float64]) -> NDArray[np.float64]:
             q[3] = (r[:, k, j] - r[:, j, k]) / s4
         quats[sel] = np.column_stack(q)
     quats /= np.linalg.norm(quats, axis=1, keepdims=True)
-    for k in range(1, quats.shape[0]):
-        if float(quats[k] @ quats[k - 1]) < 0.0:
-            quats[k] = -quats[k]
-    return quats
+    # keep each quaternion in the hemisphere of the previous one: s_k = s_(k-1) sign(q_k . q_(k-1))
+    dots = np.einsum("ij,ij->i", quats[1:], quats[:-1])
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0.0, -1.0, 1.0))])
+    return quats * signs[:, None]
 
 
 def _build_scene(
