@@ -117,7 +117,8 @@ class Track:
     t
         Sample times, shape ``(T,)`` [s], strictly increasing.
     offset
-        Position of this arm's base in the world [m], so that several arms stand side by side.
+        Position of this arm's base in the world [m], so that several arms stand side by side
+        (keep the group centred on the origin: the viewer orbits around it).
     payload_mass
         Mass of the drawn payload [kg] (sets the size of its cube); ``None`` for the nominal mass.
     opacity

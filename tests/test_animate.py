@@ -503,12 +503,13 @@ def test_bad_inputs(tmp_path, sr60):
 
 def test_no_network_port_is_bound(tmp_path, monkeypatch):
     def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("animate must not bind or connect a socket")
+        raise AssertionError("animate must not open a socket or start a process")
 
     write_npz(tmp_path / "tr.npz")
     monkeypatch.setattr(socket.socket, "bind", refuse)
     monkeypatch.setattr(socket.socket, "connect", refuse)
     monkeypatch.setattr(socket.socket, "listen", refuse)
+    monkeypatch.setattr(subprocess, "Popen", refuse)  # no meshcat server process either
     res = animate_trajectories(tmp_path / "tr.npz", tmp_path / "a.html", fps=10)
     assert res.size_bytes > 0
 
