@@ -12,27 +12,49 @@ vertex; computed torque on the *nominal* model with nominal friction ``F_0``) is
 with state ``z = [q; qd; x_k]``. The compensator's input is ``[r; q]`` for ``"two-dof"`` and ``r``
 for ``"prefilter"`` (``D_kq = B_kq = 0``); it starts at zero state.
 
-Integrator (``method="etdrk4"``, the default)
+Integrator (``method="etdab4"``, the default)
 ----------------------------------------------
 On the nominal plant the closed loop is *linear*: ``qdd = v``. Write ``z' = L z + N(z, t)`` with
 ``L`` that nominal linear closed loop (robot loop and compensator) and
-``N = B_f r(t) + [0; ABA_i(...) - v; 0]`` the reference forcing plus the model mismatch of the
-vertex. The fourth-order exponential Runge-Kutta scheme of Cox and Matthews (ETDRK4, J. Comput.
-Phys. 176, 2002) integrates ``L`` exactly (``exp(hL)`` and the ``phi_k(hL)`` functions are computed
-once, from one matrix exponential of an augmented matrix) and treats only ``N`` explicitly. So
-fast compensator poles (an H-infinity K typically has poles at the input weight's 400 rad/s or
-faster) do not limit the step: the step is set by the robot loop. Each step costs four
-evaluations of ``N`` (one RNEA + one ABA per vertex each), like classical RK4.
+``N = B_f r(t) + P g(z, t)``, ``g = ABA_i(...) - v`` the model mismatch of the vertex (it enters
+the ``qd`` rows only, ``P``). The default is an *exponential Adams-Bashforth* method of order
+``order = 6`` (Hochbruck & Ostermann, Acta Numerica 19, 2010, section 2.5):
 
-Step size: ``dt = step_factor / omega_max`` (default ``step_factor = 0.02``, capped at
-``max_dt``), where ``omega_max`` is the largest pole modulus [rad/s] of the linearized robot loops
-(true vertex plant + nominal computed torque, at ``q = 0``) over the simulated vertices, and of the
-reference's frequency when known (:class:`SineReference`). With ``h * omega = 0.02`` the local
-error of a fourth-order method is of order ``(h omega)^5 / 5! ~ 3e-11`` of the signal per step;
-the measured deviation from a ``solve_ivp`` reference at ``rtol = 1e-10`` is below ``1e-8`` rad on
-the paper's case (``tests/test_simulate.py``). The step is then shrunk so that it divides the
-output interval. ``method="rk4"`` is classical RK4 on the full state (for comparison); its step is
-additionally limited by the RK4 stability bound on ``L``'s spectral radius.
+    z_{n+1} = exp(hL) z_n + sum_{i<p} W_i g_{n-i} + F_n,
+
+where ``W_i = h int_0^1 exp((1-s) hL) l_i(s) ds P`` integrate the polynomial through the last
+``p`` values of ``g`` exactly against the linear flow (``l_i`` the Lagrange basis at
+``s = 0, -1, .., 1-p``; written with ``phi_k(hL)``, which come from one ``scipy.linalg.expm`` of
+an augmented matrix, computed once), and ``F_n`` is the exact response of the linear part over
+the step to the cubic interpolating ``r`` at thirds of the step. So:
+
+* the compensator (however fast its poles: an H-infinity K typically has poles at the input
+  weight's 400 rad/s or faster) and the nominal robot loop are advanced exactly; only the
+  mismatch is explicit, and the step is set by the robot loop;
+* each step costs **one** evaluation of ``g`` (one RNEA + one ABA per vertex), against four for
+  RK4 or exponential RK4; multistep exponential methods show no order reduction on stiff
+  linear parts, unlike exponential Runge-Kutta stages (measured: Cox-Matthews ETDRK4,
+  ``method="etdrk4"``, loses two orders with a 500 rad/s compensator pole).
+
+Start: the first ``p - 1`` steps are found by exponential collocation (fixed-point iteration,
+``startup_iterations``) on a fine step ``h / 2^k`` with ``k`` such that ``h/2^k * rho(L) <=
+startup_resolution`` (0.1), and the step is doubled every ``startup_grading / 2`` steps until it
+reaches ``h``: a fast compensator transient at ``t = 0`` (a K state that lags the ``sin``
+ramp) is resolved for some tens of extra evaluations.
+
+Step size: ``dt = step_factor / omega_max`` (default ``step_factor = 0.07``, capped at
+``max_dt``), where ``omega_max`` [rad/s] is the largest pole modulus of the linearized robot
+loops (true vertex plant + nominal computed torque, at ``q = 0``) over the simulated vertices (and
+the reference's frequency when it is a :class:`SineReference`); the step is then shrunk so that it
+divides the output interval. The fastest robot-loop pole is where the mismatch acts (on the
+paper's grid, -6.3 rad/s at low payload and high joint-4 friction, against -2 rad/s nominal), and
+it bounds ``h * |dg/dz|``, which explicit Adams methods need small for stability (order 8 at
+``h = 20 ms`` is unstable there). On the paper's case this gives ``dt = 10 ms`` and a deviation
+from a ``solve_ivp`` reference at ``rtol = 1e-10`` of about ``1e-9`` rad (``1e-6`` is tested), with
+and without compensator. ``check_accuracy`` repeats that check for a given compensator.
+
+``method="rk4"`` (classical RK4 on the full state, step also limited by RK4's stability bound on
+``L``) and ``method="etdrk4"`` are kept for comparison.
 
 Batching
 --------

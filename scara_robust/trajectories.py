@@ -2,25 +2,25 @@
 
 Arrays (``V`` vertices, ``T`` samples, ``n`` joints, ``P`` parameters):
 
-=========================  ===========  =========================================================
-name                       shape        content
-=========================  ===========  =========================================================
-``t``                      ``(T,)``     sample times [s]
-``params``                 ``(V, P)``   parameter vector of each vertex
-``param_names``            ``(P,)``     their names (unicode strings)
-``q_without``              ``(V, T, n)``  joint positions without compensator [rad or m]
-``q_with_<structure>``     ``(V, T, n)``  with each computed compensator (``q_with_two_dof``,
-                                        ``q_with_prefilter``)
-``q_with``                 ``(V, T, n)``  the two-dof family if computed, else the prefilter one
-``r``                      ``(T, n)``   joint reference
-``y_model``                ``(T, n)``   reference-model output ``M r``
-``payload_mass``           ``(V,)``     payload mass of each vertex [kg] (to rebuild the robot)
-``urdf``                   ``()``       URDF path of the robot (string)
-``joint_names``            ``(n,)``     joint names; ``joint_types`` their types
-``diverged_<family>``      ``(V,)``     whether a vertex diverged (its samples after
-                                        ``diverged_at_<family>`` [s] are NaN)
-``qd_*``                   ``(V, T, n)``  joint velocities, when written with ``include_qd``
-=========================  ===========  =========================================================
+========================  ===============  ========================================================
+name                      shape            content
+========================  ===============  ========================================================
+``t``                     ``(T,)``         sample times [s]
+``params``                ``(V, P)``       parameter vector of each vertex
+``param_names``           ``(P,)``         their names (unicode strings)
+``q_without``             ``(V, T, n)``    joint positions without compensator [rad or m]
+``q_with_<structure>``    ``(V, T, n)``    with each computed compensator (``q_with_two_dof``,
+                                           ``q_with_prefilter``)
+``q_with``                ``(V, T, n)``    the two-dof family if computed, else the prefilter one
+``r``                     ``(T, n)``       joint reference
+``y_model``               ``(T, n)``       reference-model output ``M r``
+``payload_mass``          ``(V,)``         payload mass of each vertex [kg] (to rebuild the robot)
+``urdf``                  ``()``           URDF path of the robot (string)
+``joint_names``           ``(n,)``         joint names; ``joint_types`` their types
+``diverged_<family>``     ``(V,)``         whether a vertex diverged (its samples after
+                                           ``diverged_at_<family>`` [s] are NaN)
+``qd_*``                  ``(V, T, n)``    joint velocities, when written with ``include_qd``
+========================  ===============  ========================================================
 
 ``<family>`` is ``without`` or a structure with ``-`` written ``_``. The file is written to a
 temporary file in the same folder and moved into place with ``os.replace``, so a reader never sees
