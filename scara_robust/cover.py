@@ -816,6 +816,7 @@ def fit_cover(
     floor: float = 1e-3,
     cover_tol: float = 1e-9,
     gap_tol: float = 1e-5,
+    reference_gap_tol: float = 1e-3,
     g0_rcond_min: float = 1e-8,
 ) -> CoverResult:
     """Fit a diagonal ``ucover``-style uncertainty cover of a family and verify it.
@@ -865,7 +866,10 @@ def fit_cover(
     cover_tol : float, optional
         A point is covered when its ratio is ``≤ 1 + cover_tol``.
     gap_tol : float, optional
-        Relative duality gap of the per-frequency optimum.
+        Relative duality gap of the per-frequency optima the weights are fitted to.
+    reference_gap_tol : float, optional
+        Relative duality gap of the two-sided reference optimum (``bound_fit``,
+        ``conservatism_db``) when it is not itself a fit target (``split="left"``).
     g0_rcond_min : float, optional
         Smallest accepted reciprocal condition number of ``G0(jω)`` (multiplicative kinds).
 
@@ -926,7 +930,10 @@ def fit_cover(
     val: CoverCheck | None = None
     while True:
         t = time.perf_counter()
-        d1, d2 = optimal_scalings(E_ext, gap_tol=gap_tol)
+        # the two-sided optimum is the reference (bound_fit, conservatism) and, with
+        # split="balanced", the first target; 1e-3 relative is ample for a reference
+        ref_tol = gap_tol if split == "balanced" else max(gap_tol, reference_gap_tol)
+        d1, d2 = optimal_scalings(E_ext, gap_tol=ref_tol)
         timings["optimum"] += time.perf_counter() - t
         W1, W2, t_opt, t_fit = _fit_weights(
             E_ext, w_ext, d1, d2, order, cur_margin, split, passes, tol_db, floor, gap_tol
@@ -1796,6 +1803,9 @@ def _ratio_array(
 ) -> np.ndarray:
     m1 = _tf_magnitudes(W1, omega)  # (F, m)
     m2 = _tf_magnitudes(W2, omega)  # (F, p)
+    if np.all(np.isfinite(m1) & (m1 > 0)) and np.all(np.isfinite(m2) & (m2 > 0)):
+        scale = (1.0 / m2)[:, :, None] * (1.0 / m1)[:, None, :]  # (F, p, m)
+        return _sigma_max(E * scale[None], group_axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         Z = E / m2[None, :, :, None] / m1[None, :, None, :]
     Z = np.where(np.isfinite(Z), Z, np.where(E == 0, 0.0, np.inf))
