@@ -818,6 +818,7 @@ def fit_cover(
     gap_tol: float = 1e-5,
     reference_gap_tol: float = 1e-3,
     g0_rcond_min: float = 1e-8,
+    require_stable: bool = True,
 ) -> CoverResult:
     """Fit a diagonal ``ucover``-style uncertainty cover of a family and verify it.
 
@@ -872,6 +873,10 @@ def fit_cover(
         ``conservatism_db``) when it is not itself a fit target (``split="left"``).
     g0_rcond_min : float, optional
         Smallest accepted reciprocal condition number of ``G0(jω)`` (multiplicative kinds).
+    require_stable : bool, optional
+        Reject unstable members (and an unstable ``G0``): with a stable ``Δ`` and a stable
+        ``G0`` the uncertain set contains only stable plants, so a bounded ``|E(jω)|`` would not
+        mean that an unstable member is covered.
 
     Returns
     -------
@@ -881,7 +886,7 @@ def fit_cover(
     ------
     CoverError
         Empty family, mismatched sizes, singular ``G0(jω)`` on a grid or a zero of ``G0`` on
-        the imaginary axis, non-finite responses.
+        the imaginary axis, non-finite responses, unstable members (``require_stable``).
     ParameterError
         Invalid options (order < 0, margin < 1, unknown kind, bad grids).
     VerificationError
@@ -902,6 +907,8 @@ def fit_cover(
     fam = _as_ss_list(family, what="family")
     if kind != "additive":
         _check_no_imaginary_zeros(g0)
+    if require_stable:
+        _check_stable(g0, fam)
     w_fit = np.unique(_as_omega(np.geomspace(1e-3, 1e3, 61) if omega is None else omega, False))
     w_chk = (
         default_check_omega(w_fit, density=check_density)
@@ -1397,8 +1404,8 @@ def _check_no_imaginary_zeros(g0: control.StateSpace, rtol: float = 1e-8) -> Non
 
     with np.errstate(all="ignore"):
         z = eigvals(M, N)
-    z = z[np.isfinite(z)]
     scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))) if n else 1.0)
+    z = z[np.isfinite(z) & (np.abs(z) < 1e8 * scale)]  # drop (numerically) infinite zeros
     on_axis = z[np.abs(z.real) <= rtol * np.maximum(np.abs(z), scale)]
     if on_axis.size:
         w = float(np.abs(on_axis[0].imag))
@@ -1407,6 +1414,23 @@ def _check_no_imaginary_zeros(g0: control.StateSpace, rtol: float = 1e-8) -> Non
             f"omega = {w:.6g} rad/s): G0(jω) is singular there and the multiplicative error "
             "is unbounded; use kind='additive' or a nominal plant without such zeros"
         )
+
+
+def _check_stable(g0: control.StateSpace, fam: Sequence[control.StateSpace]) -> None:
+    """Raise :class:`CoverError` if ``G0`` or a member has a pole with ``Re ≥ 0``."""
+    for name, systems in (("G0", [g0]), ("family member", list(fam))):
+        for i, g in enumerate(systems):
+            if g.nstates == 0:
+                continue
+            re = float(np.max(np.linalg.eigvals(np.asarray(g.A, dtype=float)).real))
+            if re >= 0.0:
+                label = name if name == "G0" else f"{name} {i}"
+                raise CoverError(
+                    f"{label} is unstable (largest pole real part {re:.4g}); a cover with a "
+                    "stable Δ around a stable G0 contains only stable plants, so it cannot "
+                    "represent it. Stabilise the closed loop (gains, payload model) or pass "
+                    "require_stable=False to fit the frequency-domain bound anyway"
+                )
 
 
 def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:

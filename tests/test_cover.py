@@ -352,3 +352,11 @@ def test_validation_outside_the_grid_is_reported_or_refitted(corners: cv.Example
     fixed = cv.fit_cover(corners.G0, corners.vertices, validation_family=other)
     assert fixed.validation is not None and fixed.validation.covered_fraction == 1.0
     assert any("validation" in line for line in fixed.refit_log)
+
+
+def test_unstable_member_is_rejected(corners: cv.ExampleFamily) -> None:
+    A = np.array(corners.vertices[0].A, dtype=float)
+    A[4, 4] += 10.0  # destabilise one velocity state
+    bad = control.ss(A, corners.vertices[0].B, corners.vertices[0].C, corners.vertices[0].D)
+    with pytest.raises(CoverError, match="family member 1 is unstable"):
+        cv.fit_cover(corners.G0, [corners.vertices[1], bad])
