@@ -19,9 +19,10 @@ closed-loop bandwidth is two orders of magnitude lower).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -31,9 +32,15 @@ from scipy.signal import cont2discrete
 from .ctc import TrackingGains
 from .errors import DesignFileError, ParameterError
 from .io import ControllerSpec, Design, load_design
-from .robot import Payload, Robot, load_robot
+from .robot import Payload, Plant, Robot, load_robot
 
-__all__ = ["DiscreteCompensator", "RobustController", "discretize", "load_controller"]
+__all__ = [
+    "DiscreteCompensator",
+    "RobustController",
+    "discretize",
+    "load_controller",
+    "run_sampled_loop",
+]
 
 Discretization = Literal["tustin", "zoh"]
 
@@ -280,3 +287,73 @@ def load_controller(
     if structure is not None:
         comp = discretize(design.controller(structure), dt, method=method, max_pole_dt=max_pole_dt)
     return RobustController(robot, gains, comp)
+
+
+def run_sampled_loop(
+    controller: RobustController,
+    plant: Plant,
+    horizon: float,
+    x0: NDArray[np.float64] | None = None,
+    reference: Callable[[float], NDArray[np.float64]] | None = None,
+    *,
+    dt: float | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Run the controller at its period on a simulated plant, as on the real robot.
+
+    The torque is held over each period (zero-order hold) and the plant is advanced with one
+    classical RK4 step per period, ``qdd = ABA(q, qd, tau - F qd)``.
+
+    Parameters
+    ----------
+    controller
+        The controller (its state is reset first).
+    plant
+        The true plant (e.g. ``robot.plant(box, p)`` at a vertex).
+    horizon
+        Duration [s].
+    x0
+        Initial ``[q; qd]`` (default: the paper's ``[0, 0, 0, 0, 1, 1, 1, 0]`` for four joints,
+        else zero).
+    reference
+        ``t -> r(t)`` desired joint positions (default ``sin(t)`` on every joint).
+    dt
+        Period [s] when the controller has no compensator (default 1 ms).
+
+    Returns
+    -------
+    (t, q)
+        Sample times ``(T,)`` [s] and joint positions ``(T, n)``.
+    """
+    from . import paper
+
+    period = controller.dt if controller.dt is not None else (1e-3 if dt is None else dt)
+    model, data, F = plant.model, plant.model.createData(), plant.friction
+    n = model.nv
+    if x0 is None:
+        x0 = np.array(paper.SIM_X0 if n == len(paper.SIM_X0) // 2 else np.zeros(2 * n))
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (2 * n,):
+        raise ParameterError(f"x0 must have {2 * n} entries ([q; qd]), got {x0.shape}.")
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise ParameterError(f"horizon must be a positive number of seconds, got {horizon}.")
+    ref = reference if reference is not None else (lambda t: np.full(n, np.sin(t)))
+    q, qd = x0[:n].copy(), x0[n:].copy()
+    steps = round(horizon / period)
+    out = np.zeros((steps + 1, n))
+    out[0] = q
+
+    def f(q_: NDArray[np.float64], qd_: NDArray[np.float64], tau: NDArray[np.float64]) -> Any:
+        return qd_, pin.aba(model, data, q_, qd_, tau - F * qd_)
+
+    controller.reset()
+    h = period
+    for k in range(steps):
+        tau = controller.update(q, qd, ref(k * h)).copy()
+        k1 = f(q, qd, tau)
+        k2 = f(q + h / 2 * k1[0], qd + h / 2 * k1[1], tau)
+        k3 = f(q + h / 2 * k2[0], qd + h / 2 * k2[1], tau)
+        k4 = f(q + h * k3[0], qd + h * k3[1], tau)
+        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        qd = qd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        out[k + 1] = q
+    return np.arange(steps + 1, dtype=float) * float(h), out

@@ -491,27 +491,92 @@ def run_simulations(
 
     Returns ``{"without": SimulationResult, "<structure>": SimulationResult, ...}``.
     """
-    from . import simulate
-
     P = design.family.params[: len(design.family) // max(1, _n_ops(design.family))]
     P = P if params is None else np.asarray(params, dtype=float)
-    out: dict[str, Any] = {}
-    runs: list[tuple[str, Any]] = [("without", None)]
-    runs += [(s, res.K) for s, res in design.synthesis.items()]
-    for name, K in runs:
-        out[name] = simulate.simulate_grid(
-            design.robot,
-            design.box,
-            P,
+    controllers = {s: res.K for s, res in design.synthesis.items()}
+    return _simulate_all(
+        design.robot,
+        design.box,
+        P,
+        design.gains,
+        controllers,
+        horizon=horizon,
+        x0=x0,
+        executor=executor,
+        progress=progress,
+    )
+
+
+def _simulate_all(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    gains: TrackingGains,
+    controllers: Mapping[str, Any],
+    *,
+    horizon: float = paper.SIM_HORIZON_S,
+    x0: Sequence[float] = paper.SIM_X0,
+    executor: Any = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Simulate ``params`` without compensator and with each of ``controllers`` (by structure)."""
+    from . import simulate
+
+    runs: list[tuple[str, Any]] = [("without", None), *controllers.items()]
+    return {
+        name: simulate.simulate_grid(
+            robot,
+            box,
+            params,
             K=K,
             structure=None if K is None else name,  # type: ignore[arg-type]
-            gains=design.gains,
+            gains=gains,
             x0=x0,
             horizon=horizon,
             executor=executor,
             progress=progress,
         )
-    return out
+        for name, K in runs
+    }
+
+
+def _write_simulation_files(
+    stage: Path,
+    sims: Mapping[str, Any],
+    r: NDArray[np.float64],
+    y_model: NDArray[np.float64],
+    timings: dict[str, float],
+    *,
+    figure_suffix: str = "",
+) -> None:
+    """``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into ``stage``."""
+    from . import simulate
+
+    t0 = time.perf_counter()
+    simulate.save_trajectories(
+        stage / "trajectories.npz",
+        without=sims["without"],
+        with_={k: v for k, v in sims.items() if k != "without"},
+        r=r,
+        y_model=y_model,
+    )
+    t1 = time.perf_counter()
+    timings["trajectories"] = t1 - t0
+    simulate.plot_joint_family(
+        sims["without"],
+        y_model,
+        stage / "joints_without.png",
+        title=f"without compensator{figure_suffix.format(3)}",
+    )
+    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
+    if with_key is not None:
+        simulate.plot_joint_family(
+            sims[with_key],
+            y_model,
+            stage / "joints_with.png",
+            title=f"with the {with_key} compensator{figure_suffix.format(4)}",
+        )
+    timings["figures"] = time.perf_counter() - t1
 
 
 def _n_ops(family: linearize.Family) -> int:
@@ -797,36 +862,14 @@ def _write_results(
     timings: dict[str, float],
 ) -> None:
     """trajectories.npz, the figures and the animation into ``stage``."""
-    from . import cover_plot, simulate
+    from . import cover_plot
 
-    t0 = time.perf_counter()
-    simulate.save_trajectories(
-        stage / "trajectories.npz",
-        without=sims["without"],
-        with_=({k: v for k, v in sims.items() if k != "without"}),
-        r=r,
-        y_model=y_model,
-    )
+    _write_simulation_files(stage, sims, r, y_model, timings, figure_suffix=" (paper's figure {})")
     t1 = time.perf_counter()
-    timings["trajectories"] = t1 - t0
-    simulate.plot_joint_family(
-        sims["without"],
-        y_model,
-        stage / "joints_without.png",
-        title="without compensator (paper's figure 3)",
-    )
-    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
-    if with_key is not None:
-        simulate.plot_joint_family(
-            sims[with_key],
-            y_model,
-            stage / "joints_with.png",
-            title=f"with the {with_key} compensator (paper's figure 4)",
-        )
     cover_plot.plot_cover(
         design.cover, design.family.G0, design.family.systems, stage / "cover.png"
     )
-    timings["figures"] = time.perf_counter() - t1
+    timings["figures"] += time.perf_counter() - t1
     if animation:
         from . import animate
 
@@ -858,45 +901,16 @@ def simulate_design(
     gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
     grid_levels = d.levels if levels is None else levels
     P = d.box.grid(grid_levels)
-    sims: dict[str, Any] = {}
-    runs: list[tuple[str, Any]] = [("without", None)]
-    runs += [(s, c.statespace()) for s, c in d.controllers.items()]
-    for name, K in runs:
-        sims[name] = simulate.simulate_grid(
-            robot,
-            d.box,
-            P,
-            K=K,
-            structure=None if K is None else name,  # type: ignore[arg-type]
-            gains=gains,
-            progress=progress,
-        )
+    controllers = {s: c.statespace() for s, c in d.controllers.items()}
+    sims = _simulate_all(robot, d.box, P, gains, controllers, progress=progress)
     M = d.tf("M") if "M" in d.weights else None
     r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     doc = simulate.simulation_summary(metrics)
     doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
+    timings: dict[str, float] = {}
     with staged_output(out_dir) as stage:
-        simulate.save_trajectories(
-            stage / "trajectories.npz",
-            without=sims["without"],
-            with_={k: v for k, v in sims.items() if k != "without"},
-            r=r,
-            y_model=y_model,
-        )
-        simulate.plot_joint_family(
-            sims["without"], y_model, stage / "joints_without.png", title="without compensator"
-        )
-        with_key = (
-            "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
-        )
-        if with_key is not None:
-            simulate.plot_joint_family(
-                sims[with_key],
-                y_model,
-                stage / "joints_with.png",
-                title=f"with the {with_key} compensator",
-            )
+        _write_simulation_files(stage, sims, r, y_model, timings)
         save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
     doc["table"] = simulate.format_table(metrics)
     return doc

@@ -3,45 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from scara_robust import load_controller, paper, simulate
-from scara_robust.controller import discretize
+from scara_robust import load_controller, simulate
+from scara_robust.controller import discretize, run_sampled_loop
 from scara_robust.errors import DesignFileError, ParameterError
-
-
-def _discrete_loop(ctrl, plant, horizon, x0):
-    """Run ``ctrl`` at its period on the true plant; torque held over each period (RK4)."""
-    dt = ctrl.dt if ctrl.dt is not None else 1e-3
-    model, data, F = plant.model, plant.model.createData(), plant.friction
-    n = model.nv
-    q, qd = np.array(x0[:n], float), np.array(x0[n:], float)
-    steps = round(horizon / dt)
-    out = np.zeros((steps + 1, n))
-    out[0] = q
-
-    def f(q_, qd_, tau):
-        return qd_, pin.aba(model, data, q_, qd_, tau - F * qd_)
-
-    for k in range(steps):
-        r = np.full(n, np.sin(k * dt))
-        tau = ctrl.update(q, qd, r).copy()
-        k1 = f(q, qd, tau)
-        k2 = f(q + dt / 2 * k1[0], qd + dt / 2 * k1[1], tau)
-        k3 = f(q + dt / 2 * k2[0], qd + dt / 2 * k2[1], tau)
-        k4 = f(q + dt * k3[0], qd + dt * k3[1], tau)
-        q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        qd = qd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        out[k + 1] = q
-    return np.arange(steps + 1) * dt, out
 
 
 def _loop_error(result, structure, p, dt, horizon=5.0):
     ctrl = load_controller(result_path(result), structure=structure, dt=dt)
     ctrl.reset()
     box = result[0].box
-    _, q_discrete = _discrete_loop(ctrl, result[0].robot.plant(box, p), horizon, paper.SIM_X0)
+    _, q_discrete = run_sampled_loop(ctrl, result[0].robot.plant(box, p), horizon)
     sim = simulate.simulate_grid(
         result[0].robot,
         box,
