@@ -79,11 +79,13 @@ Example
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol
@@ -535,6 +537,7 @@ class _Problem:
     ref_grid: FloatArray  # (sub * S + 1, n) reference at every 1/sub of a step
     sub: int
     startup_iterations: int
+    blas_threads: int | None
     order: int
     startup_grading: int
     ref_start: tuple[FloatArray, ...]  # per start-up level, r at thirds of its steps on [0, 6 h_l]
@@ -876,8 +879,60 @@ class _ChunkOut:
     pinocchio_s: float
 
 
+_BLAS_SET = (
+    "scipy_openblas_set_num_threads64_",
+    "openblas_set_num_threads64_",
+    "openblas_set_num_threads",
+)
+_BLAS_GET = (
+    "scipy_openblas_get_num_threads64_",
+    "openblas_get_num_threads64_",
+    "openblas_get_num_threads",
+)
+
+
+@contextlib.contextmanager
+def _blas_threads(count: int | None) -> Iterator[None]:
+    """Limit the loaded OpenBLAS libraries to ``count`` threads inside the block (Linux).
+
+    The integrator's matrix products are small ((V, N) x (N, N) with N a few tens); a
+    multithreaded BLAS gains nothing on them and its spinning threads take the cores from
+    Pinocchio (measured: 3.6x slower at 3125 vertices on 2 cores). This calls OpenBLAS's own
+    ``openblas_set_num_threads`` (what ``threadpoolctl`` does) and restores the previous count.
+    A no-op when ``count`` is None or no OpenBLAS is found.
+    """
+    restore: list[tuple[Any, int]] = []
+    if count is not None:
+        try:
+            with open("/proc/self/maps") as fh:
+                paths = {ln.split()[-1] for ln in fh if "openblas" in ln.lower() and "/" in ln}
+        except OSError:
+            paths = set()
+        for path in sorted(paths):
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            setter = next((getattr(lib, nm) for nm in _BLAS_SET if hasattr(lib, nm)), None)
+            getter = next((getattr(lib, nm) for nm in _BLAS_GET if hasattr(lib, nm)), None)
+            if setter is None or getter is None:
+                continue
+            restore.append((setter, int(getter())))
+            setter(int(count))
+    try:
+        yield
+    finally:
+        for setter, previous in restore:
+            setter(previous)
+
+
 def _run_chunk(prob: _Problem, params: FloatArray, progress: bool = False) -> _ChunkOut:
     """Integrate one batch of vertices (top-level so that executors can pickle it)."""
+    with _blas_threads(prob.blas_threads):
+        return _run_chunk_inner(prob, params, progress)
+
+
+def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool) -> _ChunkOut:
     t_start = time.perf_counter()
     if not np.array_equal(_fingerprint(prob.robot), prob.fingerprint):
         raise SimulationError(
@@ -1049,6 +1104,7 @@ def simulate_grid(
     executor: Executor | None = None,
     chunk_size: int | None = None,
     num_threads: int | None = None,
+    blas_threads: int | None = 1,
     progress: bool = False,
 ) -> SimulationResult:
     """Simulate the nonlinear closed loop at every parameter vector, batched.
@@ -1081,7 +1137,9 @@ def simulate_grid(
     output_dt
         Output sampling interval [s]; rounded so that it divides ``horizon``.
     method
-        ``"etdrk4"`` (exponential RK4, compensator and nominal loop exact) or ``"rk4"``.
+        ``"etdab4"`` (exponential Adams-Bashforth of order ``order``, the default; compensator
+        and nominal loop exact, one evaluation per step), ``"etdrk4"`` (Cox-Matthews
+        exponential RK4, four evaluations per step) or ``"rk4"`` (classical, on the full state).
     step_factor
         ``dt = step_factor / omega_max`` [rad] with ``omega_max`` the fastest robot-loop pole.
     max_dt
@@ -1089,6 +1147,18 @@ def simulate_grid(
     divergence_bound
         A vertex with ``|q|`` or ``|qd|`` above this [rad, m, rad/s, m/s], or a non-finite
         state, is marked diverged.
+    order
+        Order of the exponential Adams method (2..10; 6 by default, 8 is unstable at 20 ms).
+    startup_iterations
+        Fixed-point iterations of the start-up collocation block.
+    startup_levels
+        Number of step halvings for the start (default: enough that the finest step times the
+        spectral radius of the linear part is at most ``startup_resolution``).
+    startup_grading
+        Steps per start-up level (even, >= 8 and >= 2 (order - 1)); the step is doubled each
+        time ``startup_grading / 2`` steps have been taken at it.
+    startup_resolution
+        See ``startup_levels``.
     executor
         Optional ``concurrent.futures``-like executor (``submit``); the vertices are split into
         chunks of ``chunk_size`` and integrated by its workers. Results are identical to the
@@ -1096,7 +1166,11 @@ def simulate_grid(
     chunk_size
         Vertices per chunk with an executor (default: ``ceil(V / cpu_count)``).
     num_threads
-        Threads of the Pinocchio batch calls (default: all CPUs without an executor, 1 with one).
+        OpenMP threads of the Pinocchio batch calls (default 1: on a shared machine two threads
+        were up to 13x slower than one, measured; scale out with ``executor`` instead).
+    blas_threads
+        OpenBLAS threads during the integration (default 1, see ``_blas_threads``); ``None``
+        leaves BLAS alone. Results do not depend on it.
     progress
         Show a tqdm progress bar (single-process run only).
 
@@ -1206,6 +1280,7 @@ def simulate_grid(
         ref_grid=R,
         sub=sub,
         startup_iterations=int(startup_iterations),
+        blas_threads=blas_threads,
         order=int(order),
         startup_grading=int(startup_grading),
         ref_start=ref_start,
