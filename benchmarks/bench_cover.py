@@ -123,9 +123,13 @@ def main() -> None:
 
     # --- full fit ----------------------------------------------------------------------------
     t_fit, res = _best(lambda: cv.fit_cover(G0, fam), args.repeat)
+    c0 = time.process_time()
+    cv.fit_cover(G0, fam)
+    cpu_fit = time.process_time() - c0
     res = cv.fit_cover(G0, fam, validation_family=val)
     print(
-        f"\nfit_cover (243 vertices, order 2, no validation): {t_fit:.3f} s (best of {args.repeat})"
+        f"\nfit_cover (243 vertices, order 2, no validation): {t_fit:.3f} s wall (best of "
+        f"{args.repeat}), {cpu_fit:.3f} s CPU of this process"
     )
     print(
         "  with 200 validation samples, stage timings [s]: "

@@ -815,7 +815,7 @@ def fit_cover(
     tol_db: float = 0.1,
     floor: float = 1e-3,
     cover_tol: float = 1e-9,
-    gap_tol: float = 1e-5,
+    gap_tol: float = 1e-4,
     reference_gap_tol: float = 1e-3,
     g0_rcond_min: float = 1e-8,
     require_stable: bool = True,
