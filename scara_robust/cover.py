@@ -25,20 +25,24 @@ Method (and why)
    it gives ``|W1| = |W2| = sqrt(max_i |E_i|)``, the tightest product.
 
    Solving it with one cvxpy/Clarabel SDP per frequency (243 LMIs of size 8) costs seconds per
-   frequency on the project's 2-core machine (``benchmarks/bench_cover.py``: ~5 s), minutes for
-   a fit grid, far over the budget. We use instead the equivalent formulation in
-   ``(X1, Y = X2⁻¹)``: ``S_i = X1 − E_i^H Y E_i ⪰ 0`` is an LMI of size ``m`` (4, not 8), the
-   objective ``tr X1 + Σ 1/y_k`` is convex, and the problem has only ``m + p`` (8) unknowns.
-   A log-barrier Newton method, vectorised over all frequencies at once in numpy (batched 4x4
-   inverses, an unrolled LDLᵀ for feasibility and log-determinants), solves it to a relative
-   duality gap ``gap_tol``; the barrier keeps every iterate strictly feasible, so the returned
-   bound is always a valid cover of the constraints it was given. An active-set loop keeps the
-   barrier small: it starts from the vertices that are extreme in some entry, row, column or
-   norm of ``E_i``, checks all vertices (Frobenius prefilter, then the exact ``σ̄``), adds the
-   violators and re-solves. At most ``m + p`` constraints can be active at the optimum, so a
-   few rounds with ~25–40 vertices per frequency suffice. The same solver with ``Y`` fixed
-   gives the one-sided problem used in step 3. ``benchmarks/bench_cover.py`` compares it with
-   the cvxpy/Clarabel formulation (same optimum to the solver tolerance).
+   frequency on the project's 2-core machine (``benchmarks/bench_cover.py``: 5–7 s), minutes
+   for a fit grid, far over the budget. The problem is tiny, though: ``m + p`` (8) unknowns
+   and a linear objective. We solve it with a log-barrier (path-following) Newton method
+   written for it and vectorised over all frequencies at once in numpy: the barrier
+   ``−log det [X1 E^H; E X2]`` is evaluated through the ``m x m`` Schur complement
+   ``X1 − E^H X2⁻¹ E`` (unrolled, batched 4x4 Cholesky factorisations and inverses; gradient
+   and Hessian in closed form), every frequency follows its own central path with a predictor
+   step, and the full Newton step is taken without a line search inside the quadratic region
+   of the (self-concordant) barrier. Every iterate is strictly feasible, so the returned bound
+   is always a valid cover of the constraints it was given, at most ``gap_tol`` (relative, on
+   the trace) above the optimum. An active-set loop keeps the barrier small: it starts from the
+   vertices that are extreme in norm, a diagonal entry, a row or a column of ``E_i``, checks all
+   vertices (cheap Gram/Gershgorin bounds on ``σ̄``, exact ``σ̄`` only where they straddle 1),
+   adds the violators and re-solves the frequencies that had any. At most ``m + p``
+   constraints can be active at an optimum, so ~14–26 vertices per frequency suffice. The same
+   solver with ``X2`` fixed gives the one-sided problems of step 3.
+   ``benchmarks/bench_cover.py`` compares it with the cvxpy/Clarabel formulation (same
+   optimal trace to ~1e-6, three orders of magnitude faster).
 
 2. **Rational over-bound per diagonal entry.** For each target magnitude ``d(ω)`` we fit
    ``|W(jω)|² = N(ω²)/D(ω²)`` with ``N, D`` polynomials of degree ``order`` and solve the
