@@ -1,0 +1,155 @@
+"""The command line as a user meets it: help, one-line errors, no partial output, a full run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "scara_robust.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd,
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess[str], fragment: str) -> None:
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("scara-robust: error: ")
+    assert fragment in lines[0], lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", ["info", "design", "simulate", "animate", "reproduce"])
+def test_every_subcommand_has_help(command):
+    proc = run_cli(command, "--help")
+    assert proc.returncode == 0
+    assert proc.stdout.startswith(f"usage: scara-robust {command}")
+
+
+def test_no_command_is_a_usage_error():
+    proc = run_cli()
+    assert proc.returncode == 2 and "usage:" in proc.stderr
+
+
+def test_design_with_a_bad_urdf_leaves_nothing(tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'>")
+    out = tmp_path / "out" / "design.json"
+    proc = run_cli("design", str(bad), "--out", str(out))
+    assert_one_line_error(proc, "not well-formed XML")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        ("parameters = 3", "non-empty list 'parameters'"),
+        (
+            '[[parameters]]\nname = "m"\nnominal = 3.0\nlow = 4.0\nhigh = 2.0\nkind = "mass"\n',
+            "min 4.0 > max 2.0",
+        ),
+        (
+            '[[parameters]]\nname = "f"\nnominal = 0.1\nlow = 0.0\nhigh = 0.2\nkind = "friction"\njoint = "elbow"\n',
+            "names joint 'elbow'",
+        ),
+        ("not toml at all [", "cannot be parsed"),
+    ],
+)
+def test_design_with_a_bad_box_file(tmp_path, content, fragment):
+    box = tmp_path / "box.toml"
+    box.write_text(content)
+    out = tmp_path / "design.json"
+    proc = run_cli(
+        "design",
+        str(EXAMPLES.parent / "urdf" / "bosch_sr60.urdf"),
+        "--box",
+        str(box),
+        "--out",
+        str(out),
+    )
+    assert_one_line_error(proc, fragment)
+    assert not out.exists()
+
+
+def test_reproduce_into_an_unwritable_folder(tmp_path):
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("a file, not a folder")
+    proc = run_cli("reproduce", "--out", str(blocker / "results"), "--levels", "2", "--quiet")
+    assert_one_line_error(proc, "cannot create the output folder")
+    assert blocker.read_text() == "a file, not a folder"
+
+
+def test_simulate_and_animate_errors(tmp_path):
+    assert_one_line_error(run_cli("simulate", str(tmp_path / "none.json")), "design file not found")
+    (tmp_path / "d.json").write_text("{}")
+    assert_one_line_error(run_cli("simulate", str(tmp_path / "d.json")), "unknown design schema")
+    proc = run_cli("animate", str(tmp_path / "none.npz"))
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_not_a_scara_needs_force(tmp_path, erd_dir):
+    proc = run_cli(
+        "design",
+        str(erd_dir / "ur_description/urdf/ur5_robot.urdf"),
+        "--out",
+        str(tmp_path / "d.json"),
+    )
+    assert_one_line_error(proc, "is not a SCARA")
+
+
+@pytest.mark.slow
+def test_design_simulate_animate_on_your_own_arm(tmp_path):
+    design = tmp_path / "my" / "design.json"
+    proc = run_cli(
+        "design",
+        str(EXAMPLES / "compact_scara.urdf"),
+        "--payload",
+        str(EXAMPLES / "compact_payload.json"),
+        "--box",
+        str(EXAMPLES / "compact_box.toml"),
+        "--levels",
+        "2",
+        "--validation",
+        "20",
+        "--quiet",
+        "--summary",
+        "summary.json",
+        "--out",
+        str(design),
+    )
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(design.read_text())
+    assert doc["schema"] == "scara-robust/design/1"
+    assert set(doc["controllers"]) == {"prefilter", "two-dof"}
+    assert doc["robot"]["urdf_base"] == "design"
+    assert (design.parent / doc["robot"]["urdf"]).resolve() == (
+        EXAMPLES / "compact_scara.urdf"
+    ).resolve()
+    summary = json.loads((design.parent / "summary.json").read_text())
+    assert summary["passed"] is True
+
+    proc = run_cli("simulate", str(design), "--out", str(tmp_path / "sim"), "--quiet", "--json")
+    assert proc.returncode == 0, proc.stderr
+    sim = json.loads(proc.stdout)
+    assert sim["without"]["vertices"] == 32
+    for name in ("trajectories.npz", "joints_without.png", "joints_with.png", "simulation.json"):
+        assert (tmp_path / "sim" / name).is_file()
+
+    proc = run_cli(
+        "animate", str(tmp_path / "sim" / "trajectories.npz"), "--out", str(tmp_path / "a.html")
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "a.html").stat().st_size > 100_000
