@@ -141,7 +141,8 @@ class CoverCheck:
     n_points : int
         Number of vertex × frequency points checked.
     dc_max_ratio, hf_max_ratio : float
-        Largest ratio at ``ω = 0`` and at the high-frequency point (``nan`` if not checked).
+        Largest ratio at ``ω = 0`` (``nan`` if not checked) and at the highest check frequency
+        (``hf_omega``, the stand-in for ``ω → ∞``, in :func:`fit_cover`).
     omega : numpy.ndarray
         Check frequencies [rad/s], shape ``(F,)``.
     ratio_per_omega : numpy.ndarray
@@ -179,7 +180,8 @@ class CoverResult:
         Final fit grid [rad/s] (the initial one plus frequencies added by refits), sorted.
     bound_fit : tuple of numpy.ndarray
         Per-frequency optimum on ``omega_fit``: ``(|W1| (F, m), |W2| (F, p))``, the minimiser
-        of ``tr|W1|² + tr|W2|²`` under the cover constraint (no rational fit, no margin).
+        of ``tr|W1|² + tr|W2|²`` under the cover constraint (no rational fit, no margin; to
+        the relative duality gap ``reference_gap_tol``, on the safe side).
     covered_fraction, max_ratio : float
         Coverage of the fitted family on the check grid (see :class:`CoverCheck`).
     check : CoverCheck

@@ -133,6 +133,8 @@ def test_diagonal_family_optimum_is_per_joint_maximum() -> None:
     assert np.all(ratio[:, 2] <= 1 + 5e-3)
 
 
+# Clarabel reports "inaccurate" on some of these complex SDPs; its value still agrees to 1e-4
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")
 def test_coupled_optimum_matches_cvxpy_sdp() -> None:
     cp = pytest.importorskip("cvxpy")
     rng = np.random.default_rng(7)
