@@ -384,8 +384,11 @@ class SimulationResult:
     joint_names, joint_types, urdf
         The robot's joints (``"revolute"``, ``"continuous"``, ``"prismatic"``) and URDF path.
     timings
-        Seconds: ``setup_s``, ``integrate_s`` (summed over chunks), ``pinocchio_s`` (inside the
-        batched RNEA/ABA calls), ``total_s`` (wall clock).
+        Seconds: ``setup_s`` (including the step check), ``integrate_s`` (summed over chunks),
+        ``pinocchio_s`` (inside the batched RNEA/ABA calls), ``total_s`` (wall clock).
+    step_error_estimate
+        Estimated error [rad or m] of the chosen step from the step check (NaN when ``dt`` was
+        given or the check was skipped).
     """
 
     t: FloatArray
@@ -407,6 +410,7 @@ class SimulationResult:
     joint_types: tuple[str, ...]
     urdf: str
     timings: dict[str, float] = field(default_factory=dict)
+    step_error_estimate: float = math.nan
 
     @property
     def n_vertices(self) -> int:
@@ -926,13 +930,15 @@ def _blas_threads(count: int | None) -> Iterator[None]:
             setter(previous)
 
 
-def _run_chunk(prob: _Problem, params: FloatArray, progress: bool = False) -> _ChunkOut:
+def _run_chunk(
+    prob: _Problem, params: FloatArray, progress: bool = False, pad: bool = True
+) -> _ChunkOut:
     """Integrate one batch of vertices (top-level so that executors can pickle it)."""
     with _blas_threads(prob.blas_threads):
-        return _run_chunk_inner(prob, params, progress)
+        return _run_chunk_inner(prob, params, progress, pad)
 
 
-def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool) -> _ChunkOut:
+def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool, pad: bool) -> _ChunkOut:
     t_start = time.perf_counter()
     if not np.array_equal(_fingerprint(prob.robot), prob.fingerprint):
         raise SimulationError(
@@ -943,8 +949,8 @@ def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool) -> _Chu
     # treat left-over rows (and single rows, via gemv) with other summation orders, so without
     # padding a vertex's last bits would depend on the size of the chunk it is simulated in.
     V_real = params.shape[0]
-    pad = (-V_real) % _ROW_BLOCK
-    padded = np.concatenate([params, np.repeat(params[-1:], pad, axis=0)]) if pad else params
+    n_pad = (-V_real) % _ROW_BLOCK if pad else 0
+    padded = np.concatenate([params, np.repeat(params[-1:], n_pad, axis=0)]) if n_pad else params
     batch = _Batch(prob, padded)
     n, V, N = batch.n, batch.V, batch.N
     S, every = prob.n_steps, prob.out_every
@@ -1012,10 +1018,11 @@ def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool) -> _Chu
 # ----------------------------------------------------------------------------------------------
 
 
-def _robot_loop_omega(
+def _robot_loop_poles(
     robot: Robot, box: UncertaintyBox, params: FloatArray, gains: TrackingGains
-) -> float:
-    """Largest pole modulus [rad/s] of the linearized robot loops (``y_r -> q``) at ``q = 0``.
+) -> tuple[FloatArray, FloatArray]:
+    """Per vertex: largest pole modulus [rad/s] and largest real part [1/s] of the linearized
+    robot loop (``y_r -> q``, true plant + nominal computed torque) at ``q = 0``.
 
     Batched: the Jacobians are computed once per distinct payload mass; a vertex's friction
     enters ``A22`` as ``-M_i^-1 (F_i - F_ref)``.
@@ -1025,21 +1032,33 @@ def _robot_loop_omega(
     mass_idx = box.mass_index
     masses = params[:, mass_idx] if mass_idx is not None else np.zeros(len(params))
     q0 = np.zeros(n)
-    As = []
+    modulus = np.empty(len(params))
+    real = np.empty(len(params))
+    fr_all = _frictions(robot, box, params)
     for m in np.unique(masses):
-        rows = params[masses == m]
-        ref = robot.plant(box, rows[0])
+        idx = np.flatnonzero(masses == m)
+        ref = robot.plant(box, params[idx[0]])
         A, _ = closed_loop_jacobians(ref, nominal.model, nominal.friction, gains, q0)
         data = ref.model.createData()
         Minv = np.array(pin.computeMinverse(ref.model, data, q0))
         Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        fr = _frictions(robot, box, rows)
-        dF = fr - ref.friction[None, :]
-        Ab = np.repeat(A[None], len(rows), axis=0)
+        dF = fr_all[idx] - ref.friction[None, :]
+        Ab = np.repeat(A[None], len(idx), axis=0)
         Ab[:, n:, n:] -= Minv[None] * dF[:, None, :]
-        As.append(Ab)
-    poles = np.linalg.eigvals(np.concatenate(As))
-    return float(np.abs(poles).max())
+        poles = np.linalg.eigvals(Ab)
+        modulus[idx] = np.abs(poles).max(axis=1)
+        real[idx] = poles.real.max(axis=1)
+    return modulus, real
+
+
+def _pilot_vertices(
+    box: UncertaintyBox, params: FloatArray, modulus: FloatArray, real: FloatArray
+) -> list[int]:
+    """Vertices for the step check: fastest and least damped robot loop, the two extreme corners."""
+    width = np.where(box.high > box.low, box.high - box.low, 1.0)
+    dev = ((params - box.nominal) / width).sum(axis=1)
+    cand = [int(np.argmax(modulus)), int(np.argmax(real)), int(np.argmin(dev)), int(np.argmax(dev))]
+    return sorted(set(cand))
 
 
 def _check_reference(
@@ -1096,6 +1115,8 @@ def simulate_grid(
     step_factor: float = 0.07,
     max_dt: float = 0.02,
     divergence_bound: float = 1e3,
+    step_tolerance: float | None = 3e-7,
+    max_halvings: int = 6,
     order: int = 6,
     startup_iterations: int = 12,
     startup_levels: int | None = None,
@@ -1147,6 +1168,13 @@ def simulate_grid(
     divergence_bound
         A vertex with ``|q|`` or ``|qd|`` above this [rad, m, rad/s, m/s], or a non-finite
         state, is marked diverged.
+    step_tolerance
+        Step check of the automatic step (``etdab4`` only; ``None`` skips it): the fastest and
+        least damped robot-loop vertices and the two extreme corners are first simulated at
+        ``dt`` and ``dt / 2``; while the largest difference [rad or m] (an estimate of the error
+        at ``dt``) exceeds this, ``dt`` is halved. The estimate is ``step_error_estimate``.
+    max_halvings
+        At most this many halvings in the step check.
     order
         Order of the exponential Adams method (2..10; 6 by default, 8 is unstable at 20 ms).
     startup_iterations
@@ -1225,73 +1253,107 @@ def simulate_grid(
     if startup_iterations < 1:
         raise SimulationError(f"startup_iterations must be >= 1, got {startup_iterations}.")
 
-    omega = _robot_loop_omega(robot, box, P, gains_)
+    modulus, real = _robot_loop_poles(robot, box, P, gains_)
+    omega = float(modulus.max())
     if isinstance(reference, SineReference) or reference is None:
         omega = max(omega, abs(SineReference().omega if reference is None else reference.omega))
     L, _ = _linear_part(comp, gains_.lambda0, gains_.lambda1)
     rho = float(np.abs(np.linalg.eigvals(L)).max())
     if method == "rk4" and dt is None:
         max_dt = min(max_dt, 0.5 * _RK4_STABILITY / max(rho, 1e-12))
-    dt_, n_steps, every = _resolve_steps(float(horizon), output_dt, dt, omega, step_factor, max_dt)
-    sub = 3 if method == "etdab4" else 2
-    ref_times = np.arange(sub * n_steps + 1) * (dt_ / sub)
-    _, R = _check_reference(reference, n, ref_times)
-    if method == "etdab4":
-        if startup_levels is None:
-            ratio = dt_ * rho / startup_resolution
-            levels = max(0, math.ceil(math.log2(ratio))) if ratio > 1 else 0
-        else:
-            levels = int(startup_levels)
-        if not 0 <= levels <= 60:
-            raise SimulationError(f"startup_levels must be in [0, 60], got {levels}.")
-        c = int(startup_grading)
-        if c < 8 or c % 2:
-            raise SimulationError(f"startup_grading must be an even integer >= 8, got {c}.")
-        ref_start = tuple(
-            _check_reference(
-                reference, n, np.arange(3 * c + 1) * (dt_ / 2.0 ** (levels - lev) / 3.0)
-            )[1]
-            for lev in range(levels)
-        )
-        if c // 2 < order - 1:
-            raise SimulationError(f"startup_grading must be >= 2 (order - 1) = {2 * order - 2}.")
-        J = c // 2 if levels else order - 1
-        if n_steps <= J:
-            raise SimulationError(
-                f"the Adams method's start needs more than {J} steps, got {n_steps}; lower dt or "
-                "use method='etdrk4'."
-            )
-        n_evals = 1 + (order - 1) * startup_iterations + (n_steps - J - 1)
-        if levels:
-            n_evals += (c - order + 1) + (levels - 1) * (c // 2)
-    else:
-        ref_start = ()
-        n_evals = 4 * n_steps
-
     send = dataclasses.replace(robot, visual_model=None) if executor is not None else robot
     threads = 1 if num_threads is None else num_threads
-    prob = _Problem(
-        robot=send,
-        box=box,
-        comp=comp,
-        lambda0=gains_.lambda0,
-        lambda1=gains_.lambda1,
-        x0=x0_,
-        ref_grid=R,
-        sub=sub,
-        startup_iterations=int(startup_iterations),
-        blas_threads=blas_threads,
-        order=int(order),
-        startup_grading=int(startup_grading),
-        ref_start=ref_start,
-        dt=dt_,
-        n_steps=n_steps,
-        out_every=every,
-        method=method,
-        divergence_bound=float(divergence_bound),
-        num_threads=max(1, int(threads)),
-        fingerprint=_fingerprint(robot),
-    )
+    fingerprint = _fingerprint(robot)
+
+    def build(dt_request: float | None) -> tuple[_Problem, int]:
+        dt_, n_steps, every = _resolve_steps(
+            float(horizon), output_dt, dt_request, omega, step_factor, max_dt
+        )
+        sub = 3 if method == "etdab4" else 2
+        ref_times = np.arange(sub * n_steps + 1) * (dt_ / sub)
+        _, R = _check_reference(reference, n, ref_times)
+        if method == "etdab4":
+            if startup_levels is None:
+                ratio = dt_ * rho / startup_resolution
+                levels = max(0, math.ceil(math.log2(ratio))) if ratio > 1 else 0
+            else:
+                levels = int(startup_levels)
+            if not 0 <= levels <= 60:
+                raise SimulationError(f"startup_levels must be in [0, 60], got {levels}.")
+            c = int(startup_grading)
+            if c < 8 or c % 2:
+                raise SimulationError(f"startup_grading must be an even integer >= 8, got {c}.")
+            ref_start = tuple(
+                _check_reference(
+                    reference, n, np.arange(3 * c + 1) * (dt_ / 2.0 ** (levels - lev) / 3.0)
+                )[1]
+                for lev in range(levels)
+            )
+            if c // 2 < order - 1:
+                raise SimulationError(
+                    f"startup_grading must be >= 2 (order - 1) = {2 * order - 2}."
+                )
+            J = c // 2 if levels else order - 1
+            if n_steps <= J:
+                raise SimulationError(
+                    f"the Adams method's start needs more than {J} steps, got {n_steps}; lower dt or "
+                    "use method='etdrk4'."
+                )
+            n_evals = 1 + (order - 1) * startup_iterations + (n_steps - J - 1)
+            if levels:
+                n_evals += (c - order + 1) + (levels - 1) * (c // 2)
+        else:
+            ref_start = ()
+            n_evals = 4 * n_steps
+
+        prob = _Problem(
+            robot=send,
+            box=box,
+            comp=comp,
+            lambda0=gains_.lambda0,
+            lambda1=gains_.lambda1,
+            x0=x0_,
+            ref_grid=R,
+            sub=sub,
+            startup_iterations=int(startup_iterations),
+            blas_threads=blas_threads,
+            order=int(order),
+            startup_grading=int(startup_grading),
+            ref_start=ref_start,
+            dt=dt_,
+            n_steps=n_steps,
+            out_every=every,
+            method=method,
+            divergence_bound=float(divergence_bound),
+            num_threads=max(1, int(threads)),
+            fingerprint=fingerprint,
+        )
+        return prob, n_evals
+
+    prob, n_evals = build(dt)
+    t_check = time.perf_counter()
+    step_estimate = math.nan
+    if dt is None and method == "etdab4" and step_tolerance is not None:
+        # Step check: on a few extreme vertices, compare the run at dt with one at dt / 2 (the
+        # difference estimates dt's error, order 6: err(dt) ~ 64/63 * difference); halve until
+        # it is below step_tolerance.
+        pilot = P[_pilot_vertices(box, P, modulus, real)]
+        coarse = _run_chunk(prob, pilot, pad=False)
+        for _ in range(max_halvings):
+            finer, finer_evals = build(prob.dt / 2.0)
+            fine = _run_chunk(finer, pilot, pad=False)
+            both = np.isfinite(coarse.diverged_at) & np.isfinite(fine.diverged_at)
+            one = np.isfinite(coarse.diverged_at) ^ np.isfinite(fine.diverged_at)
+            if one.any():
+                step_estimate = math.inf
+            else:
+                keep = ~both
+                diff = np.abs(coarse.q[keep] - fine.q[keep])
+                step_estimate = float(np.nanmax(diff)) if diff.size else 0.0
+            if step_estimate <= step_tolerance:
+                break
+            prob, n_evals, coarse = finer, finer_evals, fine
+    t_check = time.perf_counter() - t_check
     t_setup = time.perf_counter()
     V = P.shape[0]
     if executor is None:
@@ -1316,14 +1378,15 @@ def simulate_grid(
     else:
         nominal_mass = robot.payload.mass_nominal if robot.payload is not None else math.nan
         payload_mass = np.full(V, nominal_mass)
-    t_out: FloatArray = np.arange(n_steps // every + 1, dtype=float) * (every * dt_)
+    every = prob.out_every
+    t_out: FloatArray = np.arange(prob.n_steps // every + 1, dtype=float) * (every * prob.dt)
     t_end = time.perf_counter()
     return SimulationResult(
         t=t_out,
         q=q,
         qd=np.concatenate([o.qd for o in outs]),
         y_r=np.concatenate([o.y_r for o in outs]),
-        r=R[:: sub * every].copy(),
+        r=prob.ref_grid[:: prob.sub * every].copy(),
         params=P.copy(),
         param_names=box.names,
         payload_mass=payload_mass,
@@ -1331,18 +1394,20 @@ def simulate_grid(
         diverged_at=div_at,
         structure=comp.structure,
         method=method,
-        dt=dt_,
-        n_steps=n_steps,
+        dt=prob.dt,
+        n_steps=prob.n_steps,
         n_evaluations=n_evals,
         joint_names=robot.joint_names,
         joint_types=tuple(j.type for j in robot.joints),
         urdf=str(robot.urdf_path),
         timings={
             "setup_s": t_setup - t_start,
+            "step_check_s": t_check,
             "integrate_s": float(sum(o.integrate_s for o in outs)),
             "pinocchio_s": float(sum(o.pinocchio_s for o in outs)),
             "total_s": t_end - t_start,
         },
+        step_error_estimate=step_estimate,
     )
 
 

@@ -337,3 +337,14 @@ def test_dask_cluster_gives_identical_results(sr60, box):
         ):
             split = simulate.simulate_grid(sr60, box, P, horizon=2.0, executor=client, chunk_size=2)
     assert np.array_equal(single.q, split.q)
+
+
+def test_step_check_halves_a_too_coarse_step(sr60, box, three_vertices):
+    K = _K("two-dof")
+    kw = {"K": K, "horizon": 5.0, "output_dt": 0.04, "max_dt": 0.04, "step_factor": 10.0}
+    unchecked = simulate.simulate_grid(sr60, box, three_vertices, step_tolerance=None, **kw)
+    assert unchecked.dt == pytest.approx(0.04) and np.isnan(unchecked.step_error_estimate)
+    checked = simulate.simulate_grid(sr60, box, three_vertices, step_tolerance=1e-9, **kw)
+    assert checked.dt <= 0.01 and checked.step_error_estimate <= 1e-9
+    q_ref, _ = simulate.simulate_reference(sr60, box, three_vertices, checked.t, K=K)
+    assert np.abs(checked.q - q_ref).max() < 1e-8
