@@ -324,8 +324,15 @@ def test_g0_singular_on_grid_is_rejected() -> None:
     # a 2x2 G0 of rank one at every frequency: the multiplicative error is undefined
     g = control.tf([1.0], [1.0, 1.0])
     G0 = control.ss(control.tf([[g.num[0][0], g.num[0][0]]] * 2, [[g.den[0][0], g.den[0][0]]] * 2))
-    with pytest.raises(CoverError, match=r"singular|imaginary axis"):
+    with pytest.raises(CoverError, match="singular"):
         cv.relative_errors(G0, [G0], np.geomspace(0.1, 10, 5))
+
+
+def test_g0_zero_on_the_check_grid_is_located() -> None:
+    # the grid check names the frequency where G0(jw) is singular (here its zero at 1 rad/s)
+    G0 = control.ss(control.tf([1.0, 0.0, 1.0], [1.0, 2.0, 1.0]))
+    with pytest.raises(CoverError, match=r"singular .* at omega = 1 rad/s"):
+        cv.relative_errors(G0, [G0], np.array([0.1, 1.0, 10.0]))
 
 
 def test_discrete_time_member_is_rejected(corners: cv.ExampleFamily) -> None:
