@@ -12,7 +12,7 @@ vertex; computed torque on the *nominal* model with nominal friction ``F_0``) is
 with state ``z = [q; qd; x_k]``. The compensator's input is ``[r; q]`` for ``"two-dof"`` and ``r``
 for ``"prefilter"`` (``D_kq = B_kq = 0``); it starts at zero state.
 
-Integrator (``method="etdab4"``, the default)
+Integrator (``method="etdab"``, the default)
 ----------------------------------------------
 On the nominal plant the closed loop is *linear*: ``qdd = v``. Write ``z' = L z + N(z, t)`` with
 ``L`` that nominal linear closed loop (robot loop and compensator) and
@@ -130,7 +130,7 @@ __all__ = [
 ]
 
 Structure = Literal["without", "prefilter", "two-dof"]
-Method = Literal["etdab4", "etdrk4", "rk4"]
+Method = Literal["etdab", "etdrk4", "rk4"]
 FloatArray = NDArray[np.float64]
 _STRUCTURES = ("without", "prefilter", "two-dof")
 
@@ -698,7 +698,7 @@ class _Batch:
         R = prob.ref_grid
         S = prob.n_steps
         sl = slice(n, 2 * n)  # N(z) enters the qd rows only (plus the forcing B_f r)
-        if prob.method == "etdab4":
+        if prob.method == "etdab":
             # One level per step size: the start-up levels h / 2^k, ..., h / 2 (each covering
             # [0, 6 h_l] with the reference table of that level), then the main step h.
             self.levels: list[dict[str, Any]] = []
@@ -971,7 +971,7 @@ def _run_chunk_inner(prob: _Problem, params: FloatArray, progress: bool, pad: bo
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, desc=f"simulate {prob.comp.structure}", unit="step")
-    ab = prob.method == "etdab4"
+    ab = prob.method == "etdab"
     start: list[FloatArray] = []
     hist: list[FloatArray] = []
     with np.errstate(over="ignore", invalid="ignore"):
@@ -1111,7 +1111,7 @@ def simulate_grid(
     reference: Reference | None = None,
     dt: float | None = None,
     output_dt: float = 0.02,
-    method: Method = "etdab4",
+    method: Method = "etdab",
     step_factor: float = 0.07,
     max_dt: float = 0.02,
     divergence_bound: float = 1e3,
@@ -1158,7 +1158,7 @@ def simulate_grid(
     output_dt
         Output sampling interval [s]; rounded so that it divides ``horizon``.
     method
-        ``"etdab4"`` (exponential Adams-Bashforth of order ``order``, the default; compensator
+        ``"etdab"`` (exponential Adams-Bashforth of order ``order``, the default; compensator
         and nominal loop exact, one evaluation per step), ``"etdrk4"`` (Cox-Matthews
         exponential RK4, four evaluations per step) or ``"rk4"`` (classical, on the full state).
     step_factor
@@ -1169,7 +1169,7 @@ def simulate_grid(
         A vertex with ``|q|`` or ``|qd|`` above this [rad, m, rad/s, m/s], or a non-finite
         state, is marked diverged.
     step_tolerance
-        Step check of the automatic step (``etdab4`` only; ``None`` skips it): the fastest and
+        Step check of the automatic step (``etdab`` only; ``None`` skips it): the fastest and
         least damped robot-loop vertices and the two extreme corners are first simulated at
         ``dt`` and ``dt / 2``; while the largest difference [rad or m] (an estimate of the error
         at ``dt``) exceeds this, ``dt`` is halved. The estimate is ``step_error_estimate``.
@@ -1244,8 +1244,8 @@ def simulate_grid(
         raise SimulationError(f"step_factor must be > 0, got {step_factor}.")
     if not divergence_bound > 0:
         raise SimulationError(f"divergence_bound must be > 0, got {divergence_bound}.")
-    if method not in ("etdab4", "etdrk4", "rk4"):
-        raise SimulationError(f"unknown method '{method}'; use 'etdab4', 'etdrk4' or 'rk4'.")
+    if method not in ("etdab", "etdrk4", "rk4"):
+        raise SimulationError(f"unknown method '{method}'; use 'etdab', 'etdrk4' or 'rk4'.")
     if not (isinstance(order, int) and 2 <= order <= 10):
         raise SimulationError(
             f"order of the Adams method must be an integer in [2, 10], got {order}."
@@ -1269,10 +1269,10 @@ def simulate_grid(
         dt_, n_steps, every = _resolve_steps(
             float(horizon), output_dt, dt_request, omega, step_factor, max_dt
         )
-        sub = 3 if method == "etdab4" else 2
+        sub = 3 if method == "etdab" else 2
         ref_times = np.arange(sub * n_steps + 1) * (dt_ / sub)
         _, R = _check_reference(reference, n, ref_times)
-        if method == "etdab4":
+        if method == "etdab":
             if startup_levels is None:
                 ratio = dt_ * rho / startup_resolution
                 levels = max(0, math.ceil(math.log2(ratio))) if ratio > 1 else 0
@@ -1333,7 +1333,7 @@ def simulate_grid(
     prob, n_evals = build(dt)
     t_check = time.perf_counter()
     step_estimate = math.nan
-    if dt is None and method == "etdab4" and step_tolerance is not None:
+    if dt is None and method == "etdab" and step_tolerance is not None:
         # Step check: on a few extreme vertices, compare the run at dt with one at dt / 2 (the
         # difference estimates dt's error, order 6: err(dt) ~ 64/63 * difference); halve until
         # it is below step_tolerance.
