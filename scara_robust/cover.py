@@ -440,7 +440,7 @@ def optimal_scalings(
     feas_tol: float = 1e-9,
     add_per_round: int = 6,
     max_rounds: int = 12,
-    newton_tol: float = 1e-7,
+    newton_tol: float = 1e-5,
     max_newton: int = 50,
     regularization: float = 1e-7,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -514,17 +514,22 @@ def optimal_scalings(
     a = np.ones((F, m))
     y = np.ones((F, p))
     todo = ~zero
+    warm: tuple[np.ndarray, np.ndarray] | None = None
     for _ in range(max_rounds):
         sel = np.flatnonzero(todo)
         if sel.size == 0:
             break
         Esub = np.take_along_axis(En[sel], idx[sel][:, :, None, None], axis=1)
+        start = None
+        if warm is not None:  # previous round, scaled up to be strictly feasible again
+            start = (warm[0][sel], warm[1][sel])
         a_s, y_s = _barrier_trace(
             Esub,
             one_sided=one_sided,
             gap_tol=gap_tol,
             newton_tol=newton_tol,
             max_newton=max_newton,
+            start=start,
         )
         a[sel], y[sel] = a_s, y_s
         ratio = _ratios(En[sel], a_s, y_s)  # (S, V + 1)
@@ -534,6 +539,10 @@ def optimal_scalings(
         todo[sel[bad]] = True
         if not bad.any():
             break
+        worst = ratio.max(axis=1)
+        a_warm = a.copy()
+        a_warm[sel] = a_s * (np.maximum(worst, 1.0) ** 2 * 1.05)[:, None]
+        warm = (a_warm, y.copy())
         # re-solve only the frequencies with violations, with their worst violators added
         order = np.argsort(-ratio, axis=1)[:, :add_per_round]
         keep = np.take_along_axis(viol, order, axis=1)
@@ -1542,6 +1551,8 @@ def _barrier_trace(
     newton_tol: float,
     max_newton: int,
     mu: float = 10.0,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+    warm_factor: float = 1e-2,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Log-barrier Newton method for ``min Σa + Σb  s.t.  [diag(a) E^H; E diag(b)] ⪰ 0``.
 
@@ -1550,7 +1561,10 @@ def _barrier_trace(
     evaluated through the m×m Schur complement (self-concordant, so Newton needs few steps).
     Every frequency follows its own central path (its own ``t``) and drops out of the batch
     when its duality gap ``K(m + p)/t`` is below ``gap_tol`` times its objective. With
-    ``one_sided`` the ``b`` are fixed to 1. Returns ``a`` (F, m) and ``y = 1/b`` (F, p).
+    ``one_sided`` the ``b`` are fixed to 1. ``start = (a, y)`` is a strictly feasible warm
+    start (e.g. the previous active-set round, scaled up); the path is then entered at
+    ``warm_factor`` times the final ``t`` of a cold start instead of at the beginning.
+    Returns ``a`` (F, m) and ``y = 1/b`` (F, p).
     """
     F, K, p, m = E.shape
     EH_all = np.conj(np.swapaxes(E, -1, -2))  # (F, K, m, p)
@@ -1582,9 +1596,13 @@ def _barrier_trace(
         return np.where(good & ok.all(axis=1), val, np.inf)
 
     t = m_bar / np.maximum(objective(a, b), 1e-12)
+    if start is not None:
+        a = np.array(start[0], dtype=float)
+        b = 1.0 / np.asarray(start[1], dtype=float) if not one_sided else b
+        t = np.maximum(t, warm_factor * m_bar / (gap_tol * objective(a, b)))
     done = np.zeros(F, dtype=bool)
     stalled = np.zeros(F, dtype=bool)
-    beta_mem = np.full(F, 1.0 / 16.0)  # last accepted predictor length, per frequency
+    beta_mem = np.full(F, 0.5)  # last accepted predictor length, per frequency
     for _ in range(60 * max_newton):
         act = np.flatnonzero(~done)
         if act.size == 0:
@@ -1649,11 +1667,13 @@ def _barrier_trace(
                 ba[mv] += alpha[:, None] * dz[mv, m:]
 
         # centred but not accurate enough: raise t, with a predictor step along the central
-        # path x(μt) ≈ x(t) − (μ − 1) t H⁻¹ c, shortened until feasible and not worse
+        # path. Its deviation from the optimum decays like 1/t (x(t) ≈ x* + C/t, so
+        # C = −t² dx/dt with dx/dt = −H⁻¹ c), hence x(μt) ≈ x(t) − (1 − 1/μ) t H⁻¹ c; the
+        # step is shortened until feasible and not worse
         up = np.flatnonzero(centred & ~gap_ok)
         if up.size:
             dx = -np.linalg.solve(H[up], np.ones((up.size, nv, 1)))[..., 0]
-            dx *= ((mu - 1.0) * ta[up])[:, None]
+            dx *= ((1.0 - 1.0 / mu) * ta[up])[:, None]
             t_new = ta[up] * mu
             val_c = t_new * obj_cur[up] + barrier_cur[up]
             beta = np.minimum(1.0, 2.0 * beta_mem[act[up]])
