@@ -191,7 +191,7 @@ class CoverResult:
     conservatism_db : float
         Median over diagonal entries and fit frequencies of
         ``20 log10(|W1,kk W2,kk| / (w1,kk w2,kk))``, the gap between the fitted bound and the
-        per-frequency optimum.
+        per-frequency optimum (``nan`` for a non-square additive cover).
     conservatism_db_per_entry : tuple of float
         The same median, per diagonal entry.
     slack_db : float

@@ -369,3 +369,16 @@ def test_unstable_member_is_rejected(corners: cv.ExampleFamily) -> None:
     bad = control.ss(A, corners.vertices[0].B, corners.vertices[0].C, corners.vertices[0].D)
     with pytest.raises(CoverError, match="family member 1 is unstable"):
         cv.fit_cover(corners.G0, [corners.vertices[1], bad])
+
+
+def test_non_square_additive_cover() -> None:
+    rng = np.random.default_rng(0)
+    A = np.diag([-1.0, -2.0, -5.0, -0.5])
+    B, C = rng.normal(size=(4, 3)), rng.normal(size=(2, 4))
+    G0 = control.ss(A, B, C, np.zeros((2, 3)))
+    fam = [control.ss(A, B * (1 + 0.2 * rng.normal(size=B.shape)), C, 0 * G0.D) for _ in range(6)]
+    res = cv.fit_cover(G0, fam, kind="additive")
+    assert (len(res.W2), len(res.W1)) == (2, 3)
+    assert res.covered_fraction == 1.0 and math.isnan(res.conservatism_db)
+    with pytest.raises(CoverError, match="square nominal plant"):
+        cv.fit_cover(G0, fam)
