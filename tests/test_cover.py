@@ -345,7 +345,6 @@ def test_error_messages_are_value_errors(corners: cv.ExampleFamily) -> None:
     # callers that only know the built-ins can still catch them
     with pytest.raises(ValueError):
         cv.fit_cover(corners.G0, [])
-    assert math.isfinite(1.0)
 
 
 def test_validation_outside_the_grid_is_reported_or_refitted(corners: cv.ExampleFamily) -> None:
