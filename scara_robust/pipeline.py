@@ -238,6 +238,7 @@ def run_design(
     n_validation: int = 200,
     seed: int = 0,
     cover_order: int = 2,
+    cover_omega: NDArray[np.float64] | None = None,
     dscale: bool = True,
     disturbance: str | None = "residual",
     worst_case_starts: int = 3,
@@ -268,6 +269,12 @@ def run_design(
         Seed of those samples.
     cover_order
         Order of each diagonal cover weight.
+    cover_omega
+        Fit grid of the cover [rad/s]; default 51 points from 1e-2 to 1e3 rad/s. Starting the
+        fit at 1e-3 puts weight poles near 0.004 rad/s, which the compensator inherits
+        (closed-loop time constants of minutes); from 1e-2 the slowest closed-loop pole is ten
+        times faster at the same coverage. The verification grid is always wider and denser,
+        down to DC.
     dscale
         Run the D–K scaling step after the plain synthesis.
     disturbance
@@ -283,6 +290,8 @@ def run_design(
     progress
         Show a tqdm bar over the stages.
     """
+    if cover_omega is None:
+        cover_omega = np.geomspace(1e-2, 1e3, 51)
     for s in structures:
         if s not in STRUCTURES:
             raise ParameterError(f"unknown structure '{s}'; choose from {', '.join(STRUCTURES)}.")
@@ -319,6 +328,7 @@ def run_design(
                 family.G0,
                 family.systems,
                 order=cover_order,
+                omega=cover_omega,
                 validation_family=None if validation is None else validation.systems,
             )
         checks.append(
