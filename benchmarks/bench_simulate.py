@@ -10,8 +10,12 @@ without compensator, with the prefilter, with the two-dof compensator):
 * ``naive``: one ``scipy.integrate.solve_ivp`` per vertex with a Python right-hand side
   (:func:`scara_robust.simulate.simulate_reference`) at *matched accuracy*: the loosest ``rtol``
   of ``1e-6 .. 1e-11`` whose deviation from a tight reference (``rtol = 1e-12``) at the check
-  vertices is no larger than the batched run's. It is timed on ``--naive-vertices`` vertices and
-  scaled linearly to the family (per-vertex solves are independent).
+  vertices is no larger than the batched run's. It is timed vertex by vertex on
+  ``--naive-vertices`` vertices and its median scaled to the family (per-vertex solves are
+  independent).
+
+The batched run and the floor are the best of two runs. The batched time includes everything
+(set-up and the step check).
 
 Then the time per vertex at 32, 243 and 3125 vertices (2, 3 and 5 grid levels).
 
@@ -127,11 +131,15 @@ def matched_naive(
         chosen = (1e-11, err)
     rtol = chosen[0]
     idx = np.linspace(0, len(params) - 1, n_naive).round().astype(int)
-    t0 = time.perf_counter()
-    _, nfev = simulate.simulate_reference(
-        robot, box, params[idx], t, K=K, gains=gains, rtol=rtol, atol=rtol * 1e-2
-    )
-    per_vertex = (time.perf_counter() - t0) / len(idx)
+    times, nfev = [], []
+    for i in idx:  # timed one by one; the median resists the load of a shared machine
+        t0 = time.perf_counter()
+        _, nf = simulate.simulate_reference(
+            robot, box, params[i : i + 1], t, K=K, gains=gains, rtol=rtol, atol=rtol * 1e-2
+        )
+        times.append(time.perf_counter() - t0)
+        nfev.append(int(nf[0]))
+    per_vertex = float(np.median(times))
     return {
         "err_batched": err_batched,
         "naive_rtol": rtol,
@@ -166,12 +174,15 @@ def main() -> None:
     families: list[tuple[str, Any]] = [("without", None), *controllers.items()]
     rows = []
     for name, K in families:
-        t0 = time.perf_counter()
-        res = simulate.simulate_grid(
-            robot, box, P, K=K, gains=gains, horizon=horizon, num_threads=args.threads
-        )
-        wall = time.perf_counter() - t0
-        floor = floor_time(robot, box, P, res.n_evaluations, args.threads)
+        walls = []
+        for _ in range(2):  # best of two: the machine may be shared
+            t0 = time.perf_counter()
+            res = simulate.simulate_grid(
+                robot, box, P, K=K, gains=gains, horizon=horizon, num_threads=args.threads
+            )
+            walls.append(time.perf_counter() - t0)
+        wall = min(walls)
+        floor = min(floor_time(robot, box, P, res.n_evaluations, args.threads) for _ in range(2))
         nv = matched_naive(robot, box, P, K, gains, res, check, args.naive_vertices, horizon)
         naive_total = nv["naive_s_per_vertex"] * len(P)
         rows.append((name, res, wall, floor, nv, naive_total))

@@ -1116,6 +1116,7 @@ def simulate_grid(
     max_dt: float = 0.02,
     divergence_bound: float = 1e3,
     step_tolerance: float | None = 3e-7,
+    step_check_horizon: float | None = 5.0,
     max_halvings: int = 6,
     order: int = 6,
     startup_iterations: int = 12,
@@ -1173,6 +1174,10 @@ def simulate_grid(
         least damped robot-loop vertices and the two extreme corners are first simulated at
         ``dt`` and ``dt / 2``; while the largest difference [rad or m] (an estimate of the error
         at ``dt``) exceeds this, ``dt`` is halved. The estimate is ``step_error_estimate``.
+    step_check_horizon
+        Length [s] of the step check's runs (default 5 s: the start, where a compensator's
+        transients make the error; ``None``: the whole horizon, which costs about two thirds of
+        a run of 16 vertices more).
     max_halvings
         At most this many halvings in the step check.
     order
@@ -1265,10 +1270,12 @@ def simulate_grid(
     threads = 1 if num_threads is None else num_threads
     fingerprint = _fingerprint(robot)
 
-    def build(dt_request: float | None) -> tuple[_Problem, int]:
+    def build(dt_request: float | None, span: float = float(horizon)) -> tuple[_Problem, int]:
         dt_, n_steps, every = _resolve_steps(
             float(horizon), output_dt, dt_request, omega, step_factor, max_dt
         )
+        if span < horizon:  # the step check's shorter run, on the same step grid
+            n_steps = max(every, math.ceil(span / dt_ / every - 1e-9) * every)
         sub = 3 if method == "etdab" else 2
         ref_times = np.arange(sub * n_steps + 1) * (dt_ / sub)
         _, R = _check_reference(reference, n, ref_times)
@@ -1338,10 +1345,10 @@ def simulate_grid(
         # difference estimates dt's error, order 6: err(dt) ~ 64/63 * difference); halve until
         # it is below step_tolerance.
         pilot = P[_pilot_vertices(box, P, modulus, real)]
-        coarse = _run_chunk(prob, pilot, pad=False)
+        span = float(horizon) if step_check_horizon is None else min(horizon, step_check_horizon)
+        coarse = _run_chunk(build(prob.dt, span)[0], pilot, pad=False)
         for _ in range(max_halvings):
-            finer, finer_evals = build(prob.dt / 2.0)
-            fine = _run_chunk(finer, pilot, pad=False)
+            fine = _run_chunk(build(prob.dt / 2.0, span)[0], pilot, pad=False)
             both = np.isfinite(coarse.diverged_at) & np.isfinite(fine.diverged_at)
             one = np.isfinite(coarse.diverged_at) ^ np.isfinite(fine.diverged_at)
             if one.any():
@@ -1352,7 +1359,8 @@ def simulate_grid(
                 step_estimate = float(np.nanmax(diff)) if diff.size else 0.0
             if step_estimate <= step_tolerance:
                 break
-            prob, n_evals, coarse = finer, finer_evals, fine
+            prob, n_evals = build(prob.dt / 2.0)
+            coarse = fine
     t_check = time.perf_counter() - t_check
     t_setup = time.perf_counter()
     V = P.shape[0]
