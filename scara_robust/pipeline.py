@@ -92,6 +92,10 @@ class DesignResult:
         Every independent check made, passed or not.
     disturbance, disturbance_bound
         The disturbance model of the two-dof design and its size per joint [rad/s^2 or m/s^2].
+    uncertainty_emphasis, disturbance_scale
+        Per structure, how far the two-dof synthesis had to back off for every grid vertex to be
+        stable: the factor ``β`` on ``W1`` (1: the plain cover) and the factor on the
+        disturbance channel (1: full size, 0: the paper's problem).
     timings
         Seconds per stage.
     """
@@ -112,6 +116,8 @@ class DesignResult:
     verifications: tuple[Verification, ...]
     disturbance: str | None = None
     disturbance_bound: tuple[float, ...] | None = None
+    uncertainty_emphasis: Mapping[str, float] = field(default_factory=dict)
+    disturbance_scale: Mapping[str, float] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
 
     @property
@@ -241,6 +247,8 @@ def run_design(
     cover_omega: NDArray[np.float64] | None = None,
     dscale: bool = True,
     disturbance: str | None = "residual",
+    emphasis_growth: float = 2.0,
+    emphasis_steps: int = 8,
     worst_case_starts: int = 3,
     progress: bool = False,
 ) -> DesignResult:
@@ -285,6 +293,14 @@ def run_design(
         velocity dependence); ``"offset"`` uses only the constant gravity-mismatch offset;
         ``None`` is the paper's formulation. The prefilter cannot act on a disturbance and is
         always designed as in the paper.
+    emphasis_growth, emphasis_steps
+        The cover's small-gain condition is not enforced by the paper's problem (γ ≫ 1), so a
+        two-dof K may destabilize a vertex. When it does, the disturbance channel is divided by
+        ``emphasis_growth`` (three times, then dropped), and if that is not enough the
+        uncertainty channel is emphasized (``W1 → β W1``, ``β`` multiplied by
+        ``emphasis_growth``, at most ``emphasis_steps`` times), re-synthesizing each time until
+        every grid vertex is stable. The interior samples stay an independent check. Both
+        factors are reported.
     worst_case_starts
         Local worst-case searches over the continuous box, started at the worst vertices.
     progress
@@ -355,6 +371,8 @@ def run_design(
         ]
         dist_bound = _disturbance_bound(robot, box, gains, family, disturbance)
         results: dict[str, syn.SynthesisResult] = {}
+        emphasis: dict[str, float] = {}
+        dist_scale: dict[str, float] = {}
         for s in structures:
             with st.stage(f"synthesis:{s}"):
                 dist = None
@@ -363,8 +381,16 @@ def run_design(
                         control.tf([float(b)], [1.0, l1, l0])
                         for b, l0, l1 in zip(dist_bound, gains.lambda0, gains.lambda1, strict=True)
                     ]
-                res = syn.synthesize(
-                    g0_joint, cov.W1, cov.W2, weights, s, dscale=dscale, disturbance=dist
+                res, dist_scale[s], emphasis[s] = _synthesize_stable_on_grid(
+                    g0_joint,
+                    cov,
+                    weights,
+                    s,
+                    family,
+                    dscale=dscale,
+                    disturbance=dist,
+                    growth=emphasis_growth,
+                    max_steps=emphasis_steps,
                 )
             results[s] = res
             checks.append(
@@ -434,8 +460,63 @@ def run_design(
         verifications=tuple(checks),
         disturbance=disturbance,
         disturbance_bound=None if dist_bound is None else tuple(float(b) for b in dist_bound),
+        uncertainty_emphasis=emphasis,
+        disturbance_scale=dist_scale,
         timings=st.timings,
     )
+
+
+def _synthesize_stable_on_grid(
+    g0_joint: Sequence[control.TransferFunction],
+    cov: cover_mod.CoverResult,
+    weights: syn.PerformanceWeights,
+    structure: str,
+    family: linearize.Family,
+    *,
+    dscale: bool,
+    disturbance: Sequence[control.TransferFunction] | None,
+    growth: float,
+    max_steps: int,
+) -> tuple[syn.SynthesisResult, float, float]:
+    """Synthesize K; for the two-dof structure, back off until every grid vertex is stable.
+
+    The paper's problem does not enforce the cover's small-gain condition (γ ≫ 1), so a two-dof
+    K can destabilize a vertex. First the disturbance channel is halved (down to nothing, the
+    paper's problem), then the uncertainty channel is emphasized (``W1 → β W1``).
+
+    Returns
+    -------
+    (result, disturbance_scale, beta)
+    """
+    if growth <= 1.0 or max_steps < 0:
+        raise ParameterError("emphasis_growth must be > 1 and emphasis_steps >= 0.")
+
+    def solve(alpha: float, beta: float) -> syn.SynthesisResult:
+        W1 = cov.W1 if beta == 1.0 else tuple(beta * w for w in cov.W1)
+        dist = None
+        if structure == "two-dof" and disturbance is not None and alpha > 0:
+            dist = [alpha * d for d in disturbance]
+        return syn.synthesize(
+            g0_joint, W1, cov.W2, weights, structure, dscale=dscale, disturbance=dist
+        )
+
+    def stable(res: syn.SynthesisResult) -> bool:
+        return syn.robust_stability(res, family.systems, structure).all_stable
+
+    if structure != "two-dof":
+        return solve(0.0, 1.0), 0.0, 1.0
+    alphas = [1.0 / growth**k for k in range(4)] + [0.0] if disturbance is not None else [0.0]
+    for alpha in alphas:
+        res = solve(alpha, 1.0)
+        if stable(res):
+            return res, alpha, 1.0
+    beta = 1.0
+    for _ in range(max_steps):
+        beta *= growth
+        res = solve(0.0, beta)
+        if stable(res):
+            break
+    return res, 0.0, beta
 
 
 def _disturbance_bound(
@@ -681,6 +762,8 @@ def summary_document(
                 if r.order
                 else 0.0,
                 "method": r.method,
+                "uncertainty_emphasis": design.uncertainty_emphasis.get(s, 1.0),
+                "disturbance_scale": design.disturbance_scale.get(s, 0.0),
                 "time_s": r.timings.total_s,
             }
             for s, r in design.synthesis.items()
