@@ -66,6 +66,7 @@ def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120
         import matplotlib
 
         matplotlib.use("Agg", force=False)
+        from matplotlib.collections import LineCollection
         from matplotlib.figure import Figure
     except ImportError as exc:  # matplotlib is a dependency; keep the message useful anyway
         raise RenderError(
@@ -80,8 +81,14 @@ def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120
     w = data.omega
     for k in range(n):
         ax = axes[k]
-        for v in range(data.error_diag.shape[0]):
-            ax.loglog(w, data.error_diag[v, :, k], color="0.75", lw=0.5, zorder=1)
+        # one LineCollection for all members: hundreds of separate lines are slow to draw
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        curves = np.stack(
+            [np.broadcast_to(w, data.error_diag[:, :, k].shape), data.error_diag[:, :, k]], axis=-1
+        )
+        curves = np.where(curves > 0, curves, np.nan)
+        ax.add_collection(LineCollection(list(curves), colors="0.75", linewidths=0.5, zorder=1))
         ax.loglog([], [], color="0.75", lw=0.8, label=r"$|E_{i,kk}|$ (members)")
         ax.loglog(
             data.optimum_omega,
