@@ -348,3 +348,17 @@ def test_step_check_halves_a_too_coarse_step(sr60, box, three_vertices):
     assert checked.dt <= 0.01 and checked.step_error_estimate <= 1e-9
     q_ref, _ = simulate.simulate_reference(sr60, box, three_vertices, checked.t, K=K)
     assert np.abs(checked.q - q_ref).max() < 1e-8
+
+
+def test_per_joint_amplitudes_and_transfer_function_compensator(sr60, box):
+    ref = simulate.SineReference(amplitude=(1.0, 0.5, 0.1, 1.0))
+    # a transfer-function prefilter (structure inferred from its 4 inputs)
+    K = control.tf(
+        [[[20.0] if i == j else [0.0] for j in range(4)] for i in range(4)],
+        [[[1.0, 20.0] if i == j else [1.0] for j in range(4)] for i in range(4)],
+    )
+    res = simulate.simulate_grid(sr60, box, box.nominal[None], K=K, reference=ref, horizon=2.0)
+    assert res.structure == "prefilter"
+    np.testing.assert_allclose(res.r, np.outer(np.sin(res.t), ref.amplitude), atol=1e-15)
+    q_ref, _ = simulate.simulate_reference(sr60, box, box.nominal[None], res.t, K=K, reference=ref)
+    assert np.abs(res.q - q_ref).max() < 1e-6
