@@ -11,8 +11,6 @@ Matplotlib's object API is used (no ``pyplot`` state), so figures can be drawn f
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import RenderError
+from .io import atomic_write
 
 if TYPE_CHECKING:
     from .simulate import SimulationResult
@@ -83,11 +82,14 @@ def plot_joint_family(
     lo = float(masses[finite].min()) if finite.any() else 0.0
     hi = float(masses[finite].max()) if finite.any() else 1.0
     import matplotlib
+    from matplotlib.collections import LineCollection
 
     colormap = matplotlib.colormaps[cmap]
     t = result.t
     for j in range(n):
         ax = axes[j]
+        # one LineCollection per panel: hundreds of separate lines are slow to draw
+        segments, colors = [], []
         for i in range(V):
             q = result.q[i, :, j]
             if result.diverged[i]:
@@ -95,7 +97,13 @@ def plot_joint_family(
                 ax.plot(t[ok], q[ok], color="tab:red", lw=linewidth, alpha=0.9)
                 continue
             frac = 0.5 if hi == lo or not finite[i] else (masses[i] - lo) / (hi - lo)
-            ax.plot(t, q, color=colormap(frac), lw=linewidth, alpha=0.7)
+            segments.append(np.column_stack([t, q]))
+            colors.append(colormap(frac))
+        if segments:
+            ax.add_collection(
+                LineCollection(segments, colors=colors, linewidths=linewidth, alpha=0.7)
+            )
+            ax.autoscale_view()
         ax.plot(t, ym[:, j], color="black", ls="--", lw=1.2)
         unit = "m" if result.joint_types[j] == "prismatic" else "rad"
         name = result.joint_names[j]
@@ -122,13 +130,4 @@ def plot_joint_family(
     fig.suptitle(f"{head} ({sub})", fontsize=11)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".png", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write(target, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))

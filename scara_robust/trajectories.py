@@ -29,8 +29,6 @@ a half-written file. It is read with ``allow_pickle=False``.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import DesignFileError, SimulationError
+from .io import atomic_write
 
 if TYPE_CHECKING:
     from .simulate import SimulationResult
@@ -57,16 +56,12 @@ def write_npz_atomic(path: str | Path, arrays: Mapping[str, ArrayLike]) -> Path:
     """Write ``arrays`` into the ``.npz`` file ``path`` atomically (temporary file + rename)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
+
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as fh:  # a file object: np.savez would append ".npz" to a path
             np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()})  # type: ignore[arg-type]
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+
+    return atomic_write(target, write)
 
 
 def save_trajectories(
