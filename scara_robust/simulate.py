@@ -87,7 +87,6 @@ import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import control
@@ -102,6 +101,8 @@ from .ctc import TrackingGains
 from .errors import DivergenceError, SimulationError
 from .linearize import closed_loop_jacobians
 from .robot import Plant, Robot
+from .simulate_plot import plot_joint_family  # re-exported: the figure writer
+from .trajectories import load_trajectories, save_trajectories  # re-exported: the npz I/O
 from .uncertainty import UncertaintyBox
 
 __all__ = [
@@ -1726,40 +1727,6 @@ def format_summary_table(simulation: Mapping[str, Any]) -> str:
             diverged_at=tuple(d.get("diverged_at_s", ())),
         )
     return format_table(metrics)
-
-
-def save_trajectories(
-    path: str | Path,
-    *,
-    without: SimulationResult,
-    with_: Mapping[str, SimulationResult] | None = None,
-    r: ArrayLike,
-    y_model: ArrayLike,
-    include_qd: bool = False,
-    **extra: ArrayLike,
-) -> Any:
-    """Write ``trajectories.npz`` atomically; see :func:`scara_robust.trajectories.save_trajectories`."""
-    from . import trajectories
-
-    return trajectories.save_trajectories(
-        path, without=without, with_=with_, r=r, y_model=y_model, include_qd=include_qd, **extra
-    )
-
-
-def load_trajectories(path: str | Path) -> dict[str, Any]:
-    """Read ``trajectories.npz``; see :func:`scara_robust.trajectories.load_trajectories`."""
-    from . import trajectories
-
-    return trajectories.load_trajectories(path)
-
-
-def plot_joint_family(
-    result: SimulationResult, y_model: ArrayLike, path: str | Path, **kwargs: Any
-) -> Any:
-    """The paper's figure 3/4 for one family; see :func:`scara_robust.simulate_plot.plot_joint_family`."""
-    from . import simulate_plot
-
-    return simulate_plot.plot_joint_family(result, y_model, path, **kwargs)
 
 
 def format_table(metrics: Mapping[str, TrackingMetrics]) -> str:
