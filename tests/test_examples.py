@@ -32,6 +32,16 @@ def test_reproduce_example_quick(tmp_path):
     run_example("reproduce_paper.py", "--out", str(tmp_path / "r"), "--quick", cwd=tmp_path)
     doc = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert doc["grid"]["vertices"] == 32
+    assert doc["passed"] is True
+    assert all(v["passed"] for v in doc["verifications"])
+    # the paper's claim, measured: with the two-dof compensator the worst-vertex RMS error is
+    # smaller on every joint (measured on the corners: 7.5x, 7.1x, 29x, 5.7x)
+    reduction = doc["simulation"]["reduction"]["two-dof"]["worst_rms_error"]
+    assert len(reduction) == 4 and min(reduction) > 4.0, reduction
+    assert (
+        doc["synthesis"]["two-dof"]["verified_norm"] <= doc["synthesis"]["two-dof"]["gamma"] * 1.001
+    )
+    assert doc["robust_stability"]["two-dof"]["stable_vertices"] == 32
     for name in (
         "design.json",
         "trajectories.npz",
