@@ -104,6 +104,7 @@ __all__ = [
     "ExampleFamily",
     "batch_freqresp",
     "check_cover",
+    "compare_weights_with_paper",
     "compare_with_paper",
     "cover_response",
     "default_check_omega",
@@ -1148,8 +1149,22 @@ def compare_with_paper(
     paper_w2: Sequence[TFCoeffs] = PAPER_W2,
 ) -> CoverComparison:
     """Table of ``|W1,kk W2,kk|`` at ``omega``: this cover vs. the paper's printed weights."""
+    return compare_weights_with_paper(
+        cover.W1, cover.W2, omega, paper_w1=paper_w1, paper_w2=paper_w2
+    )
+
+
+def compare_weights_with_paper(
+    W1: Sequence[control.TransferFunction],
+    W2: Sequence[control.TransferFunction],
+    omega: Sequence[float] = (0.1, 1.0, 10.0, 100.0),
+    *,
+    paper_w1: Sequence[TFCoeffs] = PAPER_W1,
+    paper_w2: Sequence[TFCoeffs] = PAPER_W2,
+) -> CoverComparison:
+    """:func:`compare_with_paper` for diagonal weights given directly (e.g. from a design file)."""
     w = _as_omega(np.asarray(omega, dtype=float), allow_zero=True)
-    ours = cover.product_magnitude(w)
+    ours = _tf_magnitudes(W1, w) * _tf_magnitudes(W2, w)
     paper = _coeff_magnitudes(paper_w1, w) * _coeff_magnitudes(paper_w2, w)
     if paper.shape != ours.shape:
         raise ParameterError(
