@@ -85,21 +85,11 @@ def _payload_arg(path: str | None) -> Any:
     """``--payload FILE``: a JSON payload description (``Payload.to_dict`` layout)."""
     if path is None:
         return "default"
-    import json
-
     from .errors import ParameterError
+    from .io import read_json_object
     from .robot import Payload
 
-    p = Path(path)
-    if not p.is_file():
-        raise ParameterError(f"payload file not found: '{p}'.")
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"payload file '{p}' is not valid JSON: {exc}.") from exc
-    if not isinstance(doc, dict):
-        raise ParameterError(f"payload file '{p}' must hold a JSON object.")
-    return Payload.from_dict(doc)
+    return Payload.from_dict(read_json_object(path, "payload file", ParameterError))
 
 
 def _load_robot_args(args: argparse.Namespace, **kwargs: Any) -> Any:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DesignFileError
+from .errors import DesignFileError, ScaraRobustError
 from .uncertainty import UncertaintyBox
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "load_design",
+    "read_json_object",
     "save_design",
     "save_json",
     "sha256_of",
@@ -431,18 +432,40 @@ def save_design(design: Design, path: str | Path) -> Path:
     return save_json(path, design.to_dict())
 
 
-def load_design(path: str | Path) -> Design:
-    """Read a ``design.json`` file."""
+def read_json_object(
+    path: str | Path, what: str, error: type[ScaraRobustError], hint: str = ""
+) -> dict[str, Any]:
+    """Read a file holding one JSON object, raising ``error`` with a clear message otherwise.
+
+    Parameters
+    ----------
+    path
+        The file.
+    what
+        What the file is, for the messages (``"design file"``).
+    error
+        Exception class to raise.
+    hint
+        Sentence appended to the "not found" message (how to get the file).
+    """
     p = Path(path)
     if not p.is_file():
-        raise DesignFileError(
-            f"design file not found: '{p}'. Run 'scara-robust design URDF --out {p}' "
-            "or 'scara-robust reproduce' first."
-        )
+        raise error(f"{what} not found: '{p}'.{' ' + hint if hint else ''}")
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DesignFileError(f"design file '{p}' is not valid JSON: {exc}.") from exc
+        raise error(f"{what} '{p}' is not valid JSON: {exc}.") from exc
     if not isinstance(doc, dict):
-        raise DesignFileError(f"design file '{p}' does not hold a JSON object.")
+        raise error(f"{what} '{p}' does not hold a JSON object.")
+    return doc
+
+
+def load_design(path: str | Path) -> Design:
+    """Read a ``design.json`` file."""
+    doc = read_json_object(
+        path,
+        "design file",
+        DesignFileError,
+        f"Run 'scara-robust design URDF --out {path}' or 'scara-robust reproduce' first.",
+    )
     return Design.from_dict(doc)
