@@ -11,8 +11,7 @@ Prints, never asserts. Baselines run in the same process:
 * the whole :func:`scara_robust.cover.fit_cover` (per-frequency optimum, rational fits,
   verification on the check grid and on 200 interior samples), with its stage timings.
 
-The family is the real SR 60 family (``paper.sr60_robot`` + ``linearize.linearize_family``)
-when those modules are importable, else the synthetic :func:`scara_robust.cover.example_family`.
+The family is the real SR 60 family (``paper.sr60_robot`` + ``linearize.linearize_family``).
 
 Run: ``/work/venv/bin/python benchmarks/bench_cover.py [--baseline-freqs 6]``
 """
@@ -29,21 +28,15 @@ from scara_robust import cover as cv
 
 
 def _family() -> tuple[str, object, list, list, float]:
-    try:
-        from scara_robust import linearize, paper
+    from scara_robust import linearize, paper
 
-        t = time.perf_counter()
-        arm = paper.sr60_robot()  # type: ignore[attr-defined]
-        box = paper.table1_box()  # type: ignore[attr-defined]
-        fam = linearize.linearize_family(arm, box, levels=3)
-        t_lin = time.perf_counter() - t
-        val = linearize.linearize_family(arm, box, params=box.sample(200, seed=0))
-        return "SR 60 (robot + linearize)", fam.G0, list(fam.systems), list(val.systems), t_lin
-    except (ImportError, AttributeError) as exc:  # robot layer not available
-        print(f"(real family unavailable: {exc}; using the synthetic example family)")
-        t = time.perf_counter()
-        ex = cv.example_family(levels=3, n_samples=200)
-        return "synthetic example_family", ex.G0, ex.vertices, ex.samples, time.perf_counter() - t
+    t = time.perf_counter()
+    arm = paper.sr60_robot()
+    box = paper.table1_box()
+    fam = linearize.linearize_family(arm, box, levels=3)
+    t_lin = time.perf_counter() - t
+    val = linearize.linearize_family(arm, box, params=box.sample(200, seed=0))
+    return "SR 60 (robot + linearize)", fam.G0, list(fam.systems), list(val.systems), t_lin
 
 
 def _best(fn, repeat: int) -> tuple[float, object]:

@@ -101,14 +101,12 @@ __all__ = [
     "CoverComparison",
     "CoverResponse",
     "CoverResult",
-    "ExampleFamily",
     "batch_freqresp",
     "check_cover",
     "compare_weights_with_paper",
     "compare_with_paper",
     "cover_response",
     "default_check_omega",
-    "example_family",
     "fit_cover",
     "fit_magnitude_overbound",
     "optimal_scalings",
@@ -1243,120 +1241,6 @@ def cover_response(
 # --------------------------------------------------------------------------------------------
 # Synthetic SCARA-like family (development and tests)
 # --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class ExampleFamily:
-    """Synthetic SR 60-like closed-loop family (see :func:`example_family`).
-
-    Attributes
-    ----------
-    G0 : control.StateSpace
-        Nominal closed loop ``diag(λ0 / (s² + λ1 s + λ0))`` (8 states).
-    vertices : list of control.StateSpace
-        Closed loops at the grid vertices.
-    samples : list of control.StateSpace
-        Closed loops at random interior parameter vectors.
-    param_names : tuple of str
-        ``("m4", "Fv1", "Fv2", "Fv3", "Fv4")``.
-    vertex_params, sample_params : numpy.ndarray
-        Parameter vectors, shapes ``(V, 5)`` and ``(S, 5)``.
-    """
-
-    G0: control.StateSpace
-    vertices: list[control.StateSpace]
-    samples: list[control.StateSpace]
-    param_names: tuple[str, ...]
-    vertex_params: np.ndarray
-    sample_params: np.ndarray
-
-
-def example_family(
-    levels: int = 3,
-    *,
-    n_samples: int = 200,
-    seed: int = 0,
-    lambda0: float = 4.0,
-    lambda1: float = 3.2,
-    radius_of_gyration: float = 0.28,
-) -> ExampleFamily:
-    """Synthetic SR 60-like family of closed-loop linearizations at ``q = 0``.
-
-    Not the package's robot model (that is ``robot`` + ``linearize``): a hand-written mass
-    matrix of a stretched RRTR arm (uniform bars ``m1 = 15 kg, l1 = 0.5 m``,
-    ``m2 = 12 kg, l2 = 0.4 m``, ``m3 = 3 kg`` at the tip, payload ``m4`` at the tip with radius of
-    gyration ``radius_of_gyration`` about the roll axis), viscous friction, and computed torque
-    with nominal values (``m4 = 3``, ``Fv = (0.5, 0.5, 0.05, 0.5)``)::
-
-        A = [[0, I], [−λ0 Ht⁻¹Hn, −Ht⁻¹(λ1 Hn + Ft − Fn)]],  B = [0; λ0 Ht⁻¹Hn],  C = [I 0]
-
-    Parameters vary over Table 1 of the paper (``m4`` 2..4 kg, frictions ±60 %).
-
-    Parameters
-    ----------
-    levels : int, optional
-        Levels per parameter (3 → 243 vertices, 2 → 32 corners).
-    n_samples : int, optional
-        Random interior parameter vectors (uniform in the box).
-    seed : int, optional
-        Seed of the random samples.
-    lambda0, lambda1 : float, optional
-        Tracking gains.
-    radius_of_gyration : float, optional
-        Payload radius of gyration about the roll axis [m].
-    """
-    if levels < 2:
-        raise ParameterError(f"levels must be >= 2, got {levels}")
-    names = ("m4", "Fv1", "Fv2", "Fv3", "Fv4")
-    nominal = np.array([3.0, 0.5, 0.5, 0.05, 0.5])
-    low = np.array([2.0, 0.2, 0.2, 0.02, 0.2])
-    high = np.array([4.0, 0.8, 0.8, 0.08, 0.8])
-    axes = [np.linspace(lo, hi, levels) for lo, hi in zip(low, high, strict=True)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 5)
-    rng = np.random.default_rng(seed)
-    samples = low + (high - low) * rng.random((n_samples, 5))
-
-    def mass_matrix(m4: float) -> np.ndarray:
-        l1, l2, m1, m2, m3 = 0.5, 0.4, 15.0, 12.0, 3.0
-        i_roll = 0.005 + m4 * radius_of_gyration**2  # rotor + payload about the roll axis
-        mt = m3 + m4
-        d11 = m1 * l1**2 / 3 + m2 * (l2**2 / 12 + (l1 + l2 / 2) ** 2) + mt * (l1 + l2) ** 2
-        d22 = m2 * l2**2 / 3 + mt * l2**2
-        d12 = m2 * (l2**2 / 12 + (l2 / 2) * (l1 + l2 / 2)) + mt * (l2**2 + l1 * l2)
-        H = np.array(
-            [
-                [d11 + i_roll, d12 + i_roll, 0.0, i_roll],
-                [d12 + i_roll, d22 + i_roll, 0.0, i_roll],
-                [0.0, 0.0, mt, 0.0],
-                [i_roll, i_roll, 0.0, i_roll],
-            ]
-        )
-        return H
-
-    Hn = mass_matrix(nominal[0])
-    Fn = np.diag(nominal[1:])
-    n = 4
-    eye, zero = np.eye(n), np.zeros((n, n))
-
-    def closed_loop(p: np.ndarray) -> control.StateSpace:
-        Ht = mass_matrix(float(p[0]))
-        Ft = np.diag(p[1:])
-        K = np.linalg.solve(Ht, Hn)
-        A = np.block([[zero, eye], [-lambda0 * K, -np.linalg.solve(Ht, lambda1 * Hn + Ft - Fn)]])
-        B = np.vstack([zero, lambda0 * K])
-        C = np.hstack([eye, zero])
-        return control.ss(A, B, C, np.zeros((n, n)))
-
-    A0 = np.block([[zero, eye], [-lambda0 * eye, -lambda1 * eye]])
-    G0 = control.ss(A0, np.vstack([zero, lambda0 * eye]), np.hstack([eye, zero]), zero)
-    return ExampleFamily(
-        G0=G0,
-        vertices=[closed_loop(p) for p in grid],
-        samples=[closed_loop(p) for p in samples],
-        param_names=names,
-        vertex_params=grid,
-        sample_params=samples,
-    )
 
 
 # --------------------------------------------------------------------------------------------
