@@ -154,7 +154,8 @@ def closed_loop_offset(
     """The affine term the linearization drops: ``qdd`` at ``(q0, qd = 0, y_r = q0)``.
 
     Zero for the nominal plant; for a vertex it is the acceleration caused by the model mismatch
-    at rest, i.e. gravity mismatch (``-(m_true - m_nom) g / m_true`` on the SR 60's joint 3).
+    at rest, i.e. gravity mismatch (``(m_true - m_nom) g / (m3 + m_true)`` on the SR 60's joint 3,
+    positive down).
     Through the nominal loop it becomes a constant offset ``offset / lambda0`` of ``q``.
     """
     n = nominal_model.nv
