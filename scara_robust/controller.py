@@ -1,9 +1,12 @@
 """A stateful robust computed-torque controller for a real control loop.
 
->>> import scara_robust
->>> ctrl = scara_robust.load_controller("results/design.json", structure="two-dof", dt=1e-3)
->>> ctrl.reset()
->>> tau = ctrl.update(q, qd, r)  # doctest: +SKIP
+Usage (with a ``design.json`` from ``scara-robust reproduce`` or ``design``)::
+
+    import scara_robust
+
+    ctrl = scara_robust.load_controller("results/design.json", structure="two-dof", dt=1e-3)
+    ctrl.reset()
+    tau = ctrl.update(q, qd, r)  # once per period
 
 ``update`` advances the discretized compensator ``K`` by one period and returns the
 computed-torque command ``tau = H0(q) v + n0(q, qd) + F0 qd`` with
