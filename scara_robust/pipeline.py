@@ -125,13 +125,6 @@ class DesignResult:
         """Whether every verification passed."""
         return all(v.passed for v in self.verifications)
 
-    def g0_per_joint(self) -> list[control.TransferFunction]:
-        """``G0`` per joint as SISO transfer functions."""
-        return [
-            control.tf([l0], [1.0, l1, l0])
-            for l0, l1 in zip(self.gains.lambda0, self.gains.lambda1, strict=True)
-        ]
-
     def to_design(self, design_dir: Path) -> Design:
         """The ``design.json`` content, with the URDF path relative to ``design_dir``."""
         controllers = {}
@@ -365,10 +358,13 @@ def run_design(
                     f"{cov.validation.max_ratio:.4f}",
                 )
             )
-        g0_joint = [
-            control.tf([l0], [1.0, l1, l0])
+        # per joint 1 / (s^2 + lambda1 s + lambda0): G0 = lambda0 x this, and the path of an
+        # acceleration disturbance through the nominal loop
+        loop = [
+            control.tf([1.0], [1.0, l1, l0])
             for l0, l1 in zip(gains.lambda0, gains.lambda1, strict=True)
         ]
+        g0_joint = [float(l0) * lp for l0, lp in zip(gains.lambda0, loop, strict=True)]
         dist_bound = _disturbance_bound(robot, box, gains, family, disturbance)
         results: dict[str, syn.SynthesisResult] = {}
         emphasis: dict[str, float] = {}
@@ -377,10 +373,7 @@ def run_design(
             with st.stage(f"synthesis:{s}"):
                 dist = None
                 if s == "two-dof" and dist_bound is not None:
-                    dist = [
-                        control.tf([float(b)], [1.0, l1, l0])
-                        for b, l0, l1 in zip(dist_bound, gains.lambda0, gains.lambda1, strict=True)
-                    ]
+                    dist = [float(b) * lp for b, lp in zip(dist_bound, loop, strict=True)]
                 res, dist_scale[s], emphasis[s] = _synthesize_stable_on_grid(
                     g0_joint,
                     cov,
@@ -430,7 +423,7 @@ def run_design(
                         )
                     )
                 mu[s] = syn.mu_analysis(res)
-                worst[s] = _worst_case(robot, box, gains, family, res, s, worst_case_starts)
+                worst[s] = _worst_case(robot, box, gains, family, res, s, rs[s], worst_case_starts)
                 if worst[s]:
                     top = max(worst[s], key=lambda w: w.max_real_pole)
                     checks.append(
@@ -548,12 +541,12 @@ def _worst_case(
     family: linearize.Family,
     res: syn.SynthesisResult,
     structure: str,
+    rs: syn.RobustStabilityResult,
     n_starts: int,
 ) -> list[Any]:
-    """Local searches for the largest closed-loop pole, started from the worst vertices."""
+    """Local searches for the largest closed-loop pole, started from the worst vertices of ``rs``."""
     if n_starts <= 0:
         return []
-    rs = syn.robust_stability(res, family.systems, structure)
     order = np.argsort(-rs.max_real_pole)[:n_starts]
     q0 = family.q0[0]
 
