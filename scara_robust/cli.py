@@ -145,7 +145,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
     else:
         print(format_summary(doc))
         print(f"design written to {out.resolve()}")
-    return 0 if design.passed else 1
+    if not design.passed:
+        failed = [v.name for v in design.verifications if not v.passed]
+        print(f"{PROG}: error: verifications failed: {', '.join(failed)}.", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
