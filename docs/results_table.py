@@ -10,6 +10,18 @@ import sys
 from pathlib import Path
 
 
+def _metric_table(sim: dict, metric: str, title: str) -> list[str]:
+    """One Markdown table: a row per family, then the reduction per structure."""
+    joints = [j["joint"] for j in sim["without"]["per_joint"]]
+    rows = [f"| {title} | " + " | ".join(joints) + " |", "|---|" + "---|" * len(joints)]
+    for k in [k for k in sim if isinstance(sim[k], dict) and "per_joint" in sim[k]]:
+        cells = [f"{j[metric]:.3g} {j['unit']}" for j in sim[k]["per_joint"]]
+        rows.append(f"| {k} | " + " | ".join(cells) + " |")
+    for k, red in sim.get("reduction", {}).items():
+        rows.append(f"| reduction, {k} | " + " | ".join(f"{x:.2f}×" for x in red[metric]) + " |")
+    return rows
+
+
 def tables(doc: dict) -> str:
     out = []
     c = doc["cover"]
@@ -45,28 +57,9 @@ def tables(doc: dict) -> str:
     sim = doc.get("simulation")
     if sim:
         out.append("")
-        joints = [j["joint"] for j in sim["without"]["per_joint"]]
-        out.append("| worst-vertex RMS error of q − M r | " + " | ".join(joints) + " |")
-        out.append("|---|" + "---|" * len(joints))
-        for k in [k for k in sim if isinstance(sim[k], dict) and "per_joint" in sim[k]]:
-            cells = [f"{j['worst_rms_error']:.3g} {j['unit']}" for j in sim[k]["per_joint"]]
-            out.append(f"| {k} | " + " | ".join(cells) + " |")
-        for k, red in sim.get("reduction", {}).items():
-            out.append(
-                f"| reduction, {k} | "
-                + " | ".join(f"{x:.2f}×" for x in red["worst_rms_error"])
-                + " |"
-            )
+        out += _metric_table(sim, "worst_rms_error", "worst-vertex RMS error of q − M r")
         out.append("")
-        out.append("| largest spread between vertices | " + " | ".join(joints) + " |")
-        out.append("|---|" + "---|" * len(joints))
-        for k in [k for k in sim if isinstance(sim[k], dict) and "per_joint" in sim[k]]:
-            cells = [f"{j['max_spread']:.3g} {j['unit']}" for j in sim[k]["per_joint"]]
-            out.append(f"| {k} | " + " | ".join(cells) + " |")
-        for k, red in sim.get("reduction", {}).items():
-            out.append(
-                f"| reduction, {k} | " + " | ".join(f"{x:.2f}×" for x in red["max_spread"]) + " |"
-            )
+        out += _metric_table(sim, "max_spread", "largest spread between vertices")
     t = doc["timing_s"]
     out.append("")
     out.append("Wall time per stage [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
