@@ -50,6 +50,59 @@ def test_reproduce_example_quick(tmp_path):
         "cover.png",
     ):
         assert (tmp_path / "r" / name).is_file()
+    _check_contracts(tmp_path / "r", doc)
+
+
+def _check_contracts(folder: Path, doc: dict) -> None:
+    """The public file contracts of DESIGN.md, which other tools read."""
+    import numpy as np
+
+    assert doc["schema"] == "scara-robust/summary/1"
+    V = doc["grid"]["vertices"]
+    for key in ("covered_fraction", "max_ratio", "validation"):
+        assert key in doc["cover"]
+    for s in ("prefilter", "two-dof"):
+        assert {"gamma", "verified_norm", "order"} <= set(doc["synthesis"][s])
+        assert doc["robust_stability"][s]["vertices"] == V
+        assert "stable_vertices" in doc["robust_stability"][s]
+    for k in ("without", "prefilter", "two-dof"):
+        for j in doc["simulation"][k]["per_joint"]:
+            assert {"worst_rms_error", "max_spread"} <= set(j)
+    assert doc["timing_s"]["total"] > 0
+
+    data = np.load(folder / "trajectories.npz")
+    T, n = data["t"].shape[0], 4
+    assert data["params"].shape == (V, 5) and list(data["param_names"]) == [
+        "m4",
+        "Fv1",
+        "Fv2",
+        "Fv3",
+        "Fv4",
+    ]
+    for name in ("q_without", "q_with", "q_with_prefilter", "q_with_two_dof"):
+        assert data[name].shape == (V, T, n), name
+    assert data["r"].shape == (T, n) and data["y_model"].shape == (T, n)
+
+    design = json.loads((folder / "design.json").read_text())
+    assert design["schema"] == "scara-robust/design/1"
+    robot = design["robot"]
+    assert {"urdf", "sha256", "joints", "friction_nominal", "payload"} <= set(robot)
+    assert {"parent_joint", "placement", "mass_nominal", "com", "inertia_per_kg"} <= set(
+        robot["payload"]
+    )
+    assert {"names", "nominal", "low", "high"} <= set(design["parameters"])
+    assert design["parameters"]["names"][0] == "m4"  # the mass parameter first
+    assert {"levels", "vertices"} <= set(design["grid"])
+    assert {"lambda0", "lambda1"} <= set(design["ctc"]) and {"q", "qd"} <= set(
+        design["operating_point"]
+    )
+    assert set(design["weights"]) == {"W1", "W2", "M", "We", "Wu"}
+    assert all({"num", "den"} <= set(e) for e in design["weights"]["W1"])
+    for s in ("prefilter", "two-dof"):
+        c = design["controllers"][s]
+        assert {"A", "B", "C", "D", "inputs", "outputs", "gamma", "verified_norm"} <= set(c)
+        assert len(c["inputs"]) == (8 if s == "two-dof" else 4) and len(c["outputs"]) == 4
+    assert "version" in design
 
 
 @pytest.mark.slow
