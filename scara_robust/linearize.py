@@ -267,10 +267,11 @@ def linearize_vertex(
     """Linearized closed loop at one parameter vector (nominal when omitted)."""
     gains = TrackingGains.coerce(gains, robot.n)
     plant = robot.plant(box, params)
+    nominal = robot.plant(box)  # the box's nominal vector (the robot's own without a box)
     A, B = closed_loop_jacobians(
         plant,
-        robot.nominal_model if box is None else robot.plant(box).model,
-        robot.plant(box).friction if box is not None else robot.friction_nominal,
+        nominal.model,
+        nominal.friction,
         gains,
         None if q0 is None else np.asarray(q0, dtype=float),
         method=method,

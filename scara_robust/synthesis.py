@@ -55,7 +55,9 @@ from numpy.typing import NDArray
 from . import paper
 from .errors import ParameterError, SynthesisError, VerificationError
 from .hinf import (
+    Array,
     HinfSolution,
+    Matrices,
     closed_loop,
     eigenvalues,
     freqresp,
@@ -84,8 +86,6 @@ __all__ = [
     "worst_case_pole",
 ]
 
-Array = NDArray[np.float64]
-Matrices = tuple[Array, Array, Array, Array]
 Structure = Literal["prefilter", "two-dof"]
 #: The two compensator structures (NOTES.md section 3 item 5).
 STRUCTURES: tuple[str, ...] = ("prefilter", "two-dof")
