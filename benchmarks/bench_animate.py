@@ -22,7 +22,7 @@ MESH_ARM = Path(__file__).resolve().parents[1] / "tests" / "data" / "mesh_arm" /
 def write_trajectories(
     path: Path, horizon_s: float = 20.0, dt: float = 1e-3, urdf: Path | None = None
 ) -> None:
-    from scara_robust import paper
+    from scara_robust.cases import sr60 as paper
 
     t = np.arange(0.0, horizon_s + dt / 2, dt)
     r = np.column_stack([np.sin(t), np.sin(t), 0.1 * (1 - np.cos(t)), np.sin(t)])
@@ -51,7 +51,7 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, default=None, help="write the files into this folder")
     args = parser.parse_args()
     t_import = time.perf_counter()
-    from scara_robust.animate import animate_trajectories
+    from scara_robust.render.animate import animate_trajectories
 
     t_import = time.perf_counter() - t_import
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from scara_robust import load_controller, paper, pipeline
-from scara_robust.io import save_design
+from scara_robust import load_controller
+from scara_robust.app import pipeline
+from scara_robust.cases import sr60 as paper
+from scara_robust.io.design import save_design
 
 
 def _design_path() -> Path:

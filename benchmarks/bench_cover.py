@@ -24,11 +24,13 @@ import time
 
 import numpy as np
 
-from scara_robust import cover as cv
+from scara_robust.cases import sr60 as paper
+from scara_robust.cover import core as cv
 
 
 def _family() -> tuple[str, object, list, list, float]:
-    from scara_robust import linearize, paper
+    from scara_robust.cases import sr60 as paper
+    from scara_robust.lti import linearize
 
     t = time.perf_counter()
     arm = paper.sr60_robot()
@@ -146,7 +148,7 @@ def main() -> None:
         f"median slack {res.slack_db:.2f} dB; refits {res.refits}"
     )
     print("\n|W1,kk W2,kk| ours / paper:")
-    print(cv.compare_with_paper(res).to_markdown())
+    print(paper.compare_with_paper(res).to_markdown())
 
 
 if __name__ == "__main__":

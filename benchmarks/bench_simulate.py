@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from scara_robust import paper, simulate
-from scara_robust.ctc import TrackingGains
+from scara_robust.cases import sr60 as paper
+from scara_robust.model.ctc import TrackingGains
+from scara_robust.sim import core as simulate
 
 
 def _controllers(design: str | None) -> tuple[dict[str, Any], TrackingGains | None, str]:
@@ -48,7 +49,7 @@ def _controllers(design: str | None) -> tuple[dict[str, Any], TrackingGains | No
             None,
             "example_compensator (test compensators, 500 rad/s roll-off)",
         )
-    from scara_robust.io import load_design
+    from scara_robust.io.design import load_design
 
     d = load_design(design)
     gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))

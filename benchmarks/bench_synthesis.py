@@ -39,13 +39,14 @@ def main() -> None:
     import control
     import numpy as np
 
-    from scara_robust import hinf
-    from scara_robust import synthesis as sy
+    from scara_robust.cases import sr60 as paper
+    from scara_robust.synthesis import core as sy
+    from scara_robust.synthesis import hinf
 
     print(f"python {sys.version.split()[0]}, control {control.__version__}, numpy {np.__version__}")
     print(f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'environment default')}")
-    W1, W2 = sy.paper_cover_weights()
-    w = sy.paper_weights()
+    W1, W2 = paper.paper_cover_weights()
+    w = paper.paper_weights()
     G0 = w.M
 
     def best_of(fn, repeat: int):

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import sys
 
-from scara_robust.cover import compare_weights_with_paper
-from scara_robust.io import load_design
+from scara_robust.cases.sr60 import compare_weights_with_paper
+from scara_robust.io.design import load_design
 
 HEADER = """# Cover weights: ours vs the paper's
 

@@ -18,8 +18,8 @@ import numpy as np
 from scipy.signal import lsim
 
 import scara_robust
-from scara_robust import paper
-from scara_robust.controller import run_sampled_loop
+from scara_robust.cases import sr60 as paper
+from scara_robust.realtime.controller import run_sampled_loop
 
 
 def run(ctrl, plant, seconds: float):

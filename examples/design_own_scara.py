@@ -13,10 +13,10 @@ import json
 import sys
 from pathlib import Path
 
-from scara_robust import pipeline
-from scara_robust.io import save_design
-from scara_robust.robot import Payload, load_robot
-from scara_robust.uncertainty import load_box_file
+from scara_robust.app import pipeline
+from scara_robust.io.design import save_design
+from scara_robust.model.robot import Payload, load_robot
+from scara_robust.model.uncertainty import load_box_file
 
 HERE = Path(__file__).resolve().parent
 

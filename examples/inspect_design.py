@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from scara_robust.io import load_design
+from scara_robust.io.design import load_design
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from scara_robust import pipeline
+from scara_robust.app import pipeline
 
 
 def main(argv: list[str] | None = None) -> int:

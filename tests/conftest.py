@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_robust import paper
+from scara_robust.cases import sr60 as paper
 
 DATA = Path(__file__).parent / "data"
 
@@ -52,8 +52,8 @@ def erd_dir() -> Path:
 @pytest.fixture(scope="session")
 def small_design(tmp_path_factory):
     """A real design (2-level grid, both structures) saved to a design.json."""
-    from scara_robust import pipeline
-    from scara_robust.io import save_design
+    from scara_robust.app import pipeline
+    from scara_robust.io.design import save_design
 
     robot = paper.sr60_robot()
     result = pipeline.run_design(

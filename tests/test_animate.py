@@ -25,8 +25,10 @@ import umsgpack
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scara_robust import paper
-from scara_robust.animate import (
+from scara_robust.cases import sr60 as paper
+from scara_robust.errors import DesignFileError, RenderError, UnsafePathError
+from scara_robust.model.robot import load_robot
+from scara_robust.render.animate import (
     CHROMIUM_HEADLESS_FLAGS,
     DEFAULT_VIEWS,
     AnimationResult,
@@ -38,8 +40,6 @@ from scara_robust.animate import (
     nominal_vertex,
     worst_vertex,
 )
-from scara_robust.errors import DesignFileError, RenderError, UnsafePathError
-from scara_robust.robot import load_robot
 
 from .conftest import DATA
 
@@ -407,7 +407,7 @@ def test_structure_specific_keys_and_nominal_only(tmp_path):
 
 def test_file_written_by_the_simulation_layer(tmp_path):
     # the layout of scara_robust.trajectories.save_trajectories: q_with is the main structure
-    from scara_robust.trajectories import write_npz_atomic
+    from scara_robust.io.trajectories import write_npz_atomic
 
     arrays = write_npz(tmp_path / "x.npz", with_keys=("q_with_two_dof", "q_with_prefilter"))
     arrays["q_with"] = arrays["q_with_two_dof"]

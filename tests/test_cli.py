@@ -14,7 +14,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "scara_robust.cli", *args],
+        [sys.executable, "-m", "scara_robust", *args],
         capture_output=True,
         text=True,
         timeout=600,

@@ -8,15 +8,15 @@ import sys
 
 import pytest
 
-from scara_robust import paper
-from scara_robust.cli import main
+from scara_robust.app.cli import main
+from scara_robust.cases import sr60 as paper
 
 from .conftest import DATA
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "scara_robust.cli", *args],
+        [sys.executable, "-m", "scara_robust", *args],
         capture_output=True,
         text=True,
         timeout=120,

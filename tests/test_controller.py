@@ -5,16 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scara_robust import load_controller, simulate
-from scara_robust.controller import discretize, run_sampled_loop
+from scara_robust import load_controller
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import DesignFileError, ParameterError
+from scara_robust.realtime.controller import discretize, run_sampled_loop
+from scara_robust.sim import core as simulate
 
 
 def _loop_error(result, structure, p, dt, horizon=5.0):
     ctrl = load_controller(result_path(result), structure=structure, dt=dt)
     ctrl.reset()
     box = result[0].box
-    _, q_discrete = run_sampled_loop(ctrl, result[0].robot.plant(box, p), horizon)
+    _, q_discrete = run_sampled_loop(ctrl, result[0].robot.plant(box, p), horizon, x0=paper.SIM_X0)
     sim = simulate.simulate_grid(
         result[0].robot,
         box,
@@ -22,6 +24,7 @@ def _loop_error(result, structure, p, dt, horizon=5.0):
         K=result[0].synthesis[structure].K,
         structure=structure,
         horizon=horizon,
+        x0=paper.SIM_X0,
         output_dt=0.01,
     )
     idx = np.round(sim.t / dt).astype(int)
@@ -58,7 +61,7 @@ def test_without_compensator_is_plain_ctc(small_design, sr60):
     _, path = small_design
     ctrl = load_controller(path, structure=None)
     q, qd, r = np.array([0.1, 0.2, 0.05, 0.3]), np.array([0.5, -0.2, 0.1, 0.0]), np.zeros(4)
-    from scara_robust.ctc import ComputedTorque
+    from scara_robust.model.ctc import ComputedTorque
 
     ref = ComputedTorque(sr60.nominal_model, sr60.friction_nominal).torque(q, qd, r)
     np.testing.assert_allclose(ctrl.update(q, qd, r), ref, atol=1e-12)
@@ -77,7 +80,7 @@ def test_reset_restores_the_response(small_design):
 
 def test_zoh_and_tustin_agree_at_low_frequency(small_design):
     result, _ = small_design
-    from scara_robust.io import ControllerSpec
+    from scara_robust.io.design import ControllerSpec
 
     res = result.synthesis["two-dof"]
     spec = ControllerSpec(

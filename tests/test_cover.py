@@ -9,11 +9,12 @@ import control
 import numpy as np
 import pytest
 
-from scara_robust import cover as cv
-from scara_robust import linearize, paper
+from scara_robust.cases import sr60 as paper
+from scara_robust.cases.sr60 import PAPER_W1, PAPER_W2
+from scara_robust.cover import core as cv
 from scara_robust.errors import CoverError, ParameterError
-from scara_robust.paper import PAPER_W1, PAPER_W2
-from scara_robust.robot import Payload
+from scara_robust.lti import linearize
+from scara_robust.model.robot import Payload
 
 # ------------------------------------------------------------------------------------------
 # Fixtures
@@ -297,7 +298,7 @@ def test_other_kinds_cover(corners: Family, kind: str) -> None:
 
 
 def test_comparison_table_with_paper(corner_cover: cv.CoverResult) -> None:
-    tab = cv.compare_with_paper(corner_cover)
+    tab = paper.compare_with_paper(corner_cover)
     assert tab.ours.shape == tab.paper.shape == (4, 4)
     # the paper's joint-1 product at 1 rad/s, evaluated by hand from the printed coefficients
     s = 1j
@@ -309,7 +310,7 @@ def test_comparison_table_with_paper(corner_cover: cv.CoverResult) -> None:
 
 
 def test_plot_cover_writes_png(tmp_path, corners: Family, corner_cover) -> None:
-    from scara_robust.cover_plot import plot_cover
+    from scara_robust.render.cover_plot import plot_cover
 
     out = plot_cover(corner_cover, corners.G0, corners.vertices, tmp_path / "cover.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

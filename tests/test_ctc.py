@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from scara_robust.ctc import ComputedTorque, TrackingGains
 from scara_robust.errors import ParameterError
+from scara_robust.model.ctc import ComputedTorque, TrackingGains
 
 
 def test_default_gains_are_the_papers(sr60):

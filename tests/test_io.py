@@ -9,16 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scara_robust import paper
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import DesignFileError
-from scara_robust.io import (
-    ControllerSpec,
-    Design,
-    RobotSpec,
-    atomic_write,
-    load_design,
-    save_design,
-)
+from scara_robust.io.design import ControllerSpec, Design, RobotSpec, load_design, save_design
+from scara_robust.io.files import atomic_write
 
 
 def make_design(sr60, box, rng, tmp_path) -> Design:
@@ -71,7 +65,7 @@ def test_round_trip_is_bit_exact(sr60, box, tmp_path):
 @settings(max_examples=30, deadline=None)
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=9))
 def test_float_precision_survives(tmp_path_factory, values):
-    from scara_robust.io import _plain
+    from scara_robust.io.files import to_plain as _plain
 
     text = json.dumps(_plain({"x": np.array(values)}))
     assert np.array(json.loads(text)["x"]).tobytes() == np.array(values).tobytes()

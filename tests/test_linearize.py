@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scara_robust import linearize, paper
-from scara_robust.ctc import TrackingGains
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import ParameterError, UnstableVertexError
-from scara_robust.uncertainty import UncertaintyBox
+from scara_robust.lti import linearize
+from scara_robust.model.ctc import TrackingGains
+from scara_robust.model.uncertainty import UncertaintyBox
 
 
 def test_nominal_vertex_is_g0(sr60, box):

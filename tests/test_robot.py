@@ -10,10 +10,10 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from scara_robust import paper
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import ParameterError, UnsupportedJointError, URDFError
-from scara_robust.robot import Payload, load_robot
-from scara_robust.uncertainty import UncertaintyBox
+from scara_robust.model.robot import Payload, load_robot
+from scara_robust.model.uncertainty import UncertaintyBox
 
 from .conftest import DATA
 

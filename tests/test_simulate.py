@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import multiprocessing
 import warnings
 
@@ -12,9 +13,18 @@ import control
 import numpy as np
 import pytest
 
-from scara_robust import paper, simulate
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import DivergenceError, SimulationError
-from scara_robust.uncertainty import UncertaintyBox
+from scara_robust.io.trajectories import load_trajectories, save_trajectories
+from scara_robust.model.uncertainty import UncertaintyBox
+from scara_robust.render.joint_plot import plot_joint_family
+from scara_robust.sim import core as simulate
+
+# The paper's initial state x(0) = [0, 0, 0, 0, 1, 1, 1, 0] (the simulation layer's own default is
+# the arm at rest).
+simulate_grid = functools.partial(simulate.simulate_grid, x0=paper.SIM_X0)
+simulate_reference = functools.partial(simulate.simulate_reference, x0=paper.SIM_X0)
+check_accuracy = functools.partial(simulate.check_accuracy, x0=paper.SIM_X0)
 
 STRUCTURES = ("without", "prefilter", "two-dof")
 
@@ -39,8 +49,8 @@ def test_batched_matches_tight_solve_ivp(sr60, box, three_vertices, structure):
     # Reference: one DOP853 solve per vertex at rtol 1e-10 (simulate_reference). The test
     # compensator's 50 rad/s roll-off keeps the reference affordable; the stiff case is below.
     K = _K(structure, fast_pole=50.0)
-    res = simulate.simulate_grid(sr60, box, three_vertices, K=K)
-    q_ref, _ = simulate.simulate_reference(sr60, box, three_vertices, res.t, K=K, rtol=1e-10)
+    res = simulate_grid(sr60, box, three_vertices, K=K)
+    q_ref, _ = simulate_reference(sr60, box, three_vertices, res.t, K=K, rtol=1e-10)
     err = np.abs(res.q - q_ref).max(axis=1)  # (3 vertices, 4 joints), rad or m
     assert err.max() < 1e-6, err
     assert res.n_diverged == 0
@@ -53,38 +63,38 @@ def test_stiff_compensator_is_integrated_exactly(sr60, box, three_vertices, stru
     # (|h lambda| = 10 > 2.8); the exponential scheme takes it in its linear part.
     K = _K(structure, fast_pole=1000.0)
     P = three_vertices[1:]
-    res = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0)
+    res = simulate_grid(sr60, box, P, K=K, horizon=2.0)
     assert res.dt >= 0.005
-    q_ref, _ = simulate.simulate_reference(sr60, box, P, res.t, K=K, rtol=1e-10)
+    q_ref, _ = simulate_reference(sr60, box, P, res.t, K=K, rtol=1e-10)
     assert np.abs(res.q - q_ref).max() < 1e-6
     with pytest.raises(DivergenceError):
-        simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0, method="rk4", dt=0.01)
+        simulate_grid(sr60, box, P, K=K, horizon=2.0, method="rk4", dt=0.01)
 
 
 def test_check_accuracy_reports_the_deviation(sr60, box, three_vertices):
-    res = simulate.simulate_grid(sr60, box, three_vertices, horizon=5.0)
-    rep = simulate.check_accuracy(res, sr60, box, [0, 2], tolerance=1e-6)
+    res = simulate_grid(sr60, box, three_vertices, horizon=5.0)
+    rep = check_accuracy(res, sr60, box, [0, 2], tolerance=1e-6)
     assert rep.ok and rep.max_error.shape == (2, 4)
-    coarse = simulate.simulate_grid(sr60, box, three_vertices, horizon=5.0, dt=0.05, order=3)
-    rep2 = simulate.check_accuracy(coarse, sr60, box, [2], tolerance=1e-6)
+    coarse = simulate_grid(sr60, box, three_vertices, horizon=5.0, dt=0.05, order=3)
+    rep2 = check_accuracy(coarse, sr60, box, [2], tolerance=1e-6)
     assert not rep2.ok  # a coarse low-order run is caught
 
 
 def test_runs_are_bit_identical(sr60, box):
     P = box.grid(2)[::5]
     K = _K("two-dof")
-    a = simulate.simulate_grid(sr60, box, P, K=K, horizon=3.0)
-    b = simulate.simulate_grid(sr60, box, P, K=K, horizon=3.0)
+    a = simulate_grid(sr60, box, P, K=K, horizon=3.0)
+    b = simulate_grid(sr60, box, P, K=K, horizon=3.0)
     assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd)
     # at the same step, a vertex's result does not depend on the batch it is simulated in (the
     # automatic step does: it follows the fastest pole of the batch)
-    c = simulate.simulate_grid(sr60, box, P[2:4], K=K, horizon=3.0, dt=a.dt)
+    c = simulate_grid(sr60, box, P[2:4], K=K, horizon=3.0, dt=a.dt)
     assert np.array_equal(c.q, a.q[2:4])
 
 
 def test_nominal_vertex_follows_the_linear_closed_loop(sr60, box):
     # On the nominal plant computed torque is exact: q = G0 y_r = M r plus the response to x0.
-    res = simulate.simulate_grid(sr60, box, box.nominal[None], horizon=10.0)
+    res = simulate_grid(sr60, box, box.nominal[None], horizon=10.0)
     _, y_model = simulate.reference_model_response(res.t, 4)
     G0 = control.ss([[0, 1], [-4, -3.2]], [[0], [4]], [[1, 0]], [[0]])
     free = control.initial_response(G0, res.t, [0.0, 1.0]).outputs
@@ -100,8 +110,8 @@ def test_nominal_vertex_follows_the_linear_closed_loop(sr60, box):
 
 def test_two_dof_compensator_reduces_the_worst_rms_error(sr60, box):
     P = box.grid(2)
-    base = simulate.simulate_grid(sr60, box, P)
-    comp = simulate.simulate_grid(sr60, box, P, K=_K("two-dof"))
+    base = simulate_grid(sr60, box, P)
+    comp = simulate_grid(sr60, box, P, K=_K("two-dof"))
     assert comp.structure == "two-dof"
     _, ym = simulate.reference_model_response(base.t, 4)
     m0 = simulate.tracking_metrics(base, ym)
@@ -142,7 +152,7 @@ def test_structure_is_inferred_or_checked():
 )
 def test_bad_compensator_is_refused(sr60, box, K, match):
     with pytest.raises(SimulationError, match=match):
-        simulate.simulate_grid(sr60, box, box.nominal[None], K=K, horizon=1.0)
+        simulate_grid(sr60, box, box.nominal[None], K=K, horizon=1.0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -168,12 +178,12 @@ def test_bad_compensator_is_refused(sr60, box, K, match):
 )
 def test_bad_input_is_refused(sr60, box, kwargs, match):
     with pytest.raises(SimulationError, match=match):
-        simulate.simulate_grid(sr60, box, box.nominal[None], **{"horizon": 1.0, **kwargs})
+        simulate_grid(sr60, box, box.nominal[None], **{"horizon": 1.0, **kwargs})
 
 
 def test_bad_params_are_refused(sr60, box):
     with pytest.raises(SimulationError, match="params must have shape"):
-        simulate.simulate_grid(sr60, box, np.zeros((2, 3)), horizon=1.0)
+        simulate_grid(sr60, box, np.zeros((2, 3)), horizon=1.0)
 
 
 def _friction_box() -> UncertaintyBox:
@@ -187,7 +197,7 @@ def _friction_box() -> UncertaintyBox:
 def test_diverging_vertex_is_marked_and_the_others_finish(sr60, tmp_path):
     fbox = _friction_box()
     P = np.array([[3.0, 40.0], [3.0, 0.0], [2.0, 40.0]])
-    res = simulate.simulate_grid(sr60, fbox, P, horizon=1.0, divergence_bound=50.0)
+    res = simulate_grid(sr60, fbox, P, horizon=1.0, divergence_bound=50.0)
     assert res.diverged.tolist() == [False, True, False]
     t_div = res.diverged_at[1]
     assert 0 < t_div < 1.0 and np.isnan(res.diverged_at[[0, 2]]).all()
@@ -201,10 +211,10 @@ def test_diverging_vertex_is_marked_and_the_others_finish(sr60, tmp_path):
     doc = simulate.simulation_summary({"without": m})
     assert doc["without"]["diverged"] == 1 and doc["without"]["diverged_at_s"] == [t_div]
     assert "1 of 3 vertices diverged" in simulate.format_table({"without": m})
-    png = simulate.plot_joint_family(res, ym, tmp_path / "div.png")
+    png = plot_joint_family(res, ym, tmp_path / "div.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(DivergenceError, match="every one of the 1 vertices"):
-        simulate.simulate_grid(sr60, fbox, P[1:2], horizon=1.0, divergence_bound=50.0)
+        simulate_grid(sr60, fbox, P[1:2], horizon=1.0, divergence_bound=50.0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -234,7 +244,7 @@ def test_reference_model_response_is_exact():
 
 
 def test_metrics_on_known_trajectories(sr60, box):
-    res = simulate.simulate_grid(sr60, box, box.grid(2)[:3], horizon=1.0)
+    res = simulate_grid(sr60, box, box.grid(2)[:3], horizon=1.0)
     _, ym = simulate.reference_model_response(res.t, 4)
     offsets = np.array([0.1, -0.3, 0.2])
     q = ym[None] + offsets[:, None, None] * np.array([1.0, 2.0, 3.0, 4.0])
@@ -254,9 +264,9 @@ def test_metrics_on_known_trajectories(sr60, box):
 
 def test_trajectories_file_and_figures(sr60, box, tmp_path):
     P = box.grid(2)[:4]
-    fams = {s: simulate.simulate_grid(sr60, box, P, K=_K(s), horizon=2.0) for s in STRUCTURES}
+    fams = {s: simulate_grid(sr60, box, P, K=_K(s), horizon=2.0) for s in STRUCTURES}
     r, ym = simulate.reference_model_response(fams["without"].t, 4)
-    path = simulate.save_trajectories(
+    path = save_trajectories(
         tmp_path / "trajectories.npz",
         without=fams["without"],
         with_={"prefilter": fams["prefilter"], "two-dof": fams["two-dof"]},
@@ -264,7 +274,7 @@ def test_trajectories_file_and_figures(sr60, box, tmp_path):
         y_model=ym,
         include_qd=True,
     )
-    d = simulate.load_trajectories(path)
+    d = load_trajectories(path)
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
     T = fams["without"].t.size
     assert d["t"].shape == (T,) and d["params"].shape == (4, 5)
@@ -278,18 +288,18 @@ def test_trajectories_file_and_figures(sr60, box, tmp_path):
     assert str(d["urdf"]) == str(sr60.urdf_path)
     for name in ("joints_without.png", "joints_with.png"):
         fam = fams["without"] if "without" in name else fams["two-dof"]
-        png = simulate.plot_joint_family(fam, ym, tmp_path / name)
+        png = plot_joint_family(fam, ym, tmp_path / name)
         assert png.read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SimulationError, match="other time grid"):
-        short = simulate.simulate_grid(sr60, box, P, horizon=1.0)
-        simulate.save_trajectories(
+        short = simulate_grid(sr60, box, P, horizon=1.0)
+        save_trajectories(
             tmp_path / "x.npz", without=fams["without"], with_={"two-dof": short}, r=r, y_model=ym
         )
 
 
 def test_summary_section_follows_the_contract(sr60, box):
     P = box.grid(2)[:2]
-    fams = {s: simulate.simulate_grid(sr60, box, P, K=_K(s), horizon=1.0) for s in STRUCTURES}
+    fams = {s: simulate_grid(sr60, box, P, K=_K(s), horizon=1.0) for s in STRUCTURES}
     _, ym = simulate.reference_model_response(fams["without"].t, 4)
     metrics = {k: simulate.tracking_metrics(v, ym) for k, v in fams.items()}
     doc = simulate.simulation_summary(metrics)
@@ -311,10 +321,10 @@ def test_summary_section_follows_the_contract(sr60, box):
 def test_process_pool_gives_identical_results(sr60, box):
     P = box.grid(2)[::4]
     K = _K("two-dof")
-    single = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0)
+    single = simulate_grid(sr60, box, P, K=K, horizon=2.0)
     ctx = multiprocessing.get_context("spawn")  # OpenMP in the parent does not survive fork
     with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:
-        split = simulate.simulate_grid(sr60, box, P, K=K, horizon=2.0, executor=pool, chunk_size=3)
+        split = simulate_grid(sr60, box, P, K=K, horizon=2.0, executor=pool, chunk_size=3)
     assert np.array_equal(single.q, split.q)
     assert np.array_equal(single.y_r, split.y_r)
     assert np.array_equal(single.diverged_at, split.diverged_at, equal_nan=True)
@@ -326,7 +336,7 @@ def test_dask_cluster_gives_identical_results(sr60, box):
         reason="dask[distributed] is an optional extra: pip install 'dask[distributed]'",
     )
     P = box.grid(2)[1::5]
-    single = simulate.simulate_grid(sr60, box, P, horizon=2.0)
+    single = simulate_grid(sr60, box, P, horizon=2.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with (
@@ -335,18 +345,18 @@ def test_dask_cluster_gives_identical_results(sr60, box):
             ) as cluster,
             distributed.Client(cluster) as client,
         ):
-            split = simulate.simulate_grid(sr60, box, P, horizon=2.0, executor=client, chunk_size=2)
+            split = simulate_grid(sr60, box, P, horizon=2.0, executor=client, chunk_size=2)
     assert np.array_equal(single.q, split.q)
 
 
 def test_step_check_halves_a_too_coarse_step(sr60, box, three_vertices):
     K = _K("two-dof")
     kw = {"K": K, "horizon": 5.0, "output_dt": 0.04, "max_dt": 0.04, "step_factor": 10.0}
-    unchecked = simulate.simulate_grid(sr60, box, three_vertices, step_tolerance=None, **kw)
+    unchecked = simulate_grid(sr60, box, three_vertices, step_tolerance=None, **kw)
     assert unchecked.dt == pytest.approx(0.04) and np.isnan(unchecked.step_error_estimate)
-    checked = simulate.simulate_grid(sr60, box, three_vertices, step_tolerance=1e-9, **kw)
+    checked = simulate_grid(sr60, box, three_vertices, step_tolerance=1e-9, **kw)
     assert checked.dt <= 0.01 and checked.step_error_estimate <= 1e-9
-    q_ref, _ = simulate.simulate_reference(sr60, box, three_vertices, checked.t, K=K)
+    q_ref, _ = simulate_reference(sr60, box, three_vertices, checked.t, K=K)
     assert np.abs(checked.q - q_ref).max() < 1e-8
 
 
@@ -357,8 +367,8 @@ def test_per_joint_amplitudes_and_transfer_function_compensator(sr60, box):
         [[[20.0] if i == j else [0.0] for j in range(4)] for i in range(4)],
         [[[1.0, 20.0] if i == j else [1.0] for j in range(4)] for i in range(4)],
     )
-    res = simulate.simulate_grid(sr60, box, box.nominal[None], K=K, reference=ref, horizon=2.0)
+    res = simulate_grid(sr60, box, box.nominal[None], K=K, reference=ref, horizon=2.0)
     assert res.structure == "prefilter"
     np.testing.assert_allclose(res.r, np.outer(np.sin(res.t), ref.amplitude), atol=1e-15)
-    q_ref, _ = simulate.simulate_reference(sr60, box, box.nominal[None], res.t, K=K, reference=ref)
+    q_ref, _ = simulate_reference(sr60, box, box.nominal[None], res.t, K=K, reference=ref)
     assert np.abs(res.q - q_ref).max() < 1e-6

@@ -11,14 +11,15 @@ import control
 import numpy as np
 import pytest
 
-from scara_robust import hinf, paper
-from scara_robust import synthesis as sy
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import (
     InfeasibleSynthesisError,
     ParameterError,
     SynthesisError,
     VerificationError,
 )
+from scara_robust.synthesis import core as sy
+from scara_robust.synthesis import hinf
 
 NORM_TOL = 1e-3  # the contract: independent norm <= reported gamma within 0.1 %
 
@@ -51,8 +52,8 @@ def _weighted_floor(j: int) -> float:
 
 @pytest.fixture(scope="module")
 def paper_problem() -> tuple:
-    W1, W2 = sy.paper_cover_weights()
-    w = sy.paper_weights()
+    W1, W2 = paper.paper_cover_weights()
+    w = paper.paper_weights()
     return w.M, W1, W2, w  # G0 = M (NOTES.md section 3 item 1)
 
 
@@ -365,7 +366,7 @@ def test_order_reduction_is_reverified(paper_problem):
 
 
 def test_unstable_weight_rejected():
-    w = sy.paper_weights()
+    w = paper.paper_weights()
     with pytest.raises(ParameterError, match="not stable"):
         sy.PerformanceWeights(M=w.M, We=(((1.0,), (1.0, -1.0)), *w.We[1:]), Wu=w.Wu)
     with pytest.raises(ParameterError, match="not stable"):  # integrator: pole on the axis
@@ -373,7 +374,7 @@ def test_unstable_weight_rejected():
 
 
 def test_improper_weight_rejected():
-    w = sy.paper_weights()
+    w = paper.paper_weights()
     with pytest.raises(ParameterError, match="improper"):
         sy.PerformanceWeights(M=w.M, We=w.We, Wu=(((1.0, 2.0, 3.0, 4.0), (1.0, 2.0)), *w.Wu[1:]))
 
@@ -446,7 +447,7 @@ def test_bad_options(paper_problem):
 
 
 def test_weights_from_coefficients_match_paper():
-    w = sy.paper_weights()
+    w = paper.paper_weights()
     coeffs = w.coefficients()
     assert len(coeffs["We"]) == 4
     again = sy.PerformanceWeights(M=coeffs["M"], We=coeffs["We"], Wu=coeffs["Wu"])
@@ -469,11 +470,12 @@ def test_disturbance_channel_keeps_low_frequency_sensitivity_small():
     """
     import control
 
-    from scara_robust import paper, synthesis
+    from scara_robust.cases import sr60 as paper
+    from scara_robust.synthesis import core as synthesis
 
-    W1, W2 = synthesis.paper_cover_weights()
+    W1, W2 = paper.paper_cover_weights()
     G0 = [control.tf(*m) for m in paper.paper_M()]
-    weights = synthesis.paper_weights()
+    weights = paper.paper_weights()
     dist = [control.tf([b], [1.0, 3.2, 4.0]) for b in (0.5, 0.5, 1.962, 0.5)]
     plain = synthesis.synthesize(G0, W1, W2, weights, "two-dof", dscale=False)
     with_d = synthesis.synthesize(G0, W1, W2, weights, "two-dof", dscale=False, disturbance=dist)

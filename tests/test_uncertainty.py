@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from scara_robust import paper
+from scara_robust.cases import sr60 as paper
 from scara_robust.errors import ParameterError
-from scara_robust.uncertainty import Parameter, UncertaintyBox
+from scara_robust.model.uncertainty import Parameter, UncertaintyBox
 
 
 def test_table1_grid_sizes(box):

@@ -52,8 +52,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DesignFileError, RenderError
-from .robot import Robot
+from ..errors import DesignFileError, RenderError
+from ..model.bundled import bundled_urdf
+from ..model.robot import Robot, load_robot
 
 __all__ = [
     "CHROMIUM_HEADLESS_FLAGS",
@@ -1005,11 +1006,6 @@ def _mass_column(param_names: Sequence[str], mass_param: str | None) -> int | No
         if mass_param not in names:
             raise RenderError(f"mass parameter '{mass_param}' is not in param_names {names}.")
         return names.index(mass_param)
-    from . import paper
-
-    for row in paper.TABLE1:
-        if row[4] == "mass" and row[0] in names:
-            return names.index(row[0])
     for i, name in enumerate(names):
         if re.fullmatch(r"m\d*|mass.*|.*_mass", name.lower()):
             return i
@@ -1424,13 +1420,10 @@ def _animate(
     loop: bool,
     t_start: float,
 ) -> AnimationResult:
-    from .paper import sr60_urdf_path
-    from .robot import load_robot
-
     urdf_path = Path(urdf) if urdf is not None else _urdf_from_npz(data, npz)
     warnings: list[str] = []
     if urdf_path is None:
-        urdf_path = sr60_urdf_path()
+        urdf_path = bundled_urdf()
     robot = load_robot(urdf_path, package_map=package_map, allow_outside_paths=allow_outside_paths)
     views: tuple[ViewName, ...] = (view,) if isinstance(view, str) else tuple(view)  # type: ignore[assignment]
     if not views:

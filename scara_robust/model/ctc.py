@@ -14,9 +14,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
-__all__ = ["ComputedTorque", "TrackingGains"]
+__all__ = ["DEFAULT_LAMBDA0", "DEFAULT_LAMBDA1", "ComputedTorque", "TrackingGains"]
+
+#: Default position gain [1/s^2] of the tracking law: natural frequency 2 rad/s.
+DEFAULT_LAMBDA0 = 4.0
+#: Default velocity gain [1/s] of the tracking law: damping ratio 0.8 with ``DEFAULT_LAMBDA0``.
+DEFAULT_LAMBDA1 = 3.2
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,18 +64,16 @@ class TrackingGains:
     def uniform(
         cls, n: int, lambda0: float | None = None, lambda1: float | None = None
     ) -> TrackingGains:
-        """The same gains on ``n`` joints (default: the paper's ``lambda0 = 4``, ``lambda1 = 3.2``)."""
-        from . import paper
-
-        l0 = paper.CTC_LAMBDA0 if lambda0 is None else lambda0
-        l1 = paper.CTC_LAMBDA1 if lambda1 is None else lambda1
+        """The same gains on ``n`` joints (default ``lambda0 = 4``, ``lambda1 = 3.2``)."""
+        l0 = DEFAULT_LAMBDA0 if lambda0 is None else lambda0
+        l1 = DEFAULT_LAMBDA1 if lambda1 is None else lambda1
         return cls(np.full(n, float(l0)), np.full(n, float(l1)))
 
     @classmethod
     def coerce(
         cls, gains: TrackingGains | Sequence[Sequence[float]] | None, n: int
     ) -> TrackingGains:
-        """Accept ``None`` (paper defaults), a ``TrackingGains`` or ``(lambda0, lambda1)``."""
+        """Accept ``None`` (the defaults), a ``TrackingGains`` or ``(lambda0, lambda1)``."""
         if gains is None:
             return cls.uniform(n)
         if isinstance(gains, TrackingGains):
@@ -100,7 +103,7 @@ class ComputedTorque:
     friction
         Nominal viscous friction per joint.
     gains
-        Tracking gains (default: the paper's).
+        Tracking gains (default :meth:`TrackingGains.uniform`).
     """
 
     def __init__(

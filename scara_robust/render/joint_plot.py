@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import RenderError
-from .io import atomic_write
+from ..errors import RenderError
+from ..io.files import atomic_write
 
 if TYPE_CHECKING:
-    from .simulate import SimulationResult
+    from ..sim.core import SimulationResult
 
 __all__ = ["plot_joint_family"]
 

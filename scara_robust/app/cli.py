@@ -14,7 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import ScaraRobustError
+from ..cases import sr60
+from ..errors import ScaraRobustError
 
 __all__ = ["main"]
 
@@ -81,39 +82,40 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _payload_arg(path: str | None) -> Any:
+def _payload_arg(path: str | None, urdf: str) -> Any:
     """``--payload FILE``: a JSON payload description (``Payload.to_dict`` layout)."""
     if path is None:
-        return "default"
-    from .errors import ParameterError
-    from .io import read_json_object
-    from .robot import Payload
+        return sr60.sr60_payload() if sr60.is_sr60_urdf(urdf) else "default"
+    from ..errors import ParameterError
+    from ..io.files import read_json_object
+    from ..model.robot import Payload
 
     return Payload.from_dict(read_json_object(path, "payload file", ParameterError))
 
 
 def _load_robot_args(args: argparse.Namespace, **kwargs: Any) -> Any:
-    from .robot import load_robot
+    from ..model.robot import load_robot
 
     return load_robot(
         args.urdf,
         lock=_split_names(args.lock or ""),
         package_map=_package_map(args.package),
         allow_outside_paths=args.allow_outside_paths,
-        payload=_payload_arg(getattr(args, "payload", None)),
+        payload=_payload_arg(getattr(args, "payload", None), args.urdf),
         **kwargs,
     )
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from .ctc import TrackingGains
-    from .io import save_design, save_json
+    from ..io.design import save_design
+    from ..io.files import save_json
+    from ..model.ctc import TrackingGains
+    from ..model.uncertainty import load_box_file
     from .pipeline import default_box, format_summary, run_design, staged_output, summary_document
-    from .uncertainty import load_box_file
 
     robot = _load_robot_args(args, load_visuals=False)
     if not robot.scara.is_scara and not args.force:
-        from .errors import NotScaraError
+        from ..errors import NotScaraError
 
         raise NotScaraError(
             f"'{args.urdf}' is not a SCARA: {robot.scara.reason} Pass --force to design anyway."
@@ -167,7 +169,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    from .animate import animate_trajectories
+    from ..render.animate import animate_trajectories
 
     out = Path(args.out) if args.out else Path(args.trajectories).with_name("animation.html")
     res = animate_trajectories(
@@ -212,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Robust computed-torque control of SCARA robots (ISMCR 2018 method).",
     )
-    from . import __version__
+    from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

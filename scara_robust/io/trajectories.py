@@ -36,11 +36,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import DesignFileError, SimulationError
-from .io import atomic_write
+from ..errors import DesignFileError, SimulationError
+from .files import atomic_write
 
 if TYPE_CHECKING:
-    from .simulate import SimulationResult
+    from ..sim.core import SimulationResult
 
 __all__ = ["family_key", "load_trajectories", "save_trajectories", "write_npz_atomic"]
 

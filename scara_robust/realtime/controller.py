@@ -32,10 +32,11 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.signal import cont2discrete
 
-from .ctc import TrackingGains
-from .errors import DesignFileError, ParameterError
-from .io import ControllerSpec, Design, load_design
-from .robot import Payload, Plant, Robot, load_robot
+from ..errors import DesignFileError, ParameterError
+from ..io.design import ControllerSpec, Design, load_design
+from ..io.files import sha256_of
+from ..model.ctc import TrackingGains
+from ..model.robot import Payload, Plant, Robot, load_robot
 
 __all__ = [
     "DiscreteCompensator",
@@ -228,7 +229,6 @@ class RobustController:
 
 def robot_from_design(design: Design, design_path: Path, *, check_hash: bool = True) -> Robot:
     """Reload the arm a design was made for (URDF, lock, friction, payload)."""
-    from .io import sha256_of
 
     urdf = design.robot.resolve(design_path.parent)
     if not urdf.is_file():
@@ -315,8 +315,7 @@ def run_sampled_loop(
     horizon
         Duration [s].
     x0
-        Initial ``[q; qd]`` (default: the paper's ``[0, 0, 0, 0, 1, 1, 1, 0]`` for four joints,
-        else zero).
+        Initial ``[q; qd]`` (default: at rest at ``q = 0``).
     reference
         ``t -> r(t)`` desired joint positions (default ``sin(t)`` on every joint).
     dt
@@ -327,13 +326,11 @@ def run_sampled_loop(
     (t, q)
         Sample times ``(T,)`` [s] and joint positions ``(T, n)``.
     """
-    from . import paper
-
     period = controller.dt if controller.dt is not None else (1e-3 if dt is None else dt)
     model, data, F = plant.model, plant.model.createData(), plant.friction
     n = model.nv
     if x0 is None:
-        x0 = np.array(paper.SIM_X0 if n == len(paper.SIM_X0) // 2 else np.zeros(2 * n))
+        x0 = np.zeros(2 * n)
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (2 * n,):
         raise ParameterError(f"x0 must have {2 * n} entries ([q; qd]), got {x0.shape}.")

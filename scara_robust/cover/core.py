@@ -93,8 +93,8 @@ import control
 import numpy as np
 from scipy.optimize import linprog
 
-from .errors import CoverError, ParameterError, VerificationError
-from .paper import PAPER_W1, PAPER_W2
+from ..errors import CoverError, ParameterError, VerificationError
+from ..lti.tf import TFCoeffs, tf_coeffs
 
 __all__ = [
     "CoverCheck",
@@ -103,8 +103,7 @@ __all__ = [
     "CoverResult",
     "batch_freqresp",
     "check_cover",
-    "compare_weights_with_paper",
-    "compare_with_paper",
+    "compare_weights",
     "cover_response",
     "default_check_omega",
     "fit_cover",
@@ -115,7 +114,6 @@ __all__ = [
 
 CoverKind = Literal["output", "input", "additive"]
 _KINDS = ("output", "input", "additive")
-TFCoeffs = tuple[tuple[float, ...], tuple[float, ...]]
 
 
 # --------------------------------------------------------------------------------------------
@@ -233,8 +231,8 @@ class CoverResult:
         This is the per-joint ``num``/``den`` layout of ``design.json``.
         """
         return {
-            "W1": [_tf_coeffs(w) for w in self.W1],
-            "W2": [_tf_coeffs(w) for w in self.W2],
+            "W1": [tf_coeffs(w) for w in self.W1],
+            "W2": [tf_coeffs(w) for w in self.W2],
         }
 
     def product_magnitude(self, omega: np.ndarray) -> np.ndarray:
@@ -1139,34 +1137,21 @@ class CoverComparison:
         return "\n".join(lines)
 
 
-def compare_with_paper(
-    cover: CoverResult,
-    omega: Sequence[float] = (0.1, 1.0, 10.0, 100.0),
-    *,
-    paper_w1: Sequence[TFCoeffs] = PAPER_W1,
-    paper_w2: Sequence[TFCoeffs] = PAPER_W2,
-) -> CoverComparison:
-    """Table of ``|W1,kk W2,kk|`` at ``omega``: this cover vs. the paper's printed weights."""
-    return compare_weights_with_paper(
-        cover.W1, cover.W2, omega, paper_w1=paper_w1, paper_w2=paper_w2
-    )
-
-
-def compare_weights_with_paper(
+def compare_weights(
     W1: Sequence[control.TransferFunction],
     W2: Sequence[control.TransferFunction],
+    reference_w1: Sequence[TFCoeffs],
+    reference_w2: Sequence[TFCoeffs],
     omega: Sequence[float] = (0.1, 1.0, 10.0, 100.0),
-    *,
-    paper_w1: Sequence[TFCoeffs] = PAPER_W1,
-    paper_w2: Sequence[TFCoeffs] = PAPER_W2,
 ) -> CoverComparison:
-    """:func:`compare_with_paper` for diagonal weights given directly (e.g. from a design file)."""
+    """``|W1,kk W2,kk|`` at ``omega`` [rad/s] for diagonal weights, beside reference weights
+    given as ``(num, den)`` per joint (e.g. the paper's printed ones)."""
     w = _as_omega(np.asarray(omega, dtype=float), allow_zero=True)
     ours = _tf_magnitudes(W1, w) * _tf_magnitudes(W2, w)
-    paper = _coeff_magnitudes(paper_w1, w) * _coeff_magnitudes(paper_w2, w)
+    paper = _coeff_magnitudes(reference_w1, w) * _coeff_magnitudes(reference_w2, w)
     if paper.shape != ours.shape:
         raise ParameterError(
-            f"the paper's weights have {paper.shape[1]} entries, this cover {ours.shape[1]}"
+            f"the reference weights have {paper.shape[1]} entries, this cover {ours.shape[1]}"
         )
     return CoverComparison(omega=w, ours=ours, paper=paper)
 
@@ -1211,9 +1196,8 @@ def cover_response(
     family: Sequence[control.StateSpace],
     omega: np.ndarray | None = None,
     *,
-    paper_weights: bool = True,
-    paper_w1: Sequence[TFCoeffs] = PAPER_W1,
-    paper_w2: Sequence[TFCoeffs] = PAPER_W2,
+    reference_w1: Sequence[TFCoeffs] | None = None,
+    reference_w2: Sequence[TFCoeffs] | None = None,
 ) -> CoverResponse:
     """Compute what ``cover.png`` shows (see :class:`CoverResponse`)."""
     w = np.geomspace(1e-3, 1e3, 300) if omega is None else _as_omega(omega, allow_zero=False)
@@ -1223,8 +1207,9 @@ def cover_response(
     row = np.linalg.norm(E, axis=3)[..., :n]
     chk = _check_errors(cover.W1, cover.W2, E, w, 0.0)
     paper = None
-    if paper_weights and len(paper_w1) == n and len(paper_w2) == n:
-        paper = _coeff_magnitudes(paper_w1, w) * _coeff_magnitudes(paper_w2, w)
+    if reference_w1 is not None and reference_w2 is not None:
+        if len(reference_w1) == n and len(reference_w2) == n:
+            paper = _coeff_magnitudes(reference_w1, w) * _coeff_magnitudes(reference_w2, w)
     b1, b2 = cover.bound_fit
     return CoverResponse(
         omega=w,
@@ -1628,17 +1613,11 @@ def _tf_eval(num: np.ndarray, den: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return np.polyval(num, s) / np.polyval(den, s)
 
 
-def _tf_coeffs(w: control.TransferFunction) -> TFCoeffs:
-    num = np.atleast_1d(np.squeeze(np.asarray(w.num[0][0], dtype=float)))
-    den = np.atleast_1d(np.squeeze(np.asarray(w.den[0][0], dtype=float)))
-    return tuple(float(v) for v in num), tuple(float(v) for v in den)
-
-
 def _tf_magnitudes(ws: Sequence[control.TransferFunction], omega: np.ndarray) -> np.ndarray:
     """``|W_k(jω)|`` for a tuple of SISO weights; ``ω = ∞`` gives the high-frequency gain."""
     out = np.empty((np.size(omega), len(ws)))
     for k, w in enumerate(ws):
-        num, den = _tf_coeffs(w)
+        num, den = tf_coeffs(w)
         out[:, k] = np.abs(_tf_eval(np.array(num), np.array(den), np.asarray(omega)))
     return out
 

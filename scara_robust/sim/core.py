@@ -70,7 +70,8 @@ result (and flagged in ``diverged``); the other vertices finish normally.
 
 Example
 -------
->>> from scara_robust import paper, simulate
+>>> from scara_robust.cases import sr60 as paper
+>>> from scara_robust.sim import core as simulate
 >>> arm, box = paper.sr60_robot(), paper.table1_box()
 >>> res = simulate.simulate_grid(arm, box, box.grid(2)[:2], horizon=1.0)
 >>> res.q.shape
@@ -96,14 +97,11 @@ import scipy.integrate
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from . import paper
-from .ctc import TrackingGains
-from .errors import DivergenceError, SimulationError
-from .linearize import closed_loop_jacobians
-from .robot import Plant, Robot
-from .simulate_plot import plot_joint_family  # re-exported: the figure writer
-from .trajectories import load_trajectories, save_trajectories  # re-exported: the npz I/O
-from .uncertainty import UncertaintyBox
+from ..errors import DivergenceError, SimulationError
+from ..lti.linearize import closed_loop_jacobians
+from ..model.ctc import TrackingGains
+from ..model.robot import Plant, Robot
+from ..model.uncertainty import UncertaintyBox
 
 __all__ = [
     "AccuracyReport",
@@ -120,10 +118,7 @@ __all__ = [
     "example_compensator",
     "format_summary_table",
     "format_table",
-    "load_trajectories",
-    "plot_joint_family",
     "reference_model_response",
-    "save_trajectories",
     "simulate_grid",
     "simulate_reference",
     "simulation_summary",
@@ -156,7 +151,7 @@ class Executor(Protocol):
 
 @dataclass(frozen=True)
 class SineReference:
-    """The paper's reference ``r_j(t) = amplitude_j sin(omega t)`` on every joint.
+    """The reference ``r_j(t) = amplitude_j sin(omega t)`` on every joint.
 
     Attributes
     ----------
@@ -305,8 +300,8 @@ def example_compensator(
     kp: float = 1.0,
     ki: float = 2.0,
     fast_pole: float = 500.0,
-    omega_m: float = paper.OMEGA_M,
-    xi: float = paper.XI_M,
+    omega_m: float = 2.0,
+    xi: float = 0.8,
 ) -> control.StateSpace:
     """A simple stabilizing compensator for tests, demos and benchmarks (not the H-infinity K).
 
@@ -1107,8 +1102,8 @@ def simulate_grid(
     K: control.StateSpace | control.TransferFunction | None = None,
     structure: Structure | None = None,
     gains: TrackingGains | None = None,
-    x0: Sequence[float] = paper.SIM_X0,
-    horizon: float = paper.SIM_HORIZON_S,
+    x0: Sequence[float] | None = None,
+    horizon: float = 20.0,
     reference: Reference | None = None,
     dt: float | None = None,
     output_dt: float = 0.02,
@@ -1145,9 +1140,9 @@ def simulate_grid(
     structure
         ``"without"``, ``"prefilter"`` or ``"two-dof"``; inferred from ``K`` when omitted.
     gains
-        Tracking gains of ``v = lambda0 (y_r - q) - lambda1 qd`` (default: the paper's).
+        Tracking gains of ``v = lambda0 (y_r - q) - lambda1 qd`` (default :meth:`TrackingGains.uniform`).
     x0
-        Initial state ``[q(0); qd(0)]`` (length ``2 n``; default the paper's).
+        Initial state ``[q(0); qd(0)]`` (length ``2 n``; default: at rest at ``q = 0``).
     horizon
         Simulated time [s], > 0.
     reference
@@ -1233,7 +1228,7 @@ def simulate_grid(
         )
     for p in P:
         box.validate_vector(p)
-    x0_ = np.asarray(x0, dtype=float).reshape(-1)
+    x0_ = np.zeros(2 * n) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
     if x0_.shape != (2 * n,):
         raise SimulationError(
             f"initial state x0 has {x0_.size} entries; it must be [q(0); qd(0)] with 2 n = "
@@ -1429,7 +1424,7 @@ def simulate_reference(
     K: control.StateSpace | control.TransferFunction | None = None,
     structure: Structure | None = None,
     gains: TrackingGains | None = None,
-    x0: Sequence[float] = paper.SIM_X0,
+    x0: Sequence[float] | None = None,
     reference: Reference | None = None,
     rtol: float = 1e-10,
     atol: float = 1e-12,
@@ -1479,7 +1474,8 @@ def simulate_reference(
             dxk = comp.A @ xk + comp.B_r @ r + comp.B_q @ q
             return np.concatenate([qd, qdd, dxk])
 
-        z0 = np.concatenate([np.asarray(x0, dtype=float), np.zeros(comp.order)])
+        x0_ = np.zeros(2 * n) if x0 is None else np.asarray(x0, dtype=float)
+        z0 = np.concatenate([x0_, np.zeros(comp.order)])
         sol = scipy.integrate.solve_ivp(
             rhs, (float(t[0]), float(t[-1])), z0, method=solver, t_eval=t, rtol=rtol, atol=atol
         )
@@ -1498,7 +1494,7 @@ def check_accuracy(
     *,
     K: control.StateSpace | control.TransferFunction | None = None,
     gains: TrackingGains | None = None,
-    x0: Sequence[float] = paper.SIM_X0,
+    x0: Sequence[float] | None = None,
     reference: Reference | None = None,
     tolerance: float = 1e-6,
     rtol: float = 1e-10,
@@ -1551,7 +1547,7 @@ def reference_model_response(
     reference
         ``r(t)`` (default ``sin(t)`` on every joint).
     M
-        Reference model: ``None`` (the paper's ``M = wm^2/(s^2 + 2 xi wm s + wm^2)``), a SISO
+        Reference model: ``None`` (``G0`` of the default tracking gains), a SISO
         system applied to every joint, an ``n x n`` system, or one SISO system or ``(num, den)``
         per joint.
     rtol, atol
@@ -1567,7 +1563,8 @@ def reference_model_response(
         raise SimulationError("t must be a 1-D array of finite times [s].")
     ref, R = _check_reference(reference, n, times)
     if M is None:
-        M = paper.paper_M(n_joints=n)
+        g = TrackingGains.uniform(n)
+        M = [control.tf([l0], [1.0, l1, l0]) for l0, l1 in zip(g.lambda0, g.lambda1, strict=True)]
     if isinstance(M, (control.StateSpace, control.TransferFunction)):
         sys = control.ss(M)
         if sys.ninputs == 1 and sys.noutputs == 1 and n > 1:

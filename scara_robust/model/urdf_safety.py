@@ -17,7 +17,7 @@ from urllib.parse import unquote, urlparse
 import defusedxml
 import defusedxml.ElementTree as DET
 
-from .errors import UnsafePathError, URDFError
+from ..errors import UnsafePathError, URDFError
 
 __all__ = [
     "MAX_URDF_BYTES",

@@ -16,7 +16,8 @@ the Jacobians (NOTES.md section 3 item 3); the nonlinear simulation shows it.
 
 Building the SR 60 family of the paper:
 
->>> from scara_robust import paper, linearize
+>>> from scara_robust.cases import sr60 as paper
+>>> from scara_robust.lti import linearize
 >>> arm = paper.sr60_robot()
 >>> fam = linearize.linearize_family(arm, paper.table1_box(), levels=3)
 >>> len(fam.systems)
@@ -35,10 +36,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .ctc import TrackingGains
-from .errors import ParameterError, UnstableVertexError
-from .robot import Plant, Robot
-from .uncertainty import UncertaintyBox
+from ..errors import ParameterError, UnstableVertexError
+from ..model.ctc import TrackingGains
+from ..model.robot import Plant, Robot
+from ..model.uncertainty import UncertaintyBox
 
 __all__ = [
     "Family",

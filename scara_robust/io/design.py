@@ -1,21 +1,16 @@
-"""Saving and loading designs and results without loss.
+"""``design.json``: saving and loading a design without loss.
 
 ``design.json`` (schema ``scara-robust/design/1``) holds everything needed to rebuild the
 compensators and the cover without recomputing: the robot (URDF path and sha256, joints, nominal
 friction, payload), the uncertainty box and grid, the tracking gains, the operating point, the
 weights and the controllers' state-space matrices. Floats are written with ``repr`` precision, so
-``load_design(save_design(d)) == d`` bit for bit. Every file is written atomically (a temporary
-file in the same folder, then ``os.replace``): a reader never sees a half-written file.
+``load_design(save_design(d)) == d`` bit for bit. The file is written atomically.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import math
 import os
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,8 +18,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DesignFileError, ScaraRobustError
-from .uncertainty import UncertaintyBox
+from ..errors import DesignFileError
+from ..lti.tf import TFCoeffs
+from ..model.uncertainty import UncertaintyBox
+from .files import read_json_object, save_json, sha256_of, to_plain
 
 __all__ = [
     "DESIGN_SCHEMA",
@@ -32,111 +29,14 @@ __all__ = [
     "ControllerSpec",
     "Design",
     "RobotSpec",
-    "atomic_write",
-    "atomic_write_bytes",
-    "atomic_write_text",
     "load_design",
-    "read_json_object",
     "save_design",
-    "save_json",
-    "sha256_of",
-    "tf_coeffs",
 ]
 
 DESIGN_SCHEMA = "scara-robust/design/1"
 SUMMARY_SCHEMA = "scara-robust/summary/1"
 
-TF = tuple[tuple[float, ...], tuple[float, ...]]
-
-
-# ----------------------------------------------------------------------------------------------
-# Atomic writes
-# ----------------------------------------------------------------------------------------------
-
-
-def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it onto ``path``.
-
-    The temporary file is removed if ``write`` fails, so ``path`` is either untouched or complete.
-    """
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise DesignFileError(
-            f"cannot write '{target}': folder '{folder}' does not exist. Create it or pick another "
-            "output folder."
-        )
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        # mkstemp creates the file 0600; give it the permissions a plain open() would have.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return target
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically."""
-    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
-def _plain(obj: Any) -> Any:
-    """Convert numpy scalars/arrays and tuples to JSON-ready Python objects (floats kept exact)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        value = float(obj)
-        if not math.isfinite(value):
-            return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-        return value
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def save_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
-    """Write a JSON document atomically (numpy values converted, floats at full precision)."""
-    text = json.dumps(_plain(doc), indent=2, allow_nan=False) + "\n"
-    return atomic_write_text(path, text)
-
-
-def sha256_of(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def tf_coeffs(sys: Any) -> TF:
-    """``(num, den)`` of a SISO ``control.TransferFunction`` (or a ``(num, den)`` pair)."""
-    if isinstance(sys, tuple) and len(sys) == 2:
-        num, den = sys
-    else:
-        num = np.atleast_1d(np.squeeze(sys.num[0][0]))
-        den = np.atleast_1d(np.squeeze(sys.den[0][0]))
-    return tuple(float(v) for v in np.atleast_1d(num)), tuple(float(v) for v in np.atleast_1d(den))
+TF = TFCoeffs
 
 
 # ----------------------------------------------------------------------------------------------
@@ -232,15 +132,15 @@ class ControllerSpec:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form."""
         return {
-            "A": _plain(self.A),
-            "B": _plain(self.B),
-            "C": _plain(self.C),
-            "D": _plain(self.D),
+            "A": to_plain(self.A),
+            "B": to_plain(self.B),
+            "C": to_plain(self.C),
+            "D": to_plain(self.D),
             "inputs": list(self.inputs),
             "outputs": list(self.outputs),
             "gamma": float(self.gamma),
             "verified_norm": float(self.verified_norm),
-            **{k: _plain(v) for k, v in self.extra.items()},
+            **{k: to_plain(v) for k, v in self.extra.items()},
         }
 
     @classmethod
@@ -309,18 +209,18 @@ class Design:
                 "joints": list(self.robot.joints),
                 "lock": list(self.robot.lock),
                 "friction_nominal": [float(v) for v in self.robot.friction_nominal],
-                "payload": _plain(self.robot.payload),
+                "payload": to_plain(self.robot.payload),
             },
             "parameters": {
                 "names": list(self.box.names),
-                "nominal": _plain(self.box.nominal),
-                "low": _plain(self.box.low),
-                "high": _plain(self.box.high),
+                "nominal": to_plain(self.box.nominal),
+                "low": to_plain(self.box.low),
+                "high": to_plain(self.box.high),
                 "kinds": [p.kind for p in self.box.parameters],
                 "joints": [p.joint for p in self.box.parameters],
             },
             "grid": {
-                "levels": _plain(self.levels),
+                "levels": to_plain(self.levels),
                 "vertices": int(self.n_vertices),
             },
             "ctc": {"lambda0": list(self.lambda0), "lambda1": list(self.lambda1)},
@@ -333,7 +233,7 @@ class Design:
                 for name, entries in self.weights.items()
             },
             "controllers": {s: c.to_dict() for s, c in self.controllers.items()},
-            **{k: _plain(v) for k, v in self.extra.items()},
+            **{k: to_plain(v) for k, v in self.extra.items()},
         }
 
     @classmethod
@@ -430,34 +330,6 @@ class Design:
 def save_design(design: Design, path: str | Path) -> Path:
     """Write ``design`` to ``path`` atomically."""
     return save_json(path, design.to_dict())
-
-
-def read_json_object(
-    path: str | Path, what: str, error: type[ScaraRobustError], hint: str = ""
-) -> dict[str, Any]:
-    """Read a file holding one JSON object, raising ``error`` with a clear message otherwise.
-
-    Parameters
-    ----------
-    path
-        The file.
-    what
-        What the file is, for the messages (``"design file"``).
-    error
-        Exception class to raise.
-    hint
-        Sentence appended to the "not found" message (how to get the file).
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise error(f"{what} not found: '{p}'.{' ' + hint if hint else ''}")
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise error(f"{what} '{p}' is not valid JSON: {exc}.") from exc
-    if not isinstance(doc, dict):
-        raise error(f"{what} '{p}' does not hold a JSON object.")
-    return doc
 
 
 def load_design(path: str | Path) -> Design:

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = ["Parameter", "ParameterKind", "UncertaintyBox", "load_box_file"]
 

@@ -22,22 +22,19 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from . import cover as cover_mod
-from . import linearize, paper
-from . import synthesis as syn
-from .ctc import TrackingGains
-from .errors import ParameterError, ScaraRobustError
-from .io import (
-    SUMMARY_SCHEMA,
-    ControllerSpec,
-    Design,
-    RobotSpec,
-    save_design,
-    save_json,
-    tf_coeffs,
-)
-from .robot import Robot
-from .uncertainty import UncertaintyBox
+from ..cases import sr60 as paper
+from ..cover import core as cover_mod
+from ..errors import ParameterError, ScaraRobustError
+from ..io.design import SUMMARY_SCHEMA, ControllerSpec, Design, RobotSpec, save_design
+from ..io.files import save_json
+from ..io.trajectories import save_trajectories
+from ..lti import linearize
+from ..lti.tf import tf_coeffs
+from ..model.ctc import TrackingGains
+from ..model.robot import Robot
+from ..model.uncertainty import UncertaintyBox
+from ..render.joint_plot import plot_joint_family
+from ..synthesis import core as syn
 
 __all__ = [
     "STRUCTURES",
@@ -177,7 +174,7 @@ class DesignResult:
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
 
     return __version__
 
@@ -186,7 +183,7 @@ def default_box(robot: Robot) -> UncertaintyBox:
     """The paper's Table 1 for the bundled SR 60; otherwise the same proportions around the
     robot's own nominal values (payload mass ×[2/3, 4/3], each friction ×[0.4, 1.6]).
     """
-    if robot.urdf_path.resolve() == paper.sr60_urdf_path().resolve():
+    if paper.is_sr60_urdf(robot.urdf_path):
         return paper.table1_box()
     rows: list[tuple[str, float, float, float, str, int | None]] = []
     if robot.payload is not None:
@@ -307,7 +304,7 @@ def run_design(
     box = default_box(robot) if box is None else box
     robot.check_box(box)
     gains = TrackingGains.coerce(gains, robot.n)
-    weights = syn.paper_weights(robot.n) if weights is None else weights
+    weights = paper.paper_weights(robot.n) if weights is None else weights
     names = ["linearize", "cover", *[f"synthesis:{s}" for s in structures], "robustness"]
     st = _Stages(names, progress, "design")
     checks: list[Verification] = []
@@ -604,7 +601,7 @@ def _simulate_all(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Simulate ``params`` without compensator and with each of ``controllers`` (by structure)."""
-    from . import simulate
+    from ..sim import core as simulate
 
     runs: list[tuple[str, Any]] = [("without", None), *controllers.items()]
     return {
@@ -634,10 +631,8 @@ def _write_simulation_files(
     figure_suffix: str = "",
 ) -> None:
     """``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into ``stage``."""
-    from . import simulate
-
     t0 = time.perf_counter()
-    simulate.save_trajectories(
+    save_trajectories(
         stage / "trajectories.npz",
         without=sims["without"],
         with_={k: v for k, v in sims.items() if k != "without"},
@@ -646,7 +641,7 @@ def _write_simulation_files(
     )
     t1 = time.perf_counter()
     timings["trajectories"] = t1 - t0
-    simulate.plot_joint_family(
+    plot_joint_family(
         sims["without"],
         y_model,
         stage / "joints_without.png",
@@ -654,7 +649,7 @@ def _write_simulation_files(
     )
     with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
     if with_key is not None:
-        simulate.plot_joint_family(
+        plot_joint_family(
             sims[with_key],
             y_model,
             stage / "joints_with.png",
@@ -786,7 +781,7 @@ def summary_document(
         "timing_s": dict(timings),
     }
     if metrics is not None:
-        from . import simulate
+        from ..sim import core as simulate
 
         doc["simulation"] = simulate.simulation_summary(metrics)
         if sims is not None:
@@ -837,7 +832,7 @@ def format_summary(doc: Mapping[str, Any]) -> str:
         )
     sim = doc.get("simulation")
     if sim:
-        from . import simulate
+        from ..sim import core as simulate
 
         lines.append("")
         table = getattr(simulate, "format_summary_table", None)
@@ -894,7 +889,7 @@ def reproduce(
     dict
         The ``summary.json`` document; ``doc["passed"]`` tells whether every verification passed.
     """
-    from . import simulate
+    from ..sim import core as simulate
 
     t0 = time.perf_counter()
     robot = paper.sr60_robot()
@@ -948,16 +943,21 @@ def _write_results(
     timings: dict[str, float],
 ) -> None:
     """trajectories.npz, the figures and the animation into ``stage``."""
-    from . import cover_plot
+    from ..render import cover_plot
 
     _write_simulation_files(stage, sims, r, y_model, timings, figure_suffix=" (paper's figure {})")
     t1 = time.perf_counter()
     cover_plot.plot_cover(
-        design.cover, design.family.G0, design.family.systems, stage / "cover.png"
+        design.cover,
+        design.family.G0,
+        design.family.systems,
+        stage / "cover.png",
+        reference_w1=paper.PAPER_W1,
+        reference_w2=paper.PAPER_W2,
     )
     timings["figures"] += time.perf_counter() - t1
     if animation:
-        from . import animate
+        from ..render import animate
 
         t2 = time.perf_counter()
         animate.animate_trajectories(stage / "trajectories.npz", stage / "animation.html")
@@ -977,9 +977,9 @@ def simulate_design(
     ``simulation.json`` into ``out_dir`` (atomically, all or nothing) and returns the simulation
     summary with a plain-text ``table``.
     """
-    from . import simulate
-    from .controller import robot_from_design
-    from .io import load_design
+    from ..io.design import load_design
+    from ..realtime.controller import robot_from_design
+    from ..sim import core as simulate
 
     path = Path(design_path)
     d = load_design(path)

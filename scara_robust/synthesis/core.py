@@ -52,8 +52,7 @@ import scipy.optimize
 import slycot
 from numpy.typing import NDArray
 
-from . import paper
-from .errors import ParameterError, SynthesisError, VerificationError
+from ..errors import ParameterError, SynthesisError, VerificationError
 from .hinf import (
     Array,
     HinfSolution,
@@ -79,8 +78,6 @@ __all__ = [
     "build_augmented_plant_mimo",
     "closed_loop_poles",
     "mu_analysis",
-    "paper_cover_weights",
-    "paper_weights",
     "robust_stability",
     "synthesize",
     "worst_case_pole",
@@ -223,66 +220,6 @@ class PerformanceWeights:
             ]
             for name in ("M", "We", "Wu")
         }
-
-
-def paper_weights(
-    n_joints: int = 4,
-    *,
-    omega_m: float = paper.OMEGA_M,
-    xi: float = paper.XI_M,
-    joint4_gain: float = 140.0,
-) -> PerformanceWeights:
-    """The paper's reference model and performance weights (NOTES.md interpretation).
-
-    Parameters
-    ----------
-    n_joints : int, optional
-        Number of joints, 1 to 4 (the first ``n_joints`` printed entries are used).
-    omega_m, xi : float, optional
-        Reference-model bandwidth [rad/s] and damping.
-    joint4_gain : float, optional
-        High-frequency gain of ``Wu`` on joint 4 (140 as printed; 40 if the leading "1" is OCR
-        noise).
-
-    Returns
-    -------
-    PerformanceWeights
-        ``M = wm^2/(s^2 + 2 xi wm s + wm^2)``, the low-pass ``We`` and the high-pass ``Wu``.
-    """
-    if not 1 <= n_joints <= 4:
-        raise ParameterError(f"the paper prints weights for 1 to 4 joints, got n_joints={n_joints}")
-    M = paper.paper_M(omega_m, xi, 4)[:n_joints]
-    We = paper.paper_We(omega_m)[:n_joints]
-    Wu = paper.paper_Wu(omega_m, joint4_gain)[:n_joints]
-    return PerformanceWeights(
-        M=tuple(control.tf(*e) for e in M),
-        We=tuple(control.tf(*e) for e in We),
-        Wu=tuple(control.tf(*e) for e in Wu),
-    )
-
-
-def paper_cover_weights(
-    n_joints: int = 4,
-) -> tuple[tuple[control.TransferFunction, ...], tuple[control.TransferFunction, ...]]:
-    """The paper's printed ``ucover`` weights ``(W1, W2)`` per joint, as TransferFunctions.
-
-    For comparison and tests only: they depend on inertia data the paper does not give.
-
-    Parameters
-    ----------
-    n_joints : int, optional
-        Number of joints, 1 to 4 (the first ``n_joints`` printed entries are used).
-
-    Returns
-    -------
-    W1, W2 : tuple of control.TransferFunction
-        Output multiplicative cover weights, ``G = (I + W2 Δ W1) G0``.
-    """
-    if not 1 <= n_joints <= 4:
-        raise ParameterError(f"the paper prints W1, W2 for 1 to 4 joints, got {n_joints}")
-    W1 = tuple(control.tf(*e) for e in paper.PAPER_W1[:n_joints])
-    W2 = tuple(control.tf(*e) for e in paper.PAPER_W2[:n_joints])
-    return W1, W2
 
 
 # --------------------------------------------------------------------------------------------
@@ -844,7 +781,7 @@ def synthesize(
     G0: Any,
     W1: Any,
     W2: Any,
-    weights: PerformanceWeights | None = None,
+    weights: PerformanceWeights,
     structure: str = "two-dof",
     *,
     gamma_tol: float = 0.01,
@@ -873,8 +810,8 @@ def synthesize(
     W1, W2 : sequence of SISO weights, or n x n LTI
         Output multiplicative cover ``G = (I + W2 Δ W1) G0`` (stable; ``W2`` biproper for the
         two-dof structure, since ``wΔ`` is the only disturbance reaching the measured ``y``).
-    weights : PerformanceWeights, optional
-        ``M``, ``We``, ``Wu``; default :func:`paper_weights`.
+    weights : PerformanceWeights
+        ``M``, ``We``, ``Wu`` (the paper's: :func:`scara_robust.cases.sr60.paper_weights`).
     structure : {"prefilter", "two-dof"}, optional
         ``y_r = K r`` or ``y_r = K [r; q]``.
     gamma_tol : float, optional
@@ -944,11 +881,11 @@ def synthesize(
         raise ParameterError(f"d_bounds must satisfy 0 < low < 1 < high < inf, got {d_bounds}")
     if dk_max_iter < 0 or not (0 <= dk_tol < 1):
         raise ParameterError("need dk_max_iter >= 0 and 0 <= dk_tol < 1")
-    if weights is None:
-        n_guess = _n_joints_of(G0)
-        weights = paper_weights(n_guess)
     if not isinstance(weights, PerformanceWeights):
-        raise ParameterError("weights must be a PerformanceWeights (see paper_weights())")
+        raise ParameterError(
+            "weights must be a PerformanceWeights (M, We, Wu per joint); the paper's are "
+            "scara_robust.cases.sr60.paper_weights()."
+        )
     n = weights.n_joints
     omega_grid = np.logspace(-3, 4, 200) if omega is None else np.asarray(omega, float)
     if omega_grid.ndim != 1 or omega_grid.size < 2 or np.any(omega_grid < 0):
@@ -1186,14 +1123,6 @@ def _is_per_joint(x: Any) -> bool:
     if isinstance(x, control.LTI):
         return x.ninputs == 1 and x.noutputs == 1
     return isinstance(x, Sequence) and not isinstance(x, str)
-
-
-def _n_joints_of(x: Any) -> int:
-    if isinstance(x, control.LTI):
-        return int(x.ninputs)
-    if isinstance(x, Sequence):
-        return len(x)
-    raise ParameterError(f"G0 must be a sequence of per-joint SISO weights or an LTI, got {x!r}")
 
 
 def _per_joint_tfs(x: Any, what: str, n: int) -> tuple[control.TransferFunction, ...]:

@@ -2,7 +2,8 @@
 
 Load any fixed-base URDF whose movable joints are revolute, continuous or prismatic:
 
->>> from scara_robust import paper, robot
+>>> from scara_robust.cases import sr60 as paper
+>>> from scara_robust.model import robot
 >>> arm = robot.load_robot(paper.sr60_urdf_path())
 >>> arm.joint_names
 ('joint1', 'joint2', 'joint3', 'joint4')
@@ -32,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .errors import ParameterError, UnsupportedJointError, URDFError
+from ..errors import ParameterError, UnsupportedJointError, URDFError
 from .uncertainty import UncertaintyBox
 from .urdf_safety import parse_urdf_xml, read_urdf_text, sanitize_meshes
 
@@ -498,11 +499,8 @@ def scara_verdict(joints: Sequence[JointInfo], *, tol: float = 1e-6) -> ScaraVer
     )
 
 
-def _default_payload(urdf_path: Path, last_joint: str) -> Payload:
-    from . import paper  # the paper's choices live in one place
-
-    if urdf_path.resolve() == paper.sr60_urdf_path().resolve():
-        return paper.sr60_payload()
+def _default_payload(last_joint: str) -> Payload:
+    """A compact 1 kg body on the last joint: the payload of an arm no case describes."""
     return Payload(
         parent_joint=last_joint,
         placement=np.eye(4),
@@ -536,8 +534,8 @@ def load_robot(
         Viscous friction per movable joint (sequence in joint order, or ``{name: value}``),
         overriding the URDF's ``<dynamics damping>``.
     payload
-        The payload to attach; ``"default"`` picks the paper's payload for the bundled SR 60 and
-        a 1 kg compact body on the last joint otherwise; ``None`` attaches nothing.
+        The payload to attach; ``"default"`` is a compact 1 kg body on the last joint (a case
+        such as the paper's SR 60 passes its own); ``None`` attaches nothing.
     package_map
         ``{package: folder}`` to resolve ``package://`` mesh URIs.
     allow_outside_paths
@@ -653,7 +651,7 @@ def load_robot(
     fric.setflags(write=False)
 
     if payload == "default":
-        payload_obj: Payload | None = _default_payload(path, names[-1])
+        payload_obj: Payload | None = _default_payload(names[-1])
     else:
         payload_obj = payload  # type: ignore[assignment]
     if payload_obj is not None and payload_obj.parent_joint not in names:

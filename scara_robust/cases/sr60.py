@@ -11,13 +11,19 @@ entry per joint, so that this module imports nothing heavy.
 
 from __future__ import annotations
 
-from importlib import resources
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from .robot import Payload, Robot
-    from .uncertainty import UncertaintyBox
+import control
+import numpy as np
+
+from ..cover.core import CoverComparison, CoverResult, compare_weights
+from ..errors import ParameterError
+from ..lti.tf import TFCoeffs
+from ..model.bundled import bundled_urdf
+from ..model.robot import Payload, Robot, load_robot
+from ..model.uncertainty import UncertaintyBox
+from ..synthesis.core import PerformanceWeights
 
 __all__ = [
     "CTC_LAMBDA0",
@@ -35,16 +41,20 @@ __all__ = [
     "SIM_X0",
     "TABLE1",
     "XI_M",
+    "compare_weights_with_paper",
+    "compare_with_paper",
+    "is_sr60_urdf",
     "paper_M",
     "paper_We",
     "paper_Wu",
+    "paper_cover_weights",
+    "paper_weights",
     "sr60_payload",
     "sr60_robot",
     "sr60_urdf_path",
     "table1_box",
 ]
 
-TFCoeffs = tuple[tuple[float, ...], tuple[float, ...]]
 
 #: Joint names of the bundled SR 60 URDF, in Pinocchio order.
 JOINT_NAMES: tuple[str, ...] = ("joint1", "joint2", "joint3", "joint4")
@@ -141,15 +151,20 @@ def paper_Wu(omega_m: float = OMEGA_M, joint4_gain: float = 140.0) -> tuple[TFCo
 
 def sr60_urdf_path() -> Path:
     """Path of the bundled Bosch Turboscara SR 60 URDF (RRTR)."""
-    return Path(str(resources.files("scara_robust") / "data" / "bosch_sr60.urdf"))
+    return bundled_urdf("bosch_sr60")
+
+
+def is_sr60_urdf(urdf: str | Path) -> bool:
+    """Whether the file ``urdf`` holds the bundled SR 60, byte for byte (wherever it lives)."""
+    try:
+        data = Path(urdf).read_bytes()
+    except OSError:
+        return False
+    return data == sr60_urdf_path().read_bytes()
 
 
 def sr60_payload(mass: float = TABLE1[0][1]) -> Payload:
-    """The payload of NOTES.md section 3 item 4 on joint 4 of the bundled SR 60."""
-    import numpy as np
-
-    from .robot import Payload
-
+    """The payload of the paper's case (see ``docs/paper.md``) on joint 4 of the bundled SR 60."""
     return Payload(
         parent_joint=JOINT_NAMES[3],
         placement=np.eye(4),
@@ -161,14 +176,86 @@ def sr60_payload(mass: float = TABLE1[0][1]) -> Payload:
 
 def sr60_robot(**kwargs: object) -> Robot:
     """Load the bundled SR 60 with the paper's payload (keyword arguments go to ``load_robot``)."""
-    from .robot import load_robot
-
     kwargs.setdefault("payload", sr60_payload())
     return load_robot(sr60_urdf_path(), **kwargs)  # type: ignore[arg-type]
 
 
 def table1_box() -> UncertaintyBox:
-    """Table 1 of the paper as an :class:`~scara_robust.uncertainty.UncertaintyBox`."""
-    from .uncertainty import UncertaintyBox
-
+    """Table 1 of the paper as an :class:`~scara_robust.model.uncertainty.UncertaintyBox`."""
     return UncertaintyBox.from_rows(TABLE1)
+
+
+def paper_weights(
+    n_joints: int = 4,
+    *,
+    omega_m: float = OMEGA_M,
+    xi: float = XI_M,
+    joint4_gain: float = 140.0,
+) -> PerformanceWeights:
+    """The paper's reference model and performance weights (NOTES.md interpretation).
+
+    Parameters
+    ----------
+    n_joints : int, optional
+        Number of joints, 1 to 4 (the first ``n_joints`` printed entries are used).
+    omega_m, xi : float, optional
+        Reference-model bandwidth [rad/s] and damping.
+    joint4_gain : float, optional
+        High-frequency gain of ``Wu`` on joint 4 (140 as printed; 40 if the leading "1" is OCR
+        noise).
+
+    Returns
+    -------
+    PerformanceWeights
+        ``M = wm^2/(s^2 + 2 xi wm s + wm^2)``, the low-pass ``We`` and the high-pass ``Wu``.
+    """
+    if not 1 <= n_joints <= 4:
+        raise ParameterError(f"the paper prints weights for 1 to 4 joints, got n_joints={n_joints}")
+    M = paper_M(omega_m, xi, 4)[:n_joints]
+    We = paper_We(omega_m)[:n_joints]
+    Wu = paper_Wu(omega_m, joint4_gain)[:n_joints]
+    return PerformanceWeights(
+        M=tuple(control.tf(*e) for e in M),
+        We=tuple(control.tf(*e) for e in We),
+        Wu=tuple(control.tf(*e) for e in Wu),
+    )
+
+
+def paper_cover_weights(
+    n_joints: int = 4,
+) -> tuple[tuple[control.TransferFunction, ...], tuple[control.TransferFunction, ...]]:
+    """The paper's printed ``ucover`` weights ``(W1, W2)`` per joint, as TransferFunctions.
+
+    For comparison and tests only: they depend on inertia data the paper does not give.
+
+    Parameters
+    ----------
+    n_joints : int, optional
+        Number of joints, 1 to 4 (the first ``n_joints`` printed entries are used).
+
+    Returns
+    -------
+    W1, W2 : tuple of control.TransferFunction
+        Output multiplicative cover weights, ``G = (I + W2 Δ W1) G0``.
+    """
+    if not 1 <= n_joints <= 4:
+        raise ParameterError(f"the paper prints W1, W2 for 1 to 4 joints, got {n_joints}")
+    W1 = tuple(control.tf(*e) for e in PAPER_W1[:n_joints])
+    W2 = tuple(control.tf(*e) for e in PAPER_W2[:n_joints])
+    return W1, W2
+
+
+def compare_weights_with_paper(
+    W1: Sequence[control.TransferFunction],
+    W2: Sequence[control.TransferFunction],
+    omega: Sequence[float] = (0.1, 1.0, 10.0, 100.0),
+) -> CoverComparison:
+    """``|W1,kk W2,kk|`` at ``omega``: the given diagonal weights vs. the paper's printed ones."""
+    return compare_weights(W1, W2, PAPER_W1, PAPER_W2, omega)
+
+
+def compare_with_paper(
+    cover: CoverResult, omega: Sequence[float] = (0.1, 1.0, 10.0, 100.0)
+) -> CoverComparison:
+    """:func:`compare_weights_with_paper` for a fitted cover."""
+    return compare_weights(cover.W1, cover.W2, PAPER_W1, PAPER_W2, omega)

@@ -16,8 +16,9 @@ from typing import Any
 import control
 import numpy as np
 
-from .cover import CoverResponse, CoverResult, cover_response
-from .errors import RenderError
+from ..cover.core import CoverResponse, CoverResult, cover_response
+from ..errors import RenderError
+from ..lti.tf import TFCoeffs
 
 __all__ = ["plot_cover", "plot_cover_response"]
 
@@ -28,7 +29,8 @@ def plot_cover(
     family: Sequence[control.StateSpace],
     path: str | Path,
     *,
-    paper_weights: bool = True,
+    reference_w1: Sequence[TFCoeffs] | None = None,
+    reference_w2: Sequence[TFCoeffs] | None = None,
     omega: np.ndarray | None = None,
     dpi: int = 120,
 ) -> Path:
@@ -44,8 +46,8 @@ def plot_cover(
         The members to draw (usually the grid vertices).
     path : str or pathlib.Path
         Output file (PNG).
-    paper_weights : bool, optional
-        Also draw the paper's printed ``|W1,kk W2,kk|``.
+    reference_w1, reference_w2 : sequence of (num, den), optional
+        Reference weights whose ``|W1,kk W2,kk|`` is drawn too (e.g. the paper's printed ones).
     omega : array_like, optional
         Frequencies [rad/s]; default 300 points over 1e-3 .. 1e3.
     dpi : int, optional
@@ -56,7 +58,9 @@ def plot_cover(
     pathlib.Path
         The file written.
     """
-    data = cover_response(cover, G0, family, omega, paper_weights=paper_weights)
+    data = cover_response(
+        cover, G0, family, omega, reference_w1=reference_w1, reference_w2=reference_w2
+    )
     return plot_cover_response(data, path, dpi=dpi)
 
 

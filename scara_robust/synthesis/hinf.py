@@ -26,7 +26,7 @@ import numpy as np
 import slycot
 from numpy.typing import NDArray
 
-from .errors import InfeasibleSynthesisError, ParameterError, SynthesisError, VerificationError
+from ..errors import InfeasibleSynthesisError, ParameterError, SynthesisError, VerificationError
 
 __all__ = [
     "HinfSolution",

@@ -1,0 +1,1 @@
+"""End-to-end runs, the summary document and the ``scara-robust`` command."""

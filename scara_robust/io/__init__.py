@@ -1,0 +1,49 @@
+"""Files: atomic writes, ``design.json`` and ``trajectories.npz``."""
+
+from __future__ import annotations
+
+from .design import (
+    DESIGN_SCHEMA,
+    SUMMARY_SCHEMA,
+    ControllerSpec,
+    Design,
+    RobotSpec,
+    load_design,
+    save_design,
+)
+from .files import (
+    atomic_write,
+    atomic_write_bytes,
+    atomic_write_text,
+    read_json_object,
+    save_json,
+    sha256_of,
+    to_plain,
+)
+from .trajectories import (
+    family_key,
+    load_trajectories,
+    save_trajectories,
+    write_npz_atomic,
+)
+
+__all__ = [
+    "DESIGN_SCHEMA",
+    "SUMMARY_SCHEMA",
+    "ControllerSpec",
+    "Design",
+    "RobotSpec",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "family_key",
+    "load_design",
+    "load_trajectories",
+    "read_json_object",
+    "save_design",
+    "save_json",
+    "save_trajectories",
+    "sha256_of",
+    "to_plain",
+    "write_npz_atomic",
+]

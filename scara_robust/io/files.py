@@ -1,0 +1,138 @@
+"""Files written without loss and never half-written.
+
+Every file is written atomically (a temporary file in the same folder, then ``os.replace``): a
+reader never sees a half-written file. JSON documents keep floats at full ``repr`` precision.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import DesignFileError, ScaraRobustError
+
+__all__ = [
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "read_json_object",
+    "save_json",
+    "sha256_of",
+    "to_plain",
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# Atomic writes
+# ----------------------------------------------------------------------------------------------
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it onto ``path``.
+
+    The temporary file is removed if ``write`` fails, so ``path`` is either untouched or complete.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise DesignFileError(
+            f"cannot write '{target}': folder '{folder}' does not exist. Create it or pick another "
+            "output folder."
+        )
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        # mkstemp creates the file 0600; give it the permissions a plain open() would have.
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return target
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def to_plain(obj: Any) -> Any:
+    """Convert numpy scalars/arrays and tuples to JSON-ready Python objects (floats kept exact)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return to_plain(obj.tolist())
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        value = float(obj)
+        if not math.isfinite(value):
+            return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        return value
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def save_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
+    """Write a JSON document atomically (numpy values converted, floats at full precision)."""
+    text = json.dumps(to_plain(doc), indent=2, allow_nan=False) + "\n"
+    return atomic_write_text(path, text)
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def read_json_object(
+    path: str | Path, what: str, error: type[ScaraRobustError], hint: str = ""
+) -> dict[str, Any]:
+    """Read a file holding one JSON object, raising ``error`` with a clear message otherwise.
+
+    Parameters
+    ----------
+    path
+        The file.
+    what
+        What the file is, for the messages (``"design file"``).
+    error
+        Exception class to raise.
+    hint
+        Sentence appended to the "not found" message (how to get the file).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} not found: '{p}'.{' ' + hint if hint else ''}")
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{what} '{p}' is not valid JSON: {exc}.") from exc
+    if not isinstance(doc, dict):
+        raise error(f"{what} '{p}' does not hold a JSON object.")
+    return doc

@@ -1,0 +1,1 @@
+"""The discrete-time controller for a real control loop."""

@@ -1,0 +1,61 @@
+"""H∞ synthesis of the robustifying compensator, verified; robustness analysis."""
+
+from __future__ import annotations
+
+from .core import (
+    STRUCTURES,
+    JointSynthesis,
+    MuResult,
+    PerformanceWeights,
+    RobustStabilityResult,
+    SynthesisResult,
+    SynthesisTimings,
+    WorstCaseResult,
+    build_augmented_plant,
+    build_augmented_plant_mimo,
+    closed_loop_poles,
+    mu_analysis,
+    robust_stability,
+    synthesize,
+    worst_case_pole,
+)
+from .hinf import (
+    HinfSolution,
+    check_regularity,
+    closed_loop,
+    eigenvalues,
+    freqresp,
+    hinf_norm,
+    hinfsyn,
+    sigma_max,
+    sigma_max_batch,
+    sweep_norm,
+)
+
+__all__ = [
+    "STRUCTURES",
+    "HinfSolution",
+    "JointSynthesis",
+    "MuResult",
+    "PerformanceWeights",
+    "RobustStabilityResult",
+    "SynthesisResult",
+    "SynthesisTimings",
+    "WorstCaseResult",
+    "build_augmented_plant",
+    "build_augmented_plant_mimo",
+    "check_regularity",
+    "closed_loop",
+    "closed_loop_poles",
+    "eigenvalues",
+    "freqresp",
+    "hinf_norm",
+    "hinfsyn",
+    "mu_analysis",
+    "robust_stability",
+    "sigma_max",
+    "sigma_max_batch",
+    "sweep_norm",
+    "synthesize",
+    "worst_case_pole",
+]
