@@ -5,12 +5,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from . import _compat
+from ._version import __version__
 from .errors import ScaraRobustError
 
 if TYPE_CHECKING:
     from .realtime.controller import RobustController
 
-__version__ = "0.1.0"
 
 __all__ = ["ScaraRobustError", "__version__", "load_controller"]
 

@@ -35,4 +35,6 @@ def test_api_reference_builds_without_warnings(tmp_path):
         ["-W", "--keep-going", "-q", "-b", "html", str(ROOT / "docs"), str(tmp_path / "html")]
     )
     assert status == 0
-    assert (tmp_path / "html" / "api.html").read_text().count("scara_robust.model.robot.load_robot") >= 1
+    assert (tmp_path / "html" / "api.html").read_text().count(
+        "scara_robust.model.robot.load_robot"
+    ) >= 1

@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Robust computed-torque control of SCARA robots (ISMCR 2018 method).",
     )
-    from .. import __version__
+    from .._version import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

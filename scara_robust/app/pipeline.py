@@ -174,7 +174,7 @@ class DesignResult:
 
 
 def _version() -> str:
-    from .. import __version__
+    from .._version import __version__
 
     return __version__
 
