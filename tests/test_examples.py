@@ -54,7 +54,7 @@ def test_reproduce_example_quick(tmp_path):
 
 
 def _check_contracts(folder: Path, doc: dict) -> None:
-    """The public file contracts of DESIGN.md, which other tools read."""
+    """The public file contracts (docs/contracts.md), which other tools read."""
     import numpy as np
 
     assert doc["schema"] == "scara-robust/summary/1"
