@@ -13,10 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from scara_robust.app import pipeline
-from scara_robust.io.design import save_design
-from scara_robust.model.robot import Payload, load_robot
-from scara_robust.model.uncertainty import load_box_file
+import scara_robust
+from scara_robust.model.robot import Payload
 
 HERE = Path(__file__).resolve().parent
 
@@ -30,17 +28,18 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     payload = Payload.from_dict(json.loads((HERE / "compact_payload.json").read_text()))
-    robot = load_robot(HERE / "compact_scara.urdf", payload=payload)
+    robot = scara_robust.load_robot(HERE / "compact_scara.urdf", payload=payload)
     print(f"{robot.name}: {robot.scara.reason}")
-    box = load_box_file(HERE / "compact_box.toml", robot.joint_names)
+    box = scara_robust.load_box_file(HERE / "compact_box.toml", robot.joint_names)
 
-    design = pipeline.run_design(robot, box, levels=args.levels, n_validation=100)
+    settings = scara_robust.DesignSettings(levels=args.levels, n_validation=100)
+    design = scara_robust.run_design(robot, box, settings)
     for check in design.verifications:
         print(("ok   " if check.passed else "FAIL ") + check.detail)
-    path = save_design(design.to_design(out), out / "design.json")
+    path = scara_robust.save_design(design.to_design(out), out / "design.json")
     print(f"design written to {path}")
 
-    doc = pipeline.simulate_design(path, out, progress=False)
+    doc = scara_robust.simulate_design(path, out, progress=False)
     print(doc["table"])
     return 0 if design.passed else 1
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from scara_robust.app import pipeline
+import scara_robust
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results")
     parser.add_argument("--quick", action="store_true", help="2-level grid, no animation")
     args = parser.parse_args(argv)
-    doc = pipeline.reproduce(
+    doc = scara_robust.reproduce(
         args.out,
         levels=2 if args.quick else 3,
         animation=not args.quick,

@@ -22,6 +22,7 @@ PKG = Path(__file__).resolve().parents[1] / "scara_robust"
 LAYERS: dict[str, int] = {
     "errors": 0,
     "_version": 0,
+    "_lazy": 0,
     "model": 1,
     "lti": 2,
     "cover": 3,
@@ -36,7 +37,7 @@ LAYERS: dict[str, int] = {
 #: Top-level modules outside the layers: the package entry points and the deprecated aliases.
 ENTRY_POINTS = {"__init__", "__main__", "_compat"}
 #: Top-level modules every layer may import.
-BASE_MODULES = {"errors", "_version"}
+BASE_MODULES = {"errors", "_version", "_lazy"}
 
 OPTIONAL_IMPORTS = {
     "meshcat",
@@ -54,8 +55,6 @@ MAX_PUBLIC_PARAMS = 8
 
 #: Functions still over a limit, each with its reason. Keep this list short.
 LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
-    "scara_robust.app.pipeline.run_design": "to split into named steps (issue 12)",
-    "scara_robust.app.pipeline.summary_document": "to split into named steps (issue 12)",
     "scara_robust.cover.core.fit_magnitude_overbound": "to split into named steps (issue 12)",
     "scara_robust.cover.core.fit_cover": "to split into named steps (issue 12)",
     "scara_robust.cover.core._barrier_trace": "to split into named steps (issue 12)",
@@ -68,7 +67,6 @@ LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
     "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",
 }
 MANY_PARAMS_ALLOWED: dict[str, str] = {
-    "scara_robust.app.pipeline.run_design": "to take a settings object (issue 12)",
     "scara_robust.cover.core.optimal_scalings": "to take a settings object (issue 12)",
     "scara_robust.cover.core.fit_magnitude_overbound": "to take a settings object (issue 12)",
     "scara_robust.cover.core.fit_cover": "to take a settings object (issue 12)",
@@ -84,23 +82,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
 }
 #: Function-level imports still to move (to be emptied).
 LOCAL_IMPORTS_ALLOWED: set[str] = {
-    "scara_robust:scara_robust.realtime.controller",
-    "scara_robust.app.cli:json",
-    "scara_robust.app.cli:scara_robust._version",
-    "scara_robust.app.cli:scara_robust.app.pipeline",
-    "scara_robust.app.cli:scara_robust.errors",
-    "scara_robust.app.cli:scara_robust.io.design",
-    "scara_robust.app.cli:scara_robust.io.files",
-    "scara_robust.app.cli:scara_robust.model.ctc",
-    "scara_robust.app.cli:scara_robust.model.robot",
-    "scara_robust.app.cli:scara_robust.model.uncertainty",
-    "scara_robust.app.cli:scara_robust.render.animate",
-    "scara_robust.app.pipeline:scara_robust._version",
-    "scara_robust.app.pipeline:scara_robust.io.design",
-    "scara_robust.app.pipeline:scara_robust.realtime.controller",
-    "scara_robust.app.pipeline:scara_robust.render",
-    "scara_robust.app.pipeline:scara_robust.sim",
-    "scara_robust.app.pipeline:tqdm.auto",
     "scara_robust.cover.core:scipy.linalg",
     "scara_robust.io.design:control",
     "scara_robust.io.design:importlib",

@@ -1,55 +1,62 @@
-"""The whole method, end to end: family → cover → H∞ → verification → simulation → files.
+"""The design run: linearize every vertex, cover the family, synthesize and verify K.
 
-:func:`run_design` does the paper's steps 3–5 (linearize every vertex, cover the family, synthesize
-and verify the compensators); :func:`run_simulations` does section 3's experiment;
-:func:`reproduce` runs both on the bundled SR 60 with Table 1 and writes every file of DESIGN.md.
-Each stage is a call into its own module; this module only wires them and keeps the books
-(timings, verifications, the ``summary.json`` document).
+:func:`run_design` does the paper's steps 3–5 as named steps (linearize → cover → synthesize →
+robustness); each step returns its result and the verifications are computed from those results.
+The knobs travel in :class:`DesignSettings`. The rest of an end-to-end run sits beside this
+module: :mod:`.simulations`, :mod:`.summary`, :mod:`.staging` and :mod:`.reproduce`.
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import control
 import numpy as np
 from numpy.typing import NDArray
+from tqdm.auto import tqdm
 
+from .. import _lazy
+from .._version import __version__
 from ..cases import sr60 as paper
 from ..cover import core as cover_mod
-from ..errors import ParameterError, ScaraRobustError
-from ..io.design import SUMMARY_SCHEMA, ControllerSpec, Design, RobotSpec, save_design
-from ..io.files import save_json
-from ..io.trajectories import save_trajectories
+from ..errors import ParameterError
+from ..io.design import ControllerSpec, Design, RobotSpec
 from ..lti import linearize
 from ..lti.tf import tf_coeffs
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import UncertaintyBox
-from ..render.joint_plot import plot_joint_family
 from ..synthesis import core as syn
 
 __all__ = [
     "STRUCTURES",
     "DesignResult",
+    "DesignSettings",
     "Verification",
     "default_box",
-    "format_summary",
-    "reproduce",
     "run_design",
-    "run_simulations",
-    "simulate_design",
-    "staged_output",
 ]
 
 STRUCTURES: tuple[str, ...] = ("prefilter", "two-dof")
+
+#: Names that moved to their own modules (deprecated aliases, resolved on first use).
+_MOVED = {
+    "format_summary": "scara_robust.app.summary:format_summary",
+    "summary_document": "scara_robust.app.summary:summary_document",
+    "run_simulations": "scara_robust.app.simulations:run_simulations",
+    "simulate_design": "scara_robust.app.simulations:simulate_design",
+    "staged_output": "scara_robust.app.staging:staged_output",
+    "reproduce": "scara_robust.app.reproduce:reproduce",
+}
+__getattr__ = _lazy.module_getattr(__name__, _MOVED, deprecated=True)
+
+#: Share of the interior samples the cover must hold at.
+COVER_VALIDATION_MIN = 0.98
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,112 @@ class Verification:
     name: str
     passed: bool
     detail: str
+
+
+@dataclass(frozen=True, eq=False)
+class DesignSettings:
+    """The knobs of :func:`run_design`; the defaults are the paper's problem plus our checks.
+
+    Attributes
+    ----------
+    levels
+        Grid levels per axis (3 = the paper's 243 vertices), one int or one per parameter.
+    structures
+        Compensator structures to synthesize (``"prefilter"``, ``"two-dof"``).
+    gains
+        Tracking gains (default the paper's ``lambda0 = 4`` [1/s^2], ``lambda1 = 3.2`` [1/s]).
+    weights
+        ``M``, ``We``, ``Wu`` (default the paper's).
+    operating_points
+        Configurations to linearize at [rad or m per joint] (default ``q = 0``).
+    n_validation
+        Random interior parameter vectors on which the cover and the robust stability are
+        re-checked.
+    seed
+        Seed of those samples.
+    cover_order
+        Order of each diagonal cover weight.
+    cover_omega
+        Fit grid of the cover [rad/s]; default 51 points from 1e-2 to 1e3 rad/s. Starting the
+        fit at 1e-3 puts weight poles near 0.004 rad/s, which the compensator inherits
+        (closed-loop time constants of minutes); from 1e-2 the slowest closed-loop pole is ten
+        times faster at the same coverage. The verification grid is always wider and denser,
+        down to DC.
+    dscale
+        Run the D–K scaling step after the plain synthesis.
+    disturbance
+        Beyond the paper, for the two-dof structure: ``"residual"`` (default) adds a
+        disturbance channel ``y += b_k / (s^2 + lambda1 s + lambda0) wdist`` whose size ``b_k``
+        is what the linearization misses on the grid corners over the reference envelope
+        (:func:`~scara_robust.lti.linearize.residual_bound`: gravity mismatch, configuration and
+        velocity dependence); ``"offset"`` uses only the constant gravity-mismatch offset;
+        ``None`` is the paper's formulation. The prefilter cannot act on a disturbance and is
+        always designed as in the paper.
+    emphasis_growth, emphasis_steps
+        The cover's small-gain condition is not enforced by the paper's problem (γ ≫ 1), so a
+        two-dof K may destabilize a vertex. When it does, the disturbance channel is divided by
+        ``emphasis_growth`` (three times, then dropped), and if that is not enough the
+        uncertainty channel is emphasized (``W1 → β W1``, ``β`` multiplied by
+        ``emphasis_growth``, at most ``emphasis_steps`` times), re-synthesizing each time until
+        every grid vertex is stable. The interior samples stay an independent check. Both
+        factors are reported.
+    worst_case_starts
+        Local worst-case searches over the continuous box, started at the worst vertices.
+    """
+
+    levels: int | tuple[int, ...] = 3
+    structures: tuple[str, ...] = STRUCTURES
+    gains: TrackingGains | None = None
+    weights: syn.PerformanceWeights | None = None
+    operating_points: tuple[tuple[float, ...], ...] | None = None
+    n_validation: int = 200
+    seed: int = 0
+    cover_order: int = 2
+    cover_omega: NDArray[np.float64] | None = None
+    dscale: bool = True
+    disturbance: str | None = "residual"
+    emphasis_growth: float = 2.0
+    emphasis_steps: int = 8
+    worst_case_starts: int = 3
+
+    def __post_init__(self) -> None:
+        levels = self.levels
+        if not isinstance(levels, (int, np.integer)):
+            levels = tuple(_count("levels", v, 1) for v in levels)
+        else:
+            levels = _count("levels", levels, 1)
+        object.__setattr__(self, "levels", levels)
+        structures = (self.structures,) if isinstance(self.structures, str) else self.structures
+        structures = tuple(structures)
+        for s in structures:
+            if s not in STRUCTURES:
+                raise ParameterError(
+                    f"unknown structure '{s}'; choose from {', '.join(STRUCTURES)}."
+                )
+        object.__setattr__(self, "structures", structures)
+        if self.operating_points is not None:
+            ops = tuple(tuple(float(v) for v in q) for q in self.operating_points)
+            object.__setattr__(self, "operating_points", ops)
+        for name in ("n_validation", "worst_case_starts", "emphasis_steps"):
+            object.__setattr__(self, name, _count(name, getattr(self, name), 0))
+        if self.disturbance not in (None, "residual", "offset"):
+            raise ParameterError(
+                f"unknown disturbance model '{self.disturbance}'; use 'residual', 'offset' or None."
+            )
+
+    @property
+    def fit_omega(self) -> NDArray[np.float64]:
+        """The cover's fit grid [rad/s] (``cover_omega`` or its default)."""
+        if self.cover_omega is None:
+            return np.geomspace(1e-2, 1e3, 51)
+        return np.asarray(self.cover_omega, dtype=float)
+
+
+def _count(name: str, value: Any, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (booleans and non-integers refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}.")
+    return int(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,9 +191,11 @@ class DesignResult:
     weights
         The performance weights ``M``, ``We``, ``Wu``.
     synthesis
-        One :class:`~scara_robust.syn.SynthesisResult` per structure.
+        One :class:`~scara_robust.synthesis.core.SynthesisResult` per structure.
     robust_stability
-        Per structure: the compensator against every grid vertex and every validation point.
+        Per structure: the compensator against every grid vertex.
+    robust_stability_validation
+        Per structure: the compensator against every validation point.
     worst_case
         Per structure: local search for the largest closed-loop pole over the continuous box.
     mu
@@ -122,26 +237,14 @@ class DesignResult:
         """Whether every verification passed."""
         return all(v.passed for v in self.verifications)
 
+    @property
+    def failed(self) -> tuple[Verification, ...]:
+        """The verifications that failed."""
+        return tuple(v for v in self.verifications if not v.passed)
+
     def to_design(self, design_dir: Path) -> Design:
         """The ``design.json`` content, with the URDF path relative to ``design_dir``."""
-        controllers = {}
-        for s, res in self.synthesis.items():
-            controllers[s] = ControllerSpec(
-                structure=s,
-                A=np.asarray(res.A, dtype=float),
-                B=np.asarray(res.B, dtype=float),
-                C=np.asarray(res.C, dtype=float),
-                D=np.asarray(res.D, dtype=float),
-                inputs=tuple(res.input_names),
-                outputs=tuple(res.output_names),
-                gamma=float(res.gamma),
-                verified_norm=float(res.verified_norm),
-                extra={
-                    "gamma_plain": float(res.gamma_plain),
-                    "dscaling": [float(d) for d in res.dscaling],
-                    "order": int(res.order),
-                },
-            )
+        controllers = {s: _controller_spec(s, res) for s, res in self.synthesis.items()}
         weights = {
             "W1": tuple(tf_coeffs(w) for w in self.cover.W1),
             "W2": tuple(tf_coeffs(w) for w in self.cover.W2),
@@ -149,6 +252,7 @@ class DesignResult:
             "We": tuple(tf_coeffs(w) for w in self.weights.We),
             "Wu": tuple(tf_coeffs(w) for w in self.weights.Wu),
         }
+        bound = None if self.disturbance_bound is None else list(self.disturbance_bound)
         return Design(
             robot=RobotSpec.from_robot(self.robot, design_dir),
             box=self.box,
@@ -160,23 +264,32 @@ class DesignResult:
             operating_point_qd=(0.0,) * self.robot.n,
             weights=weights,
             controllers=controllers,
-            version=_version(),
+            version=__version__,
             extra={
                 "cover": {"kind": self.cover.kind, "order": self.cover.order},
-                "disturbance": {
-                    "model": self.disturbance,
-                    "bound": None
-                    if self.disturbance_bound is None
-                    else list(self.disturbance_bound),
-                },
+                "disturbance": {"model": self.disturbance, "bound": bound},
             },
         )
 
 
-def _version() -> str:
-    from .._version import __version__
-
-    return __version__
+def _controller_spec(structure: str, res: syn.SynthesisResult) -> ControllerSpec:
+    """One synthesized compensator as stored in ``design.json``."""
+    return ControllerSpec(
+        structure=structure,
+        A=np.asarray(res.A, dtype=float),
+        B=np.asarray(res.B, dtype=float),
+        C=np.asarray(res.C, dtype=float),
+        D=np.asarray(res.D, dtype=float),
+        inputs=tuple(res.input_names),
+        outputs=tuple(res.output_names),
+        gamma=float(res.gamma),
+        verified_norm=float(res.verified_norm),
+        extra={
+            "gamma_plain": float(res.gamma_plain),
+            "dscaling": [float(d) for d in res.dscaling],
+            "order": int(res.order),
+        },
+    )
 
 
 def default_box(robot: Robot) -> UncertaintyBox:
@@ -194,53 +307,74 @@ def default_box(robot: Robot) -> UncertaintyBox:
     return UncertaintyBox.from_rows(rows)
 
 
-class _Stages:
-    """Timing and progress of the pipeline's stages (a tqdm bar when ``progress``)."""
+class _StageClock:
+    """Times the stages of a run (and shows them in a tqdm bar when ``progress``)."""
 
     def __init__(self, names: Sequence[str], progress: bool, desc: str) -> None:
-        self.timings: dict[str, float] = {}
+        self._timings: dict[str, float] = {}
         self._bar: Any = None
         if progress:
-            from tqdm.auto import tqdm
-
             self._bar = tqdm(total=len(names), desc=desc, unit="stage", leave=True)
+
+    @property
+    def timings(self) -> dict[str, float]:
+        """Seconds per stage measured so far (a copy)."""
+        return dict(self._timings)
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
+        """Time the block as stage ``name``."""
         if self._bar is not None:
             self._bar.set_postfix_str(name)
         t0 = time.perf_counter()
         try:
             yield
         finally:
-            self.timings[name] = time.perf_counter() - t0
+            self._timings[name] = time.perf_counter() - t0
             if self._bar is not None:
                 self._bar.update(1)
 
     def close(self) -> None:
+        """Close the progress bar."""
         if self._bar is not None:
             self._bar.close()
+
+
+@dataclass(frozen=True)
+class _Linearized:
+    """The grid family and the interior-sample family of the linearize step."""
+
+    family: linearize.Family
+    validation: linearize.Family | None
+
+
+@dataclass(frozen=True)
+class _Synthesized:
+    """The synthesize step: one compensator per structure and how far each backed off."""
+
+    results: dict[str, syn.SynthesisResult]
+    disturbance_scale: dict[str, float]
+    emphasis: dict[str, float]
+    disturbance_bound: NDArray[np.float64] | None
+
+
+@dataclass(frozen=True)
+class _Robustness:
+    """The robustness step, per structure."""
+
+    vertices: dict[str, syn.RobustStabilityResult]
+    validation: dict[str, syn.RobustStabilityResult]
+    worst_case: dict[str, list[Any]]
+    mu: dict[str, Any]
 
 
 def run_design(
     robot: Robot,
     box: UncertaintyBox | None = None,
+    settings: DesignSettings | None = None,
     *,
-    levels: int | Sequence[int] = 3,
-    structures: Sequence[str] = STRUCTURES,
-    gains: TrackingGains | None = None,
-    weights: syn.PerformanceWeights | None = None,
-    operating_points: Sequence[Sequence[float]] | None = None,
-    n_validation: int = 200,
-    seed: int = 0,
-    cover_order: int = 2,
-    cover_omega: NDArray[np.float64] | None = None,
-    dscale: bool = True,
-    disturbance: str | None = "residual",
-    emphasis_growth: float = 2.0,
-    emphasis_steps: int = 8,
-    worst_case_starts: int = 3,
     progress: bool = False,
+    **overrides: Any,
 ) -> DesignResult:
     """Linearize, cover, synthesize and verify (the paper's steps 3–5).
 
@@ -250,210 +384,265 @@ def run_design(
         The arm (with its payload and nominal friction).
     box
         Uncertainty box (default :func:`default_box`).
-    levels
-        Grid levels per axis (3 = the paper's 243 vertices).
-    structures
-        Compensator structures to synthesize (``"prefilter"``, ``"two-dof"``).
-    gains
-        Tracking gains (default the paper's ``lambda0 = 4``, ``lambda1 = 3.2``).
-    weights
-        ``M``, ``We``, ``Wu`` (default the paper's).
-    operating_points
-        Configurations to linearize at (default ``q = 0``).
-    n_validation
-        Random interior parameter vectors on which the cover and the robust stability are
-        re-checked.
-    seed
-        Seed of those samples.
-    cover_order
-        Order of each diagonal cover weight.
-    cover_omega
-        Fit grid of the cover [rad/s]; default 51 points from 1e-2 to 1e3 rad/s. Starting the
-        fit at 1e-3 puts weight poles near 0.004 rad/s, which the compensator inherits
-        (closed-loop time constants of minutes); from 1e-2 the slowest closed-loop pole is ten
-        times faster at the same coverage. The verification grid is always wider and denser,
-        down to DC.
-    dscale
-        Run the D–K scaling step after the plain synthesis.
-    disturbance
-        Beyond the paper, for the two-dof structure: ``"residual"`` (default) adds a
-        disturbance channel ``y += b_k / (s^2 + lambda1 s + lambda0) wdist`` whose size ``b_k``
-        is what the linearization misses on the grid corners over the reference envelope
-        (:func:`~scara_robust.linearize.residual_bound`: gravity mismatch, configuration and
-        velocity dependence); ``"offset"`` uses only the constant gravity-mismatch offset;
-        ``None`` is the paper's formulation. The prefilter cannot act on a disturbance and is
-        always designed as in the paper.
-    emphasis_growth, emphasis_steps
-        The cover's small-gain condition is not enforced by the paper's problem (γ ≫ 1), so a
-        two-dof K may destabilize a vertex. When it does, the disturbance channel is divided by
-        ``emphasis_growth`` (three times, then dropped), and if that is not enough the
-        uncertainty channel is emphasized (``W1 → β W1``, ``β`` multiplied by
-        ``emphasis_growth``, at most ``emphasis_steps`` times), re-synthesizing each time until
-        every grid vertex is stable. The interior samples stay an independent check. Both
-        factors are reported.
-    worst_case_starts
-        Local worst-case searches over the continuous box, started at the worst vertices.
+    settings
+        The knobs (default :class:`DesignSettings`).
     progress
         Show a tqdm bar over the stages.
+    **overrides
+        Fields of :class:`DesignSettings` to replace, e.g. ``run_design(robot, levels=2)``.
+
+    Returns
+    -------
+    DesignResult
+        Every stage's result; ``result.passed`` tells whether every verification passed.
     """
-    if cover_omega is None:
-        cover_omega = np.geomspace(1e-2, 1e3, 51)
-    for s in structures:
-        if s not in STRUCTURES:
-            raise ParameterError(f"unknown structure '{s}'; choose from {', '.join(STRUCTURES)}.")
+    settings = _with_overrides(settings, overrides)
     box = default_box(robot) if box is None else box
     robot.check_box(box)
-    gains = TrackingGains.coerce(gains, robot.n)
-    weights = paper.paper_weights(robot.n) if weights is None else weights
-    names = ["linearize", "cover", *[f"synthesis:{s}" for s in structures], "robustness"]
-    st = _Stages(names, progress, "design")
-    checks: list[Verification] = []
+    gains = TrackingGains.coerce(settings.gains, robot.n)
+    weights = paper.paper_weights(robot.n) if settings.weights is None else settings.weights
+    names = ["linearize", "cover", *[f"synthesis:{s}" for s in settings.structures], "robustness"]
+    clock = _StageClock(names, progress, "design")
     try:
-        with st.stage("linearize"):
-            family = linearize.linearize_family(
-                robot, box, levels=levels, gains=gains, operating_points=operating_points
-            )
-            validation = None
-            if n_validation > 0:
-                validation = linearize.linearize_family(
-                    robot,
-                    box,
-                    params=box.sample(n_validation, seed=seed),
-                    gains=gains,
-                    operating_points=operating_points,
-                )
-        checks.append(
-            Verification(
-                "ctc_alone_stable",
-                bool(family.max_real_pole.max() < 0),
-                f"computed torque alone: worst vertex pole real part {family.max_real_pole.max():.4g}",
-            )
-        )
-        with st.stage("cover"):
-            cov = cover_mod.fit_cover(
-                family.G0,
-                family.systems,
-                order=cover_order,
-                omega=cover_omega,
-                validation_family=None if validation is None else validation.systems,
-            )
-        checks.append(
-            Verification(
-                "cover_grid",
-                cov.covered_fraction >= 1.0,
-                f"cover: {100 * cov.covered_fraction:.2f}% of vertex x frequency points covered, "
-                f"max ratio {cov.max_ratio:.4f}",
-            )
-        )
-        if cov.validation is not None:
-            checks.append(
-                Verification(
-                    "cover_validation",
-                    cov.validation.covered_fraction >= 0.98,
-                    f"cover on {n_validation} interior samples: "
-                    f"{100 * cov.validation.covered_fraction:.2f}% covered, max ratio "
-                    f"{cov.validation.max_ratio:.4f}",
-                )
-            )
-        # per joint 1 / (s^2 + lambda1 s + lambda0): G0 = lambda0 x this, and the path of an
-        # acceleration disturbance through the nominal loop
-        loop = [
-            control.tf([1.0], [1.0, l1, l0])
-            for l0, l1 in zip(gains.lambda0, gains.lambda1, strict=True)
-        ]
-        g0_joint = [float(l0) * lp for l0, lp in zip(gains.lambda0, loop, strict=True)]
-        dist_bound = _disturbance_bound(robot, box, gains, family, disturbance)
-        results: dict[str, syn.SynthesisResult] = {}
-        emphasis: dict[str, float] = {}
-        dist_scale: dict[str, float] = {}
-        for s in structures:
-            with st.stage(f"synthesis:{s}"):
-                dist = None
-                if s == "two-dof" and dist_bound is not None:
-                    dist = [float(b) * lp for b, lp in zip(dist_bound, loop, strict=True)]
-                res, dist_scale[s], emphasis[s] = _synthesize_stable_on_grid(
-                    g0_joint,
-                    cov,
-                    weights,
-                    s,
-                    family,
-                    dscale=dscale,
-                    disturbance=dist,
-                    growth=emphasis_growth,
-                    max_steps=emphasis_steps,
-                )
-            results[s] = res
-            checks.append(
-                Verification(
-                    f"synthesis_{s}",
-                    bool(
-                        res.verified_norm <= res.gamma * (1 + res.verify_tol)
-                        and res.closed_loop_max_real_pole < 0
-                    ),
-                    f"{s}: gamma {res.gamma:.5g}, independent norm {res.verified_norm:.5g}, "
-                    f"closed-loop max real pole {res.closed_loop_max_real_pole:.3g}",
-                )
-            )
-        rs: dict[str, syn.RobustStabilityResult] = {}
-        rs_val: dict[str, syn.RobustStabilityResult] = {}
-        worst: dict[str, Any] = {}
-        mu: dict[str, Any] = {}
-        with st.stage("robustness"):
-            for s, res in results.items():
-                rs[s] = syn.robust_stability(res, family.systems, s)
-                checks.append(
-                    Verification(
-                        f"robust_stability_{s}",
-                        rs[s].all_stable,
-                        f"{s}: {rs[s].stable_vertices}/{rs[s].vertices} vertices stable with K, "
-                        f"worst pole real part {rs[s].worst_real_part:.4g}",
-                    )
-                )
-                if validation is not None:
-                    rs_val[s] = syn.robust_stability(res, validation.systems, s)
-                    checks.append(
-                        Verification(
-                            f"robust_stability_validation_{s}",
-                            rs_val[s].all_stable,
-                            f"{s}: {rs_val[s].stable_vertices}/{rs_val[s].vertices} interior "
-                            "samples stable with K",
-                        )
-                    )
-                mu[s] = syn.mu_analysis(res)
-                worst[s] = _worst_case(robot, box, gains, family, res, s, rs[s], worst_case_starts)
-                if worst[s]:
-                    top = max(worst[s], key=lambda w: w.max_real_pole)
-                    checks.append(
-                        Verification(
-                            f"worst_case_{s}",
-                            bool(top.max_real_pole < 0),
-                            f"{s}: worst-case search over the box found max pole real part "
-                            f"{top.max_real_pole:.4g} at {np.round(top.p, 4).tolist()}",
-                        )
-                    )
+        with clock.stage("linearize"):
+            lin = _linearize_step(robot, box, gains, settings)
+        with clock.stage("cover"):
+            cov = _cover_step(lin, settings)
+        syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
+        with clock.stage("robustness"):
+            robust = _robustness_step(robot, box, gains, lin, syn_step.results, settings)
     finally:
-        st.close()
+        clock.close()
+    checks = (
+        _ctc_check(lin.family),
+        *_cover_checks(cov, settings.n_validation),
+        *(_synthesis_check(s, res) for s, res in syn_step.results.items()),
+        *_robustness_checks(robust),
+    )
+    bound = syn_step.disturbance_bound
     return DesignResult(
         robot=robot,
         box=box,
         gains=gains,
-        levels=levels if isinstance(levels, int) else tuple(levels),
-        family=family,
-        validation=validation,
+        levels=settings.levels,
+        family=lin.family,
+        validation=lin.validation,
         cover=cov,
         weights=weights,
-        synthesis=results,
-        robust_stability=rs,
-        robust_stability_validation=rs_val,
-        worst_case=worst,
-        mu=mu,
-        verifications=tuple(checks),
-        disturbance=disturbance,
-        disturbance_bound=None if dist_bound is None else tuple(float(b) for b in dist_bound),
-        uncertainty_emphasis=emphasis,
-        disturbance_scale=dist_scale,
-        timings=st.timings,
+        synthesis=syn_step.results,
+        robust_stability=robust.vertices,
+        robust_stability_validation=robust.validation,
+        worst_case=robust.worst_case,
+        mu=robust.mu,
+        verifications=checks,
+        disturbance=settings.disturbance,
+        disturbance_bound=None if bound is None else tuple(float(b) for b in bound),
+        uncertainty_emphasis=syn_step.emphasis,
+        disturbance_scale=syn_step.disturbance_scale,
+        timings=clock.timings,
     )
+
+
+def _with_overrides(
+    settings: DesignSettings | None, overrides: Mapping[str, Any]
+) -> DesignSettings:
+    """``settings`` (default :class:`DesignSettings`) with the named fields replaced."""
+    base = DesignSettings() if settings is None else settings
+    if not isinstance(base, DesignSettings):
+        raise ParameterError(
+            f"settings must be a DesignSettings, got {type(base).__name__}; pass knobs as "
+            "DesignSettings(levels=..., ...) or as keywords of run_design."
+        )
+    known = {f.name for f in fields(DesignSettings)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ParameterError(
+            f"run_design got unknown option(s) {', '.join(unknown)}; the options are the fields "
+            f"of DesignSettings: {', '.join(sorted(known))}."
+        )
+    return replace(base, **overrides) if overrides else base
+
+
+def _linearize_step(
+    robot: Robot, box: UncertaintyBox, gains: TrackingGains, settings: DesignSettings
+) -> _Linearized:
+    """Closed-loop linearization at every grid vertex and at the random interior samples."""
+    family = linearize.linearize_family(
+        robot,
+        box,
+        levels=settings.levels,
+        gains=gains,
+        operating_points=settings.operating_points,
+    )
+    validation = None
+    if settings.n_validation > 0:
+        validation = linearize.linearize_family(
+            robot,
+            box,
+            params=box.sample(settings.n_validation, seed=settings.seed),
+            gains=gains,
+            operating_points=settings.operating_points,
+        )
+    return _Linearized(family, validation)
+
+
+def _cover_step(lin: _Linearized, settings: DesignSettings) -> cover_mod.CoverResult:
+    """The uncertainty cover of the grid family, checked on the interior samples too."""
+    return cover_mod.fit_cover(
+        lin.family.G0,
+        lin.family.systems,
+        order=settings.cover_order,
+        omega=settings.fit_omega,
+        validation_family=None if lin.validation is None else lin.validation.systems,
+    )
+
+
+def _nominal_loops(gains: TrackingGains) -> list[control.TransferFunction]:
+    """Per joint ``1 / (s^2 + lambda1 s + lambda0)``: ``G0 = lambda0`` times it, and the path
+    of an acceleration disturbance through the nominal loop."""
+    return [
+        control.tf([1.0], [1.0, l1, l0])
+        for l0, l1 in zip(gains.lambda0, gains.lambda1, strict=True)
+    ]
+
+
+def _synthesis_step(
+    robot: Robot,
+    box: UncertaintyBox,
+    gains: TrackingGains,
+    family: linearize.Family,
+    cov: cover_mod.CoverResult,
+    weights: syn.PerformanceWeights,
+    settings: DesignSettings,
+    clock: _StageClock,
+) -> _Synthesized:
+    """One verified compensator per structure (each timed as ``synthesis:<structure>``)."""
+    loop = _nominal_loops(gains)
+    g0_joint = [float(l0) * lp for l0, lp in zip(gains.lambda0, loop, strict=True)]
+    dist_bound = _disturbance_bound(robot, box, gains, family, settings.disturbance)
+    results: dict[str, syn.SynthesisResult] = {}
+    emphasis: dict[str, float] = {}
+    dist_scale: dict[str, float] = {}
+    for s in settings.structures:
+        with clock.stage(f"synthesis:{s}"):
+            dist = None
+            if s == "two-dof" and dist_bound is not None:
+                dist = [float(b) * lp for b, lp in zip(dist_bound, loop, strict=True)]
+            results[s], dist_scale[s], emphasis[s] = _synthesize_stable_on_grid(
+                g0_joint,
+                cov,
+                weights,
+                s,
+                family,
+                dscale=settings.dscale,
+                disturbance=dist,
+                growth=settings.emphasis_growth,
+                max_steps=settings.emphasis_steps,
+            )
+    return _Synthesized(results, dist_scale, emphasis, dist_bound)
+
+
+def _robustness_step(
+    robot: Robot,
+    box: UncertaintyBox,
+    gains: TrackingGains,
+    lin: _Linearized,
+    results: Mapping[str, syn.SynthesisResult],
+    settings: DesignSettings,
+) -> _Robustness:
+    """Each compensator against every vertex and sample, μ bounds, the worst-case search."""
+    out = _Robustness({}, {}, {}, {})
+    for s, res in results.items():
+        out.vertices[s] = syn.robust_stability(res, lin.family.systems, s)
+        if lin.validation is not None:
+            out.validation[s] = syn.robust_stability(res, lin.validation.systems, s)
+        out.mu[s] = syn.mu_analysis(res)
+        out.worst_case[s] = _worst_case(
+            robot, box, gains, lin.family, res, s, out.vertices[s], settings.worst_case_starts
+        )
+    return out
+
+
+# The verifications, computed from the steps' results -----------------------------------------
+
+
+def _ctc_check(family: linearize.Family) -> Verification:
+    worst = family.max_real_pole.max()
+    return Verification(
+        "ctc_alone_stable",
+        bool(worst < 0),
+        f"computed torque alone: worst vertex pole real part {worst:.4g}",
+    )
+
+
+def _cover_checks(cov: cover_mod.CoverResult, n_validation: int) -> list[Verification]:
+    checks = [
+        Verification(
+            "cover_grid",
+            cov.covered_fraction >= 1.0,
+            f"cover: {100 * cov.covered_fraction:.2f}% of vertex x frequency points covered, "
+            f"max ratio {cov.max_ratio:.4f}",
+        )
+    ]
+    if cov.validation is not None:
+        checks.append(
+            Verification(
+                "cover_validation",
+                cov.validation.covered_fraction >= COVER_VALIDATION_MIN,
+                f"cover on {n_validation} interior samples: "
+                f"{100 * cov.validation.covered_fraction:.2f}% covered, max ratio "
+                f"{cov.validation.max_ratio:.4f}",
+            )
+        )
+    return checks
+
+
+def _synthesis_check(structure: str, res: syn.SynthesisResult) -> Verification:
+    return Verification(
+        f"synthesis_{structure}",
+        bool(
+            res.verified_norm <= res.gamma * (1 + res.verify_tol)
+            and res.closed_loop_max_real_pole < 0
+        ),
+        f"{structure}: gamma {res.gamma:.5g}, independent norm {res.verified_norm:.5g}, "
+        f"closed-loop max real pole {res.closed_loop_max_real_pole:.3g}",
+    )
+
+
+def _robustness_checks(robust: _Robustness) -> list[Verification]:
+    checks = []
+    for s, rs in robust.vertices.items():
+        checks.append(
+            Verification(
+                f"robust_stability_{s}",
+                rs.all_stable,
+                f"{s}: {rs.stable_vertices}/{rs.vertices} vertices stable with K, "
+                f"worst pole real part {rs.worst_real_part:.4g}",
+            )
+        )
+        if s in robust.validation:
+            val = robust.validation[s]
+            checks.append(
+                Verification(
+                    f"robust_stability_validation_{s}",
+                    val.all_stable,
+                    f"{s}: {val.stable_vertices}/{val.vertices} interior samples stable with K",
+                )
+            )
+        if robust.worst_case[s]:
+            top = max(robust.worst_case[s], key=lambda w: w.max_real_pole)
+            checks.append(
+                Verification(
+                    f"worst_case_{s}",
+                    bool(top.max_real_pole < 0),
+                    f"{s}: worst-case search over the box found max pole real part "
+                    f"{top.max_real_pole:.4g} at {np.round(top.p, 4).tolist()}",
+                )
+            )
+    return checks
+
+
+# Design logic of the synthesis and robustness steps -------------------------------------------
 
 
 def _synthesize_stable_on_grid(
@@ -557,446 +746,3 @@ def _worst_case(
     for i in order:
         out.append(syn.worst_case_pole(plant, res, structure, family.params[int(i)], bounds))
     return out
-
-
-def run_simulations(
-    design: DesignResult,
-    *,
-    params: NDArray[np.float64] | None = None,
-    horizon: float = paper.SIM_HORIZON_S,
-    x0: Sequence[float] = paper.SIM_X0,
-    executor: Any = None,
-    progress: bool = False,
-) -> dict[str, Any]:
-    """Section 3's experiment: every vertex without and with each compensator.
-
-    Returns ``{"without": SimulationResult, "<structure>": SimulationResult, ...}``.
-    """
-    P = design.family.params[: len(design.family) // max(1, _n_ops(design.family))]
-    P = P if params is None else np.asarray(params, dtype=float)
-    controllers = {s: res.K for s, res in design.synthesis.items()}
-    return _simulate_all(
-        design.robot,
-        design.box,
-        P,
-        design.gains,
-        controllers,
-        horizon=horizon,
-        x0=x0,
-        executor=executor,
-        progress=progress,
-    )
-
-
-def _simulate_all(
-    robot: Robot,
-    box: UncertaintyBox,
-    params: NDArray[np.float64],
-    gains: TrackingGains,
-    controllers: Mapping[str, Any],
-    *,
-    horizon: float = paper.SIM_HORIZON_S,
-    x0: Sequence[float] = paper.SIM_X0,
-    executor: Any = None,
-    progress: bool = False,
-) -> dict[str, Any]:
-    """Simulate ``params`` without compensator and with each of ``controllers`` (by structure)."""
-    from ..sim import core as simulate
-
-    runs: list[tuple[str, Any]] = [("without", None), *controllers.items()]
-    return {
-        name: simulate.simulate_grid(
-            robot,
-            box,
-            params,
-            K=K,
-            structure=None if K is None else name,  # type: ignore[arg-type]
-            gains=gains,
-            x0=x0,
-            horizon=horizon,
-            executor=executor,
-            progress=progress,
-        )
-        for name, K in runs
-    }
-
-
-def _write_simulation_files(
-    stage: Path,
-    sims: Mapping[str, Any],
-    r: NDArray[np.float64],
-    y_model: NDArray[np.float64],
-    timings: dict[str, float],
-    *,
-    figure_suffix: str = "",
-) -> None:
-    """``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into ``stage``."""
-    t0 = time.perf_counter()
-    save_trajectories(
-        stage / "trajectories.npz",
-        without=sims["without"],
-        with_={k: v for k, v in sims.items() if k != "without"},
-        r=r,
-        y_model=y_model,
-    )
-    t1 = time.perf_counter()
-    timings["trajectories"] = t1 - t0
-    plot_joint_family(
-        sims["without"],
-        y_model,
-        stage / "joints_without.png",
-        title=f"without compensator{figure_suffix.format(3)}",
-    )
-    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
-    if with_key is not None:
-        plot_joint_family(
-            sims[with_key],
-            y_model,
-            stage / "joints_with.png",
-            title=f"with the {with_key} compensator{figure_suffix.format(4)}",
-        )
-    timings["figures"] = time.perf_counter() - t1
-
-
-def _n_ops(family: linearize.Family) -> int:
-    """Number of operating points the family was linearized at."""
-    return len({tuple(q) for q in family.q0.tolist()})
-
-
-# ----------------------------------------------------------------------------------------------
-# Output files
-# ----------------------------------------------------------------------------------------------
-
-
-@contextmanager
-def staged_output(out_dir: str | Path) -> Iterator[Path]:
-    """A staging folder whose files are moved into ``out_dir`` only if the block succeeds.
-
-    ``out_dir`` is created if needed; on failure nothing in it is touched and the staging folder
-    is removed, so no half-written result set is left behind.
-    """
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScaraRobustError(
-            f"cannot create the output folder '{out}': {exc.strerror}. Pick a writable --out."
-        ) from exc
-    try:
-        stage = Path(tempfile.mkdtemp(prefix=".scara-robust-", dir=out))
-    except OSError as exc:
-        raise ScaraRobustError(
-            f"cannot write into the output folder '{out}': {exc.strerror}. Pick a writable --out."
-        ) from exc
-    try:
-        yield stage
-        for f in sorted(stage.iterdir()):
-            f.replace(out / f.name)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-
-
-def summary_document(
-    design: DesignResult,
-    sims: Mapping[str, Any] | None,
-    metrics: Mapping[str, Any] | None,
-    timings: Mapping[str, float],
-) -> dict[str, Any]:
-    """The ``summary.json`` document (schema ``scara-robust/summary/1``)."""
-    cov = design.cover
-    doc: dict[str, Any] = {
-        "schema": SUMMARY_SCHEMA,
-        "version": _version(),
-        "robot": design.robot.name,
-        "grid": {
-            "levels": design.levels,
-            "vertices": len(design.family),
-            "parameters": list(design.box.names),
-        },
-        "ctc_alone": {
-            "worst_real_pole": float(design.family.max_real_pole.max()),
-        },
-        "cover": {
-            "kind": cov.kind,
-            "order": cov.order,
-            "covered_fraction": cov.covered_fraction,
-            "max_ratio": cov.max_ratio,
-            "check_points": cov.check.n_points,
-            "check_omega_range": [float(cov.check.omega.min()), float(cov.check.omega.max())],
-            "conservatism_db": cov.conservatism_db,
-            "refits": cov.refits,
-            "validation": None
-            if cov.validation is None
-            else {
-                "samples": 0 if design.validation is None else len(design.validation),
-                "covered_fraction": cov.validation.covered_fraction,
-                "max_ratio": cov.validation.max_ratio,
-            },
-            "W1": [list(map(list, tf_coeffs(w))) for w in cov.W1],
-            "W2": [list(map(list, tf_coeffs(w))) for w in cov.W2],
-        },
-        "synthesis": {
-            s: {
-                "gamma": r.gamma,
-                "gamma_plain": r.gamma_plain,
-                "verified_norm": r.verified_norm,
-                "plain_norm": r.plain_norm,
-                "order": r.order,
-                "dscaling": list(r.dscaling),
-                "dk_gammas": list(r.dk_gammas),
-                "uncertainty_margin": r.uncertainty_margin,
-                "closed_loop_max_real_pole": r.closed_loop_max_real_pole,
-                "controller_fastest_pole": float(np.max(np.abs(r.controller_poles)))
-                if r.order
-                else 0.0,
-                "method": r.method,
-                "uncertainty_emphasis": design.uncertainty_emphasis.get(s, 1.0),
-                "disturbance_scale": design.disturbance_scale.get(s, 0.0),
-                "time_s": r.timings.total_s,
-            }
-            for s, r in design.synthesis.items()
-        },
-        "robust_stability": {
-            s: {
-                "stable_vertices": r.stable_vertices,
-                "vertices": r.vertices,
-                "worst_real_pole": r.worst_real_part,
-                "validation_stable": None
-                if s not in design.robust_stability_validation
-                else design.robust_stability_validation[s].stable_vertices,
-                "validation_samples": None
-                if s not in design.robust_stability_validation
-                else design.robust_stability_validation[s].vertices,
-                "mu": _mu_doc(design.mu.get(s)),
-                "worst_case_search": [
-                    {"max_real_pole": w.max_real_pole, "params": list(map(float, w.p))}
-                    for w in design.worst_case.get(s, [])
-                ],
-            }
-            for s, r in design.robust_stability.items()
-        },
-        "verifications": [
-            {"name": v.name, "passed": v.passed, "detail": v.detail} for v in design.verifications
-        ],
-        "timing_s": dict(timings),
-    }
-    if metrics is not None:
-        from ..sim import core as simulate
-
-        doc["simulation"] = simulate.simulation_summary(metrics)
-        if sims is not None:
-            doc["simulation"]["diverged"] = {
-                k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()
-            }
-    return doc
-
-
-def _mu_doc(mu: Any) -> Any:
-    if mu is None:
-        return None
-    out = {}
-    for key in ("rs_peak", "rp_peak", "rs_peak_omega", "rp_peak_omega"):
-        if hasattr(mu, key):
-            out[key] = float(getattr(mu, key))
-    return out
-
-
-def format_summary(doc: Mapping[str, Any]) -> str:
-    """A plain-text table of a ``summary.json`` document."""
-    lines = []
-    g = doc["grid"]
-    lines.append(
-        f"grid            {g['vertices']} vertices ({g['levels']} levels over {', '.join(g['parameters'])})"
-    )
-    c = doc["cover"]
-    val = c.get("validation")
-    lines.append(
-        f"cover           {100 * c['covered_fraction']:.2f}% covered on {c['check_points']} vertex x "
-        f"frequency points (max ratio {c['max_ratio']:.4f}, conservatism {c['conservatism_db']:.2f} dB)"
-    )
-    if val:
-        lines.append(
-            f"                {100 * val['covered_fraction']:.2f}% on {val['samples']} interior samples "
-            f"(max ratio {val['max_ratio']:.4f})"
-        )
-    lines.append("")
-    lines.append(
-        f"{'structure':<12}{'gamma plain':>13}{'gamma D-K':>12}{'verified':>11}{'order':>7}{'stable':>11}"
-    )
-    for s, r in doc["synthesis"].items():
-        rs = doc["robust_stability"].get(s, {})
-        stable = f"{rs.get('stable_vertices', '?')}/{rs.get('vertices', '?')}"
-        lines.append(
-            f"{s:<12}{r['gamma_plain']:>13.4g}{r['gamma']:>12.4g}{r['verified_norm']:>11.4g}"
-            f"{r['order']:>7d}{stable:>11}"
-        )
-    sim = doc.get("simulation")
-    if sim:
-        from ..sim import core as simulate
-
-        lines.append("")
-        table = getattr(simulate, "format_summary_table", None)
-        if table is not None:
-            lines.append(table(sim))
-        else:
-            lines.append(_format_sim(sim))
-    lines.append("")
-    t = doc["timing_s"]
-    lines.append("timing [s]      " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
-    failed = [v for v in doc["verifications"] if not v["passed"]]
-    lines.append(
-        "verifications   "
-        + (
-            "all passed"
-            if not failed
-            else f"{len(failed)} FAILED: " + "; ".join(v["detail"] for v in failed)
-        )
-    )
-    return "\n".join(lines)
-
-
-def _format_sim(sim: Mapping[str, Any]) -> str:
-    rows = []
-    keys = [k for k in sim if isinstance(sim[k], Mapping) and "per_joint" in sim[k]]
-    header = f"{'worst RMS error':<16}" + "".join(f"{k:>14}" for k in keys)
-    rows.append(header)
-    n = len(sim[keys[0]]["per_joint"]) if keys else 0
-    for j in range(n):
-        rows.append(
-            f"{'joint ' + str(j + 1):<16}"
-            + "".join(f"{sim[k]['per_joint'][j]['worst_rms_error']:>14.4g}" for k in keys)
-        )
-    return "\n".join(rows)
-
-
-def reproduce(
-    out_dir: str | Path = "results",
-    *,
-    levels: int = 3,
-    structures: Sequence[str] = STRUCTURES,
-    progress: bool = True,
-    animation: bool = True,
-    echo: Callable[[str], None] | None = print,
-) -> dict[str, Any]:
-    """Run the paper's case end to end on the bundled SR 60 and write every result file.
-
-    Files (DESIGN.md): ``summary.json``, ``design.json``, ``trajectories.npz``,
-    ``joints_without.png``, ``joints_with.png``, ``cover.png``, ``animation.html``. They are
-    written into a staging folder and moved into ``out_dir`` only when everything succeeded.
-
-    Returns
-    -------
-    dict
-        The ``summary.json`` document; ``doc["passed"]`` tells whether every verification passed.
-    """
-    from ..sim import core as simulate
-
-    t0 = time.perf_counter()
-    robot = paper.sr60_robot()
-    box = paper.table1_box()
-    design = run_design(robot, box, levels=levels, structures=structures, progress=progress)
-    timings: dict[str, float] = dict(design.timings)
-    t_sim = time.perf_counter()
-    sims = run_simulations(design, progress=progress)
-    timings["simulation"] = time.perf_counter() - t_sim
-    first = sims["without"]
-    r, y_model = simulate.reference_model_response(first.t, robot.n)
-    metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
-    with staged_output(out_dir) as stage:
-        save_design(design.to_design(Path(out_dir)), stage / "design.json")
-        _write_results(stage, design, sims, r, y_model, animation=animation, timings=timings)
-        timings["total"] = time.perf_counter() - t0
-        doc = summary_document(design, sims, metrics, timings)
-        doc["passed"] = design.passed and _simulation_checks(doc)
-        save_json(stage / "summary.json", doc)
-    if echo is not None:
-        echo(format_summary(doc))
-    return doc
-
-
-def _simulation_checks(doc: dict[str, Any]) -> bool:
-    """Record the simulation's verifications in ``doc`` and return whether they passed."""
-    sim = doc.get("simulation", {})
-    ok = True
-    for s in doc["synthesis"]:
-        red = sim.get("reduction", {}).get(s)
-        diverged = sim.get("diverged", {}).get(s, 0)
-        passed = diverged == 0
-        detail = f"{s}: {diverged} diverged vertices"
-        if red is not None and "worst_rms_error" in red:
-            detail += ", worst-RMS reduction per joint " + ", ".join(
-                f"{x:.3g}x" for x in red["worst_rms_error"]
-            )
-        doc["verifications"].append({"name": f"simulation_{s}", "passed": passed, "detail": detail})
-        ok = ok and passed
-    return ok
-
-
-def _write_results(
-    stage: Path,
-    design: DesignResult,
-    sims: Mapping[str, Any],
-    r: NDArray[np.float64],
-    y_model: NDArray[np.float64],
-    *,
-    animation: bool,
-    timings: dict[str, float],
-) -> None:
-    """trajectories.npz, the figures and the animation into ``stage``."""
-    from ..render import cover_plot
-
-    _write_simulation_files(stage, sims, r, y_model, timings, figure_suffix=" (paper's figure {})")
-    t1 = time.perf_counter()
-    cover_plot.plot_cover(
-        design.cover,
-        design.family.G0,
-        design.family.systems,
-        stage / "cover.png",
-        reference_w1=paper.PAPER_W1,
-        reference_w2=paper.PAPER_W2,
-    )
-    timings["figures"] += time.perf_counter() - t1
-    if animation:
-        from ..render import animate
-
-        t2 = time.perf_counter()
-        animate.animate_trajectories(stage / "trajectories.npz", stage / "animation.html")
-        timings["animation"] = time.perf_counter() - t2
-
-
-def simulate_design(
-    design_path: str | Path,
-    out_dir: str | Path,
-    *,
-    levels: int | Sequence[int] | None = None,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Simulate every grid vertex of a saved design without and with each stored compensator.
-
-    Writes ``trajectories.npz``, ``joints_without.png``, ``joints_with.png`` and
-    ``simulation.json`` into ``out_dir`` (atomically, all or nothing) and returns the simulation
-    summary with a plain-text ``table``.
-    """
-    from ..io.design import load_design
-    from ..realtime.controller import robot_from_design
-    from ..sim import core as simulate
-
-    path = Path(design_path)
-    d = load_design(path)
-    robot = robot_from_design(d, path)
-    gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
-    grid_levels = d.levels if levels is None else levels
-    P = d.box.grid(grid_levels)
-    controllers = {s: c.statespace() for s, c in d.controllers.items()}
-    sims = _simulate_all(robot, d.box, P, gains, controllers, progress=progress)
-    M = d.tf("M") if "M" in d.weights else None
-    r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
-    metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
-    doc = simulate.simulation_summary(metrics)
-    doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
-    timings: dict[str, float] = {}
-    with staged_output(out_dir) as stage:
-        _write_simulation_files(stage, sims, r, y_model, timings)
-        save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
-    doc["table"] = simulate.format_table(metrics)
-    return doc

@@ -1,0 +1,29 @@
+"""``scara-robust animate``: a self-contained HTML animation of saved trajectories."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ...render.animate import animate_trajectories
+from ._common import package_map
+
+__all__ = ["run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the animation (default ``animation.html`` beside the trajectories)."""
+    out = Path(args.out) if args.out else Path(args.trajectories).with_name("animation.html")
+    res = animate_trajectories(
+        args.trajectories,
+        out,
+        view=args.view.split(",") if "," in args.view else args.view,
+        fps=args.fps,
+        package_map=package_map(args.package),
+        allow_outside_paths=args.allow_outside_paths,
+    )
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"animation written to {Path(res.path).resolve()} ({res.size_bytes / 1e6:.2f} MB)")
+    return 0

@@ -1,0 +1,22 @@
+"""``scara-robust simulate``: every grid vertex of a design, with and without K."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..simulations import simulate_design
+
+__all__ = ["run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, write the results into ``--out`` and print the table (or ``--json``)."""
+    doc = simulate_design(args.design, args.out, levels=args.levels, progress=not args.quiet)
+    if args.json:
+        print(json.dumps(doc, indent=2, default=str))
+    else:
+        print(doc["table"])
+        print(f"results written to {Path(args.out).resolve()}")
+    return 0

@@ -1,0 +1,120 @@
+"""The paper's case end to end: design, simulate and write every result file.
+
+:func:`reproduce` runs :func:`~.pipeline.run_design` and :func:`~.simulations.run_simulations`
+on the bundled SR 60 with Table 1 and writes ``summary.json``, ``design.json``,
+``trajectories.npz``, the three figures and ``animation.html`` through one staging folder.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..cases import sr60 as paper
+from ..io.design import save_design
+from ..io.files import save_json
+from ..render import animate, cover_plot
+from ..sim import core as simulate
+from .pipeline import STRUCTURES, DesignResult, run_design
+from .simulations import run_simulations, write_simulation_files
+from .staging import staged_output
+from .summary import format_summary, simulation_checks, summary_document, verification_entries
+
+__all__ = ["reproduce"]
+
+
+def reproduce(
+    out_dir: str | Path = "results",
+    *,
+    levels: int = 3,
+    structures: Sequence[str] = STRUCTURES,
+    progress: bool = True,
+    animation: bool = True,
+    echo: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
+    """Run the paper's case end to end on the bundled SR 60 and write every result file.
+
+    Files: ``summary.json``, ``design.json``, ``trajectories.npz``, ``joints_without.png``,
+    ``joints_with.png``, ``cover.png``, ``animation.html``. They are written into a staging
+    folder and moved into ``out_dir`` only when everything succeeded.
+
+    Parameters
+    ----------
+    out_dir
+        Output folder (created if needed).
+    levels
+        Grid levels per parameter (3: the paper's 243 vertices).
+    structures
+        Compensator structures to design and simulate.
+    progress
+        Show tqdm bars.
+    animation
+        Write ``animation.html``.
+    echo
+        Where the plain-text summary goes (``None``: nowhere).
+
+    Returns
+    -------
+    dict
+        The ``summary.json`` document; ``doc["passed"]`` tells whether every verification passed.
+    """
+    t0 = time.perf_counter()
+    design = run_design(
+        paper.sr60_robot(),
+        paper.table1_box(),
+        levels=levels,
+        structures=tuple(structures),
+        progress=progress,
+    )
+    t_sim = time.perf_counter()
+    sims = run_simulations(design, progress=progress)
+    simulation_s = time.perf_counter() - t_sim
+    r, y_model = simulate.reference_model_response(sims["without"].t, design.robot.n)
+    metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
+    with staged_output(out_dir) as stage:
+        save_design(design.to_design(Path(out_dir)), stage / "design.json")
+        written = _write_results(stage, design, sims, r, y_model, animation=animation)
+        timings = {**design.timings, "simulation": simulation_s, **written}
+        timings["total"] = time.perf_counter() - t0
+        doc = summary_document(design, sims, metrics, timings)
+        sim_checks = simulation_checks(design.synthesis.keys(), doc.get("simulation", {}))
+        doc["verifications"] += verification_entries(sim_checks)
+        doc["passed"] = design.passed and all(c.passed for c in sim_checks)
+        save_json(stage / "summary.json", doc)
+    if echo is not None:
+        echo(format_summary(doc))
+    return doc
+
+
+def _write_results(
+    stage: Path,
+    design: DesignResult,
+    sims: Mapping[str, Any],
+    r: NDArray[np.float64],
+    y_model: NDArray[np.float64],
+    *,
+    animation: bool,
+) -> dict[str, float]:
+    """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind."""
+    files = write_simulation_files(stage, sims, r, y_model, figure_suffix=" (paper's figure {})")
+    t1 = time.perf_counter()
+    cover_plot.plot_cover(
+        design.cover,
+        design.family.G0,
+        design.family.systems,
+        stage / "cover.png",
+        reference_w1=paper.PAPER_W1,
+        reference_w2=paper.PAPER_W2,
+    )
+    written = {"trajectories": files.trajectories, "figures": files.figures}
+    written["figures"] += time.perf_counter() - t1
+    if animation:
+        t2 = time.perf_counter()
+        animate.animate_trajectories(stage / "trajectories.npz", stage / "animation.html")
+        written["animation"] = time.perf_counter() - t2
+    return written

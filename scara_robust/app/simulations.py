@@ -1,0 +1,218 @@
+"""The paper's section-3 experiment: every grid vertex simulated without and with each K.
+
+:func:`run_simulations` simulates a fresh :class:`~.pipeline.DesignResult`;
+:func:`simulate_design` does the same from a saved ``design.json`` and writes
+``trajectories.npz``, the paper's figures 3 and 4 and ``simulation.json``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..cases import sr60 as paper
+from ..io.design import SUMMARY_SCHEMA, load_design
+from ..io.files import save_json
+from ..io.trajectories import save_trajectories
+from ..lti import linearize
+from ..model.ctc import TrackingGains
+from ..model.robot import Robot
+from ..model.uncertainty import UncertaintyBox
+from ..realtime.controller import robot_from_design
+from ..render.joint_plot import plot_joint_family
+from ..sim import core as simulate
+from .pipeline import DesignResult
+from .staging import staged_output
+
+__all__ = [
+    "SimulationFileTimings",
+    "run_simulations",
+    "simulate_design",
+    "write_simulation_files",
+]
+
+
+def run_simulations(
+    design: DesignResult,
+    *,
+    params: NDArray[np.float64] | None = None,
+    horizon: float = paper.SIM_HORIZON_S,
+    x0: Sequence[float] = paper.SIM_X0,
+    executor: Any = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Section 3's experiment: every vertex without and with each compensator.
+
+    Parameters
+    ----------
+    design
+        The design run (its grid and compensators).
+    params
+        ``(V, P)`` parameter vectors to simulate instead of the design's grid vertices.
+    horizon
+        Simulated time [s].
+    x0
+        Initial state ``[q; qd]``.
+    executor
+        A ``concurrent.futures``-like executor (or a ``dask.distributed`` client).
+    progress
+        Show tqdm bars.
+
+    Returns
+    -------
+    dict
+        ``{"without": SimulationResult, "<structure>": SimulationResult, ...}``.
+    """
+    P = design.family.params[: len(design.family) // max(1, _n_operating_points(design.family))]
+    P = P if params is None else np.asarray(params, dtype=float)
+    controllers = {s: res.K for s, res in design.synthesis.items()}
+    return _simulate_all(
+        design.robot,
+        design.box,
+        P,
+        design.gains,
+        controllers,
+        horizon=horizon,
+        x0=x0,
+        executor=executor,
+        progress=progress,
+    )
+
+
+def _n_operating_points(family: linearize.Family) -> int:
+    """Number of operating points the family was linearized at."""
+    return len({tuple(q) for q in family.q0.tolist()})
+
+
+def _simulate_all(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    gains: TrackingGains,
+    controllers: Mapping[str, Any],
+    *,
+    horizon: float = paper.SIM_HORIZON_S,
+    x0: Sequence[float] = paper.SIM_X0,
+    executor: Any = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Simulate ``params`` without compensator and with each of ``controllers`` (by structure)."""
+    runs: list[tuple[str, Any]] = [("without", None), *controllers.items()]
+    return {
+        name: simulate.simulate_grid(
+            robot,
+            box,
+            params,
+            K=K,
+            structure=None if K is None else name,  # type: ignore[arg-type]
+            gains=gains,
+            x0=x0,
+            horizon=horizon,
+            executor=executor,
+            progress=progress,
+        )
+        for name, K in runs
+    }
+
+
+@dataclass(frozen=True)
+class SimulationFileTimings:
+    """Seconds spent writing the simulation's files.
+
+    Attributes
+    ----------
+    trajectories
+        ``trajectories.npz`` [s].
+    figures
+        ``joints_without.png`` and ``joints_with.png`` [s].
+    """
+
+    trajectories: float
+    figures: float
+
+
+def write_simulation_files(
+    stage: Path,
+    sims: Mapping[str, Any],
+    r: NDArray[np.float64],
+    y_model: NDArray[np.float64],
+    *,
+    figure_suffix: str = "",
+) -> SimulationFileTimings:
+    """Write ``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into
+    ``stage``.
+
+    Parameters
+    ----------
+    stage
+        Output (staging) folder.
+    sims
+        ``run_simulations`` output.
+    r, y_model
+        ``(T, n)`` reference and reference-model response.
+    figure_suffix
+        Appended to the figure titles; ``{}`` is replaced by the paper's figure number.
+    """
+    t0 = time.perf_counter()
+    save_trajectories(
+        stage / "trajectories.npz",
+        without=sims["without"],
+        with_={k: v for k, v in sims.items() if k != "without"},
+        r=r,
+        y_model=y_model,
+    )
+    t1 = time.perf_counter()
+    plot_joint_family(
+        sims["without"],
+        y_model,
+        stage / "joints_without.png",
+        title=f"without compensator{figure_suffix.format(3)}",
+    )
+    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
+    if with_key is not None:
+        plot_joint_family(
+            sims[with_key],
+            y_model,
+            stage / "joints_with.png",
+            title=f"with the {with_key} compensator{figure_suffix.format(4)}",
+        )
+    return SimulationFileTimings(trajectories=t1 - t0, figures=time.perf_counter() - t1)
+
+
+def simulate_design(
+    design_path: str | Path,
+    out_dir: str | Path,
+    *,
+    levels: int | Sequence[int] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Simulate every grid vertex of a saved design without and with each stored compensator.
+
+    Writes ``trajectories.npz``, ``joints_without.png``, ``joints_with.png`` and
+    ``simulation.json`` into ``out_dir`` (atomically, all or nothing) and returns the simulation
+    summary with a plain-text ``table``.
+    """
+    path = Path(design_path)
+    d = load_design(path)
+    robot = robot_from_design(d, path)
+    gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
+    grid_levels = d.levels if levels is None else levels
+    P = d.box.grid(grid_levels)
+    controllers = {s: c.statespace() for s, c in d.controllers.items()}
+    sims = _simulate_all(robot, d.box, P, gains, controllers, progress=progress)
+    M = d.tf("M") if "M" in d.weights else None
+    r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
+    metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
+    doc = simulate.simulation_summary(metrics)
+    doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
+    with staged_output(out_dir) as stage:
+        write_simulation_files(stage, sims, r, y_model)
+        save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
+    doc["table"] = simulate.format_table(metrics)
+    return doc

@@ -1,0 +1,216 @@
+"""The ``summary.json`` document (schema ``scara-robust/summary/1``) and its plain-text table.
+
+:func:`summary_document` assembles the document from a :class:`~.pipeline.DesignResult` and the
+simulations; :func:`simulation_checks` adds the simulation's verifications; :func:`format_summary`
+prints it as the table the command line shows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..io.design import SUMMARY_SCHEMA
+from ..lti.tf import tf_coeffs
+from ..sim import core as simulate
+from .pipeline import DesignResult, Verification
+
+__all__ = ["format_summary", "simulation_checks", "summary_document", "verification_entries"]
+
+
+def summary_document(
+    design: DesignResult,
+    sims: Mapping[str, Any] | None,
+    metrics: Mapping[str, Any] | None,
+    timings: Mapping[str, float],
+) -> dict[str, Any]:
+    """The ``summary.json`` document (schema ``scara-robust/summary/1``).
+
+    Parameters
+    ----------
+    design
+        The design run.
+    sims
+        ``run_simulations`` output (``None``: no simulation section).
+    metrics
+        Tracking metrics per family, keyed like ``sims``.
+    timings
+        Seconds per stage, ``total`` included when known.
+    """
+    doc: dict[str, Any] = {
+        "schema": SUMMARY_SCHEMA,
+        "version": __version__,
+        "robot": design.robot.name,
+        "grid": {
+            "levels": design.levels,
+            "vertices": len(design.family),
+            "parameters": list(design.box.names),
+        },
+        "ctc_alone": {"worst_real_pole": float(design.family.max_real_pole.max())},
+        "cover": _cover_section(design),
+        "synthesis": {s: _synthesis_section(design, s, r) for s, r in design.synthesis.items()},
+        "robust_stability": {
+            s: _robust_stability_section(design, s) for s in design.robust_stability
+        },
+        "verifications": verification_entries(design.verifications),
+        "timing_s": dict(timings),
+    }
+    if metrics is not None:
+        doc["simulation"] = simulate.simulation_summary(metrics)
+        if sims is not None:
+            doc["simulation"]["diverged"] = {
+                k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()
+            }
+    return doc
+
+
+def verification_entries(checks: Iterable[Verification]) -> list[dict[str, Any]]:
+    """The ``verifications`` list of the document."""
+    return [{"name": v.name, "passed": v.passed, "detail": v.detail} for v in checks]
+
+
+def _cover_section(design: DesignResult) -> dict[str, Any]:
+    cov = design.cover
+    validation = None
+    if cov.validation is not None:
+        validation = {
+            "samples": 0 if design.validation is None else len(design.validation),
+            "covered_fraction": cov.validation.covered_fraction,
+            "max_ratio": cov.validation.max_ratio,
+        }
+    return {
+        "kind": cov.kind,
+        "order": cov.order,
+        "covered_fraction": cov.covered_fraction,
+        "max_ratio": cov.max_ratio,
+        "check_points": cov.check.n_points,
+        "check_omega_range": [float(cov.check.omega.min()), float(cov.check.omega.max())],
+        "conservatism_db": cov.conservatism_db,
+        "refits": cov.refits,
+        "validation": validation,
+        "W1": [list(map(list, tf_coeffs(w))) for w in cov.W1],
+        "W2": [list(map(list, tf_coeffs(w))) for w in cov.W2],
+    }
+
+
+def _synthesis_section(design: DesignResult, structure: str, r: Any) -> dict[str, Any]:
+    return {
+        "gamma": r.gamma,
+        "gamma_plain": r.gamma_plain,
+        "verified_norm": r.verified_norm,
+        "plain_norm": r.plain_norm,
+        "order": r.order,
+        "dscaling": list(r.dscaling),
+        "dk_gammas": list(r.dk_gammas),
+        "uncertainty_margin": r.uncertainty_margin,
+        "closed_loop_max_real_pole": r.closed_loop_max_real_pole,
+        "controller_fastest_pole": float(np.max(np.abs(r.controller_poles))) if r.order else 0.0,
+        "method": r.method,
+        "uncertainty_emphasis": design.uncertainty_emphasis.get(structure, 1.0),
+        "disturbance_scale": design.disturbance_scale.get(structure, 0.0),
+        "time_s": r.timings.total_s,
+    }
+
+
+def _robust_stability_section(design: DesignResult, structure: str) -> dict[str, Any]:
+    r = design.robust_stability[structure]
+    val = design.robust_stability_validation.get(structure)
+    return {
+        "stable_vertices": r.stable_vertices,
+        "vertices": r.vertices,
+        "worst_real_pole": r.worst_real_part,
+        "validation_stable": None if val is None else val.stable_vertices,
+        "validation_samples": None if val is None else val.vertices,
+        "mu": _mu_section(design.mu.get(structure)),
+        "worst_case_search": [
+            {"max_real_pole": w.max_real_pole, "params": list(map(float, w.p))}
+            for w in design.worst_case.get(structure, [])
+        ],
+    }
+
+
+def _mu_section(mu: Any) -> dict[str, float] | None:
+    if mu is None:
+        return None
+    keys = ("rs_peak", "rp_peak", "rs_peak_omega", "rp_peak_omega")
+    return {key: float(getattr(mu, key)) for key in keys if hasattr(mu, key)}
+
+
+def simulation_checks(
+    structures: Iterable[str], simulation: Mapping[str, Any]
+) -> tuple[Verification, ...]:
+    """The simulation's verifications: no vertex diverged with each compensator.
+
+    Parameters
+    ----------
+    structures
+        The compensators simulated.
+    simulation
+        The document's ``simulation`` section (with ``diverged`` and ``reduction``).
+    """
+    checks = []
+    for s in structures:
+        red = simulation.get("reduction", {}).get(s)
+        diverged = simulation.get("diverged", {}).get(s, 0)
+        detail = f"{s}: {diverged} diverged vertices"
+        if red is not None and "worst_rms_error" in red:
+            detail += ", worst-RMS reduction per joint " + ", ".join(
+                f"{x:.3g}x" for x in red["worst_rms_error"]
+            )
+        checks.append(Verification(f"simulation_{s}", diverged == 0, detail))
+    return tuple(checks)
+
+
+def format_summary(doc: Mapping[str, Any]) -> str:
+    """A plain-text table of a ``summary.json`` document."""
+    lines = [*_grid_lines(doc), "", *_synthesis_lines(doc)]
+    sim = doc.get("simulation")
+    if sim:
+        lines += ["", simulate.format_summary_table(sim)]
+    t = doc["timing_s"]
+    lines += ["", "timing [s]      " + ", ".join(f"{k} {v:.2f}" for k, v in t.items())]
+    failed = [v for v in doc["verifications"] if not v["passed"]]
+    verdict = (
+        "all passed"
+        if not failed
+        else f"{len(failed)} FAILED: " + "; ".join(v["detail"] for v in failed)
+    )
+    lines.append("verifications   " + verdict)
+    return "\n".join(lines)
+
+
+def _grid_lines(doc: Mapping[str, Any]) -> list[str]:
+    g = doc["grid"]
+    c = doc["cover"]
+    lines = [
+        f"grid            {g['vertices']} vertices ({g['levels']} levels over "
+        f"{', '.join(g['parameters'])})",
+        f"cover           {100 * c['covered_fraction']:.2f}% covered on {c['check_points']} "
+        f"vertex x frequency points (max ratio {c['max_ratio']:.4f}, conservatism "
+        f"{c['conservatism_db']:.2f} dB)",
+    ]
+    val = c.get("validation")
+    if val:
+        lines.append(
+            f"                {100 * val['covered_fraction']:.2f}% on {val['samples']} interior "
+            f"samples (max ratio {val['max_ratio']:.4f})"
+        )
+    return lines
+
+
+def _synthesis_lines(doc: Mapping[str, Any]) -> list[str]:
+    lines = [
+        f"{'structure':<12}{'gamma plain':>13}{'gamma D-K':>12}{'verified':>11}{'order':>7}"
+        f"{'stable':>11}"
+    ]
+    for s, r in doc["synthesis"].items():
+        rs = doc["robust_stability"].get(s, {})
+        stable = f"{rs.get('stable_vertices', '?')}/{rs.get('vertices', '?')}"
+        lines.append(
+            f"{s:<12}{r['gamma_plain']:>13.4g}{r['gamma']:>12.4g}{r['verified_norm']:>11.4g}"
+            f"{r['order']:>7d}{stable:>11}"
+        )
+    return lines
