@@ -83,8 +83,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
 #: Function-level imports still to move (to be emptied).
 LOCAL_IMPORTS_ALLOWED: set[str] = {
     "scara_robust.cover.core:scipy.linalg",
-    "scara_robust.io.design:control",
-    "scara_robust.io.design:importlib",
     "scara_robust.model.uncertainty:json",
     "scara_robust.model.uncertainty:tomllib",
     "scara_robust.render.animate:coal",

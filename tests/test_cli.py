@@ -38,6 +38,48 @@ def test_every_subcommand_has_help(command):
     assert proc.stdout.startswith(f"usage: scara-robust {command}")
 
 
+HEAVY = ("numpy", "pinocchio", "control", "matplotlib", "meshcat", "scipy")
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import scara_robust",
+        "from scara_robust.app.cli import build_parser; build_parser().format_help()",
+        "import scara_robust.__main__",
+    ],
+)
+def test_startup_imports_no_numerical_stack(code):
+    # what keeps `import scara_robust` and `--help` fast: the heavy modules load on first use
+    probe = f"{code}\nimport sys\nprint(sorted(m for m in {HEAVY!r} if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_public_api_resolves_on_first_use():
+    import scara_robust
+    from scara_robust.app import pipeline
+    from scara_robust.realtime import controller
+
+    assert scara_robust.load_controller is controller.load_controller
+    assert scara_robust.run_design is pipeline.run_design
+    for name in scara_robust.__all__:
+        assert getattr(scara_robust, name) is not None
+    assert set(scara_robust.__all__) <= set(dir(scara_robust))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = scara_robust.nope
+
+
+def test_moved_pipeline_names_are_deprecated_aliases():
+    from scara_robust.app import pipeline, reproduce, summary
+
+    with pytest.warns(DeprecationWarning, match="moved to scara_robust.app.reproduce"):
+        assert pipeline.reproduce is reproduce.reproduce
+    with pytest.warns(DeprecationWarning):
+        assert pipeline.summary_document is summary.summary_document
+
+
 def test_no_command_is_a_usage_error():
     proc = run_cli()
     assert proc.returncode == 2 and "usage:" in proc.stderr

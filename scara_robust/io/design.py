@@ -12,9 +12,11 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import control
 import numpy as np
 from numpy.typing import NDArray
 
@@ -78,8 +80,6 @@ class RobotSpec:
     def resolve(self, design_dir: Path) -> Path:
         """Absolute path of the URDF."""
         if self.urdf_base == "package":
-            from importlib import resources
-
             return Path(str(resources.files("scara_robust"))) / self.urdf
         if self.urdf_base == "design":
             return (design_dir / self.urdf).resolve()
@@ -87,9 +87,7 @@ class RobotSpec:
 
     @classmethod
     def from_robot(cls, robot: Any, design_dir: Path) -> RobotSpec:
-        """Describe a loaded :class:`~scara_robust.robot.Robot` relative to ``design_dir``."""
-        from importlib import resources
-
+        """Describe a loaded :class:`~scara_robust.model.robot.Robot` relative to ``design_dir``."""
         path = Path(robot.urdf_path).resolve()
         pkg = Path(str(resources.files("scara_robust"))).resolve()
         if pkg in path.parents:
@@ -173,8 +171,6 @@ class ControllerSpec:
 
     def statespace(self) -> Any:
         """The compensator as a ``control.StateSpace`` with named signals."""
-        import control
-
         return control.ss(
             self.A, self.B, self.C, self.D, inputs=list(self.inputs), outputs=list(self.outputs)
         )
@@ -311,8 +307,6 @@ class Design:
 
     def tf(self, name: str) -> tuple[Any, ...]:
         """The per-joint weights ``name`` (``W1``, ``W2``, ``M``, ``We``, ``Wu``) as transfer functions."""
-        import control
-
         if name not in self.weights:
             raise DesignFileError(f"design has no weight '{name}'; it has {sorted(self.weights)}.")
         return tuple(control.tf(list(num), list(den)) for num, den in self.weights[name])
