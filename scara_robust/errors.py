@@ -14,6 +14,7 @@ __all__ = [
     "DivergenceError",
     "InfeasibleSynthesisError",
     "NotScaraError",
+    "OutputPathError",
     "ParameterError",
     "RenderError",
     "ScaraRobustError",
@@ -90,3 +91,7 @@ class DesignFileError(ScaraRobustError, ValueError):
 
 class RenderError(ScaraRobustError, RuntimeError):
     """A figure or an animation could not be produced."""
+
+
+class OutputPathError(ScaraRobustError, ValueError):
+    """An output path would replace an input file, or its folder cannot be written."""

@@ -16,8 +16,9 @@ from collections.abc import Sequence
 from .. import _lazy
 from .._version import __version__
 from ..errors import ScaraRobustError
+from .supervise import run_supervised
 
-__all__ = ["PROG", "build_parser", "main"]
+__all__ = ["PROG", "build_parser", "console", "main"]
 
 PROG = "scara-robust"
 
@@ -125,10 +126,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``scara-robust`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def main(argv: Sequence[str] | None = None, *, supervised: bool = False) -> int:
+    """Run the ``scara-robust`` command ``argv`` (default ``sys.argv[1:]``); the exit status.
+
+    Parameters
+    ----------
+    argv
+        The arguments.
+    supervised
+        Run the command in a child process that Ctrl-C stops within a second, whatever it is
+        doing (:mod:`scara_robust.app.supervise`); what the console script does.
+    """
+    args = build_parser().parse_args(argv)
+    if supervised:
+        return run_supervised(lambda: _run(args), on_kill=_report_interrupted)
+    return _run(args)
+
+
+def console() -> int:
+    """Entry point of the ``scara-robust`` console script and of ``python -m scara_robust``."""
+    return main(supervised=True)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The chosen handler; anticipated failures become one line on stderr and exit status 1."""
     try:
         return int(_lazy.resolve(args.handler)(args))
     except ScaraRobustError as exc:
@@ -138,10 +159,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
         print(f"{PROG}: error: {exc.strerror or exc}{where}.", file=sys.stderr)
         return 1
+    except MemoryError:
+        print(
+            f"{PROG}: error: out of memory; choose a smaller problem (fewer --levels or "
+            "parameters).",
+            file=sys.stderr,
+        )
+        return 1
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+        _report_interrupted()
         return 130
 
 
+def _report_interrupted() -> None:
+    print(f"{PROG}: interrupted", file=sys.stderr)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())

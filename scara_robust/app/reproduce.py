@@ -22,10 +22,21 @@ from ..render import animate, cover_plot
 from ..sim import core as simulate
 from .pipeline import STRUCTURES, DesignResult, run_design
 from .simulations import run_simulations, write_simulation_files
-from .staging import staged_output
+from .staging import check_outputs, staged_output
 from .summary import format_summary, simulation_checks, summary_document, verification_entries
 
-__all__ = ["reproduce"]
+__all__ = ["REPRODUCE_FILES", "reproduce"]
+
+#: The files :func:`reproduce` writes (``animation.html`` only with ``animation=True``).
+REPRODUCE_FILES = (
+    "summary.json",
+    "design.json",
+    "trajectories.npz",
+    "joints_without.png",
+    "joints_with.png",
+    "cover.png",
+    "animation.html",
+)
 
 
 def reproduce(
@@ -64,6 +75,8 @@ def reproduce(
         The ``summary.json`` document; ``doc["passed"]`` tells whether every verification passed.
     """
     t0 = time.perf_counter()
+    names = [f for f in REPRODUCE_FILES if animation or f != "animation.html"]
+    check_outputs([Path(out_dir) / f for f in names], [paper.sr60_urdf_path()])
     design = run_design(
         paper.sr60_robot(),
         paper.table1_box(),

@@ -28,14 +28,19 @@ from ..realtime.controller import robot_from_design
 from ..render.joint_plot import plot_joint_family
 from ..sim import core as simulate
 from .pipeline import DesignResult
-from .staging import staged_output
+from .staging import check_outputs, staged_output
 
 __all__ = [
+    "SIMULATION_FILES",
     "SimulationFileTimings",
     "run_simulations",
     "simulate_design",
     "write_simulation_files",
 ]
+
+
+#: The files :func:`simulate_design` writes.
+SIMULATION_FILES = ("trajectories.npz", "joints_without.png", "joints_with.png", "simulation.json")
 
 
 def run_simulations(
@@ -200,6 +205,8 @@ def simulate_design(
     """
     path = Path(design_path)
     d = load_design(path)
+    outputs = [Path(out_dir) / f for f in SIMULATION_FILES]
+    check_outputs(outputs, [path, d.robot.resolve(path.parent)])
     robot = robot_from_design(d, path)
     gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
     grid_levels = d.levels if levels is None else levels

@@ -2,6 +2,8 @@
 
 Every file is written atomically (a temporary file in the same folder, then ``os.replace``): a
 reader never sees a half-written file. JSON documents keep floats at full ``repr`` precision.
+Temporary paths are announced to a supervising process when there is one
+(:func:`announce_temporaries_to`), so that a run killed by Ctrl-C leaves none of them behind.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -20,19 +23,50 @@ import numpy as np
 from ..errors import DesignFileError, ScaraRobustError
 
 __all__ = [
+    "announce_temporaries_to",
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
     "read_json_object",
     "save_json",
     "sha256_of",
+    "temporary_path",
     "to_plain",
 ]
 
+#: Write end of the supervisor's pipe (``None``: no supervisor).
+_announce_fd: int | None = None
 
-# ----------------------------------------------------------------------------------------------
-# Atomic writes
-# ----------------------------------------------------------------------------------------------
+
+def announce_temporaries_to(fd: int | None) -> None:
+    """Report every temporary path of this process to a supervisor through the pipe ``fd``.
+
+    Each message is ``b"+" + path + b"\\0"`` when the path appears (a file, or a folder to remove
+    with its content), ``b"?" + path + b"\\0"`` for a folder to remove only if it is left empty,
+    and ``b"-" + path + b"\\0"`` when it is gone or became a result. ``None`` stops reporting.
+    """
+    global _announce_fd
+    _announce_fd = fd
+
+
+def _announce(kind: bytes, path: Path) -> None:
+    if _announce_fd is None:
+        return
+    try:
+        os.write(_announce_fd, kind + os.fsencode(path.absolute()) + b"\0")
+    except OSError:  # the supervisor is gone; nothing to report to
+        pass
+
+
+@contextmanager
+def temporary_path(path: Path, *, only_if_empty: bool = False) -> Iterator[Path]:
+    """Announce ``path`` as temporary for the duration of the block (see
+    :func:`announce_temporaries_to`); the block itself removes or keeps it."""
+    _announce(b"?" if only_if_empty else b"+", path)
+    try:
+        yield path
+    finally:
+        _announce(b"-", path)
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
@@ -50,14 +84,15 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     os.close(fd)
     tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        # mkstemp creates the file 0600; give it the permissions a plain open() would have.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with temporary_path(tmp):
+        try:
+            write(tmp)
+            # mkstemp creates the file 0600; give it the permissions a plain open() would have.
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, target)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     return target
 
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ...render.animate import animate_trajectories
+from ..staging import check_outputs
 from ._common import package_map
 
 __all__ = ["run"]
@@ -15,6 +16,7 @@ __all__ = ["run"]
 def run(args: argparse.Namespace) -> int:
     """Write the animation (default ``animation.html`` beside the trajectories)."""
     out = Path(args.out) if args.out else Path(args.trajectories).with_name("animation.html")
+    check_outputs([out], [args.trajectories])
     res = animate_trajectories(
         args.trajectories,
         out,

@@ -14,7 +14,7 @@ from ...model.ctc import TrackingGains
 from ...model.uncertainty import load_box_file
 from ..cli import PROG
 from ..pipeline import DesignSettings, default_box, run_design
-from ..staging import staged_output
+from ..staging import check_outputs, staged_output
 from ..summary import format_summary, summary_document
 from ._common import load_robot_from_args, structures
 
@@ -23,6 +23,9 @@ __all__ = ["run"]
 
 def run(args: argparse.Namespace) -> int:
     """Design, write ``--out`` (and ``--summary``); exit 1 if a verification failed."""
+    out = Path(args.out)
+    outputs = [out] if not args.summary else [out, out.parent / Path(args.summary).name]
+    check_outputs(outputs, [args.urdf, args.box, args.payload])
     robot = load_robot_from_args(args, load_visuals=False)
     if not robot.scara.is_scara and not args.force:
         raise NotScaraError(
@@ -38,7 +41,6 @@ def run(args: argparse.Namespace) -> int:
         gains=gains,
         n_validation=args.validation,
     )
-    out = Path(args.out)
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
     doc["passed"] = design.passed
