@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=9, help="runs per command (default 9)")
     args = parser.parse_args(argv)
     times: dict[str, list[float]] = {name: [] for name in COMMANDS}
-    for name, cmd in COMMANDS.items():  # warm the file cache
+    for cmd in COMMANDS.values():  # warm the file cache
         _wall_s(cmd)
     for _ in range(args.repeat):
         for name, cmd in COMMANDS.items():  # interleaved: load changes hit every command alike

@@ -1,4 +1,4 @@
-"""Files: atomic writes, ``design.json`` and ``trajectories.npz``."""
+"""Files: atomic writes, ``design.json``, ``trajectories.npz`` and the shipped JSON Schemas."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from .files import (
     sha256_of,
     to_plain,
 )
+from .schema import load_schema, validate
 from .trajectories import (
     family_key,
     load_trajectories,
@@ -38,6 +39,7 @@ __all__ = [
     "atomic_write_text",
     "family_key",
     "load_design",
+    "load_schema",
     "load_trajectories",
     "read_json_object",
     "save_design",
@@ -45,5 +47,6 @@ __all__ = [
     "save_trajectories",
     "sha256_of",
     "to_plain",
+    "validate",
     "write_npz_atomic",
 ]

@@ -20,10 +20,11 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DesignFileError
+from ..errors import DesignFileError, ScaraRobustError
 from ..lti.tf import TFCoeffs
 from ..model.uncertainty import UncertaintyBox
 from .files import read_json_object, save_json, sha256_of, to_plain
+from .schema import DESIGN_SCHEMA, SUMMARY_SCHEMA, validate
 
 __all__ = [
     "DESIGN_SCHEMA",
@@ -35,15 +36,10 @@ __all__ = [
     "save_design",
 ]
 
-DESIGN_SCHEMA = "scara-robust/design/1"
-SUMMARY_SCHEMA = "scara-robust/summary/1"
-
 TF = TFCoeffs
 
-
-# ----------------------------------------------------------------------------------------------
-# design.json
-# ----------------------------------------------------------------------------------------------
+#: Inputs of each known compensator structure, per joint.
+_INPUTS_PER_JOINT = {"prefilter": 1, "two-dof": 2}
 
 
 @dataclass(frozen=True)
@@ -108,6 +104,27 @@ class RobotSpec:
         )
 
 
+def _matrix(
+    value: Any, field_: str, what: str, *, empty_shape: tuple[int, int]
+) -> NDArray[np.float64]:
+    """``value`` as a finite 2-D float array; ``[]`` only where ``empty_shape`` has a zero."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DesignFileError(
+            f"{what}: {field_} is not a matrix of numbers (a list of rows of equal length)."
+        ) from exc
+    if arr.size == 0 and 0 in empty_shape:
+        return np.zeros(empty_shape)
+    if arr.ndim != 2 or arr.size == 0:
+        raise DesignFileError(
+            f"{what}: {field_} must be a matrix (a list of rows), got shape {arr.shape}."
+        )
+    if not np.isfinite(arr).all():
+        raise DesignFileError(f"{what}: {field_} holds values that are not finite.")
+    return arr
+
+
 @dataclass(frozen=True, eq=False)
 class ControllerSpec:
     """A compensator as stored in ``design.json``.
@@ -142,26 +159,42 @@ class ControllerSpec:
         }
 
     @classmethod
-    def from_dict(cls, structure: str, d: Mapping[str, Any]) -> ControllerSpec:
-        """Inverse of :meth:`to_dict`."""
-        ny = len(d["outputs"])
-        nu = len(d["inputs"])
+    def from_dict(
+        cls, structure: str, d: Mapping[str, Any], *, what: str = "design document"
+    ) -> ControllerSpec:
+        """Inverse of :meth:`to_dict`; refuses matrices whose shapes do not fit together.
 
-        def mat(key: str, rows: int | None, cols: int | None) -> NDArray[np.float64]:
-            arr = np.array(d[key], dtype=float)
-            if arr.size == 0:
-                return np.zeros((rows or 0, cols or 0))
-            return arr.reshape(arr.shape[0], -1)
-
-        A = mat("A", 0, 0)
+        Raises
+        ------
+        DesignFileError
+            A matrix is ragged, not finite, or of the wrong shape (the field is named).
+        """
+        field_ = f"controllers.{structure}"
+        nu, ny = len(d["inputs"]), len(d["outputs"])
+        A = _matrix(d["A"], f"{field_}.A", what, empty_shape=(0, 0))
         nx = A.shape[0]
+        if A.shape != (nx, nx):
+            raise DesignFileError(
+                f"{what}: {field_}.A has shape {A.shape}; it must be square (states x states)."
+            )
+        expected = {"A": (nx, nx), "B": (nx, nu), "C": (ny, nx), "D": (ny, nu)}
+        mats = {"A": A}
+        for key in "BCD":
+            mats[key] = _matrix(d[key], f"{field_}.{key}", what, empty_shape=expected[key])
+        for key, shape in expected.items():
+            if mats[key].shape != shape:
+                raise DesignFileError(
+                    f"{what}: {field_}.{key} has shape {mats[key].shape}, expected {shape} "
+                    f"({nx} states, {nu} inputs, {ny} outputs). Regenerate the design with "
+                    "scara-robust design or reproduce."
+                )
         known = {"A", "B", "C", "D", "inputs", "outputs", "gamma", "verified_norm"}
         return cls(
             structure=structure,
-            A=A,
-            B=mat("B", nx, nu) if nx else np.zeros((0, nu)),
-            C=mat("C", ny, nx) if nx else np.zeros((ny, 0)),
-            D=mat("D", ny, nu),
+            A=mats["A"],
+            B=mats["B"],
+            C=mats["C"],
+            D=mats["D"],
             inputs=tuple(d["inputs"]),
             outputs=tuple(d["outputs"]),
             gamma=float(d["gamma"]),
@@ -233,77 +266,54 @@ class Design:
         }
 
     @classmethod
-    def from_dict(cls, doc: Mapping[str, Any]) -> Design:
-        """Inverse of :meth:`to_dict` (raises :class:`DesignFileError` on a bad document)."""
-        if doc.get("schema") != DESIGN_SCHEMA:
+    def from_dict(cls, doc: Mapping[str, Any], *, what: str = "design document") -> Design:
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        doc
+            The parsed ``design.json``.
+        what
+            What the document is, for the messages (``"design file 'd.json'"``).
+
+        Raises
+        ------
+        DesignFileError
+            Of an unknown schema, not valid under the shipped JSON Schema (the schema's message,
+            with the field), or with sizes that do not fit together (the field is named).
+        """
+        if not isinstance(doc, Mapping) or doc.get("schema") != DESIGN_SCHEMA:
+            found = doc.get("schema") if isinstance(doc, Mapping) else None
             raise DesignFileError(
-                f"unknown design schema {doc.get('schema')!r}; expected '{DESIGN_SCHEMA}'. "
+                f"{what}: unknown design schema {found!r}; expected '{DESIGN_SCHEMA}'. "
                 "Was this file written by scara-robust design?"
             )
+        validate(doc, DESIGN_SCHEMA, f"{what} is malformed: it", DesignFileError)
+        _check_sizes(doc, what)
         try:
-            r = doc["robot"]
-            par = doc["parameters"]
-            rows = [
-                {"name": n, "nominal": nom, "low": lo, "high": hi, "kind": k, "joint": j}
-                for n, nom, lo, hi, k, j in zip(
-                    par["names"],
-                    par["nominal"],
-                    par["low"],
-                    par["high"],
-                    par["kinds"],
-                    par["joints"],
-                    strict=True,
-                )
-            ]
-            levels = doc["grid"]["levels"]
-            known = {
-                "schema",
-                "version",
-                "robot",
-                "parameters",
-                "grid",
-                "ctc",
-                "operating_point",
-                "weights",
-                "controllers",
-            }
-            return cls(
-                robot=RobotSpec(
-                    urdf=str(r["urdf"]),
-                    urdf_base=str(r.get("urdf_base", "design")),
-                    sha256=str(r["sha256"]),
-                    joints=tuple(r["joints"]),
-                    friction_nominal=tuple(float(v) for v in r["friction_nominal"]),
-                    payload=r.get("payload"),
-                    lock=tuple(r.get("lock", ())),
-                ),
-                box=UncertaintyBox.from_rows(rows),
-                levels=levels if isinstance(levels, int) else tuple(levels),
-                n_vertices=int(doc["grid"]["vertices"]),
-                lambda0=tuple(float(v) for v in doc["ctc"]["lambda0"]),
-                lambda1=tuple(float(v) for v in doc["ctc"]["lambda1"]),
-                operating_point_q=tuple(float(v) for v in doc["operating_point"]["q"]),
-                operating_point_qd=tuple(float(v) for v in doc["operating_point"]["qd"]),
-                weights={
-                    name: tuple(
-                        (tuple(float(x) for x in e["num"]), tuple(float(x) for x in e["den"]))
-                        for e in entries
-                    )
-                    for name, entries in doc["weights"].items()
-                },
-                controllers={
-                    s: ControllerSpec.from_dict(s, c) for s, c in doc["controllers"].items()
-                },
-                version=str(doc.get("version", "")),
-                extra={k: v for k, v in doc.items() if k not in known},
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, DesignFileError):
-                raise
-            raise DesignFileError(
-                f"design document is malformed ({type(exc).__name__}: {exc}); regenerate it with "
-                "scara-robust design or reproduce."
-            ) from exc
+            box = UncertaintyBox.from_rows(_box_rows(doc["parameters"]))
+        except ScaraRobustError as exc:
+            raise DesignFileError(f"{what}: parameters: {exc}") from exc
+        levels = doc["grid"]["levels"]
+        return cls(
+            robot=_robot_spec(doc["robot"]),
+            box=box,
+            levels=levels if isinstance(levels, int) else tuple(levels),
+            n_vertices=int(doc["grid"]["vertices"]),
+            lambda0=_floats(doc["ctc"]["lambda0"]),
+            lambda1=_floats(doc["ctc"]["lambda1"]),
+            operating_point_q=_floats(doc["operating_point"]["q"]),
+            operating_point_qd=_floats(doc["operating_point"]["qd"]),
+            weights={
+                name: tuple((_floats(e["num"]), _floats(e["den"])) for e in entries)
+                for name, entries in doc["weights"].items()
+            },
+            controllers={
+                s: ControllerSpec.from_dict(s, c, what=what) for s, c in doc["controllers"].items()
+            },
+            version=str(doc.get("version", "")),
+            extra={k: v for k, v in doc.items() if k not in _DESIGN_KEYS},
+        )
 
     def tf(self, name: str) -> tuple[Any, ...]:
         """The per-joint weights ``name`` (``W1``, ``W2``, ``M``, ``We``, ``Wu``) as transfer functions."""
@@ -321,17 +331,96 @@ class Design:
         return self.controllers[structure]
 
 
+_DESIGN_KEYS = frozenset(
+    {
+        "schema",
+        "version",
+        "robot",
+        "parameters",
+        "grid",
+        "ctc",
+        "operating_point",
+        "weights",
+        "controllers",
+    }
+)
+
+
+def _floats(values: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+def _robot_spec(r: Mapping[str, Any]) -> RobotSpec:
+    return RobotSpec(
+        urdf=str(r["urdf"]),
+        urdf_base=str(r.get("urdf_base", "design")),
+        sha256=str(r["sha256"]),
+        joints=tuple(r["joints"]),
+        friction_nominal=_floats(r["friction_nominal"]),
+        payload=r.get("payload"),
+        lock=tuple(r.get("lock", ())),
+    )
+
+
+def _box_rows(par: Mapping[str, Any]) -> list[dict[str, Any]]:
+    keys = ("names", "nominal", "low", "high", "kinds", "joints")
+    return [
+        {"name": n, "nominal": nom, "low": lo, "high": hi, "kind": k, "joint": j}
+        for n, nom, lo, hi, k, j in zip(*(par[key] for key in keys), strict=True)
+    ]
+
+
+def _check_sizes(doc: Mapping[str, Any], what: str) -> None:
+    """Per-joint and per-parameter lists of one length each (the schema cannot say so)."""
+    n = len(doc["robot"]["joints"])
+    per_joint = {
+        "robot.friction_nominal": doc["robot"]["friction_nominal"],
+        "ctc.lambda0": doc["ctc"]["lambda0"],
+        "ctc.lambda1": doc["ctc"]["lambda1"],
+        "operating_point.q": doc["operating_point"]["q"],
+        "operating_point.qd": doc["operating_point"]["qd"],
+        **{f"weights.{k}": v for k, v in doc["weights"].items()},
+        **{f"controllers.{k}.outputs": c["outputs"] for k, c in doc["controllers"].items()},
+    }
+    for name, values in per_joint.items():
+        if len(values) != n:
+            raise DesignFileError(
+                f"{what}: {name} has {len(values)} entries; robot.joints has {n}. Regenerate "
+                "the design with scara-robust design or reproduce."
+            )
+    for s, c in doc["controllers"].items():
+        if s in _INPUTS_PER_JOINT and len(c["inputs"]) != _INPUTS_PER_JOINT[s] * n:
+            raise DesignFileError(
+                f"{what}: controllers.{s}.inputs has {len(c['inputs'])} entries; a {s} "
+                f"compensator of {n} joints has {_INPUTS_PER_JOINT[s] * n}."
+            )
+    par = doc["parameters"]
+    lengths = {k: len(par[k]) for k in ("names", "nominal", "low", "high", "kinds", "joints")}
+    if len(set(lengths.values())) > 1:
+        raise DesignFileError(
+            f"{what}: the parameters lists differ in length "
+            f"({', '.join(f'{k} {v}' for k, v in lengths.items())}); give one entry per parameter."
+        )
+
+
 def save_design(design: Design, path: str | Path) -> Path:
     """Write ``design`` to ``path`` atomically."""
     return save_json(path, design.to_dict())
 
 
 def load_design(path: str | Path) -> Design:
-    """Read a ``design.json`` file."""
+    """Read a ``design.json`` file.
+
+    Raises
+    ------
+    DesignFileError
+        The file is missing, not JSON, not valid under the shipped schema
+        ``scara-robust/design/1`` (the schema's message, in one line), or inconsistent.
+    """
     doc = read_json_object(
         path,
         "design file",
         DesignFileError,
         f"Run 'scara-robust design URDF --out {path}' or 'scara-robust reproduce' first.",
     )
-    return Design.from_dict(doc)
+    return Design.from_dict(doc, what=f"design file '{path}'")

@@ -145,10 +145,21 @@ def sha256_of(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+#: Largest JSON input file read [bytes]; a design file of any grid is well below 1 MiB.
+MAX_JSON_BYTES = 64 * 2**20
+
+
+def _not_json(constant: str) -> Any:
+    raise ValueError(f"{constant} is not a JSON number")
+
+
 def read_json_object(
     path: str | Path, what: str, error: type[ScaraRobustError], hint: str = ""
 ) -> dict[str, Any]:
     """Read a file holding one JSON object, raising ``error`` with a clear message otherwise.
+
+    Strict JSON: ``NaN`` and ``Infinity`` are refused, and so are files larger than
+    :data:`MAX_JSON_BYTES` and nesting deeper than Python's recursion limit.
 
     Parameters
     ----------
@@ -162,11 +173,25 @@ def read_json_object(
         Sentence appended to the "not found" message (how to get the file).
     """
     p = Path(path)
+    if p.is_dir():
+        raise error(f"{what} '{p}' is a folder, not a file.")
     if not p.is_file():
         raise error(f"{what} not found: '{p}'.{' ' + hint if hint else ''}")
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        size = p.stat().st_size
+        if size > MAX_JSON_BYTES:
+            raise error(
+                f"{what} '{p}' has {size} bytes, more than the {MAX_JSON_BYTES} a {what} can "
+                "have; is it the right file?"
+            )
+        doc = json.loads(p.read_text(encoding="utf-8"), parse_constant=_not_json)
+    except OSError as exc:
+        raise error(f"cannot read {what} '{p}': {exc.strerror}.") from exc
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} '{p}' is not UTF-8 text ({exc.reason} at byte {exc.start}).") from exc
+    except RecursionError as exc:
+        raise error(f"{what} '{p}' is nested too deeply to be a {what}.") from exc
+    except ValueError as exc:  # json.JSONDecodeError, or NaN / Infinity
         raise error(f"{what} '{p}' is not valid JSON: {exc}.") from exc
     if not isinstance(doc, dict):
         raise error(f"{what} '{p}' does not hold a JSON object.")
