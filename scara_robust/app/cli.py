@@ -139,13 +139,17 @@ def main(argv: Sequence[str] | None = None, *, supervised: bool = False) -> int:
     """
     args = build_parser().parse_args(argv)
     if supervised:
-        return run_supervised(lambda: _run(args), on_kill=_report_interrupted)
+        return run_supervised(lambda: _run(args), report=_report_from_supervisor)
     return _run(args)
 
 
 def console() -> int:
     """Entry point of the ``scara-robust`` console script and of ``python -m scara_robust``."""
-    return main(supervised=True)
+    try:
+        return main(supervised=True)
+    except KeyboardInterrupt:  # while the arguments were parsed
+        _report_interrupted()
+        return 130
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -173,6 +177,17 @@ def _run(args: argparse.Namespace) -> int:
 
 def _report_interrupted() -> None:
     print(f"{PROG}: interrupted", file=sys.stderr)
+
+
+def _report_from_supervisor(what: str) -> None:
+    if what == "interrupted":
+        _report_interrupted()
+    else:
+        print(
+            f"{PROG}: error: the command died of {what}; this is a bug, please report it with "
+            "the input that caused it.",
+            file=sys.stderr,
+        )
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,7 +9,8 @@ line therefore runs each command in a forked child and stays in this module, idl
 * if the child is still running then, it kills the child and its descendants and removes the
   temporary files and folders the child announced (:func:`~scara_robust.io.files.
   announce_temporaries_to`) and had not removed yet;
-* it exits with the child's status, 130 after Ctrl-C.
+* it exits with the child's status, 130 after Ctrl-C; if the child died of a signal nobody
+  sent it (a crash in compiled code, the kernel's out-of-memory killer), it says so in one line.
 
 This module imports only the standard library, so that the fork happens before the numerical
 stack (and its thread pools) is loaded. Where ``os.fork`` does not exist, the command runs in
@@ -26,10 +27,10 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import FrameType
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from .. import _lazy
 
@@ -53,7 +54,7 @@ def _raise_stop(signum: int, frame: FrameType | None) -> None:
 
 
 def run_supervised(
-    work: Callable[[], int], *, on_kill: Callable[[], None], grace_s: float = GRACE_S
+    work: Callable[[], int], *, report: Callable[[str], None], grace_s: float = GRACE_S
 ) -> int:
     """Run ``work()`` in a forked child and return its exit status (see the module docstring).
 
@@ -63,8 +64,9 @@ def run_supervised(
         The command; returns the exit status. In the child it runs exactly as it would in
         process; the child then runs the ``atexit`` functions and ends at once (no slow
         interpreter teardown), so that a command that handled Ctrl-C itself exits in time.
-    on_kill
-        Called in the supervisor after it had to kill the child (prints the one-line message).
+    report
+        Called in the supervisor with ``"interrupted"`` after it had to kill the child, or with
+        the name of the signal the child died of (``"SIGSEGV"``); prints the one-line message.
     grace_s
         Seconds the child gets to stop by itself after a signal [s].
     """
@@ -73,22 +75,30 @@ def run_supervised(
     read_fd, write_fd = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover  (the child; its coverage is not collected)
-        os.close(read_fd)
-        _run_child(work, write_fd)
-    os.close(write_fd)
     previous = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    pending: dict[Path, bytes] = {}
     try:
-        return _supervise(pid, read_fd, pending, grace_s, on_kill)
+        try:
+            pid = os.fork()
+        except _Stop as stop:  # before there was a child
+            report("interrupted")
+            return 128 + stop.signum
+        if pid == 0:  # pragma: no cover  (the child; its coverage is not collected)
+            _restore(previous)
+            os.close(read_fd)
+            _run_child(work, write_fd, report)
+        os.close(write_fd)
+        return _supervise(pid, read_fd, {}, grace_s, report)
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        _restore(previous)
         os.close(read_fd)
 
 
-def _run_child(work: Callable[[], int], write_fd: int) -> NoReturn:
+def _restore(handlers: Mapping[signal.Signals, Any]) -> None:
+    for s, handler in handlers.items():
+        signal.signal(s, handler)
+
+
+def _run_child(work: Callable[[], int], write_fd: int, report: Callable[[str], None]) -> NoReturn:
     """The child's life: announce temporaries to ``write_fd``, work, exit with its status."""
     code = 1
     try:
@@ -96,6 +106,9 @@ def _run_child(work: Callable[[], int], write_fd: int) -> NoReturn:
         code = work()
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
+    except KeyboardInterrupt:  # before the command's own handling took over
+        report("interrupted")
+        code = 130
     except BaseException:
         traceback.print_exc()
     finally:
@@ -110,7 +123,7 @@ def _supervise(
     read_fd: int,
     pending: dict[Path, bytes],
     grace_s: float,
-    on_kill: Callable[[], None],
+    report: Callable[[str], None],
 ) -> int:
     """Wait for the child; on a signal pass it on, then kill after ``grace_s``."""
     buffer = bytearray()
@@ -128,10 +141,13 @@ def _supervise(
             status = 128 + stop.signum
             _drain(read_fd, pending, buffer)
             _remove(pending)
-            on_kill()
+            report("interrupted")
             return status
     _drain(read_fd, pending, buffer)
     _remove(pending)
+    if status < 0:  # died of a signal nobody here sent
+        report(signal.Signals(-status).name)
+        return 128 - status
     return status
 
 
@@ -149,12 +165,12 @@ def _wait(
     buffer: bytearray,
     deadline: float | None,
 ) -> int | None:
-    """The child's exit status, or ``None`` if it still runs at ``deadline``."""
+    """The child's exit status (``-N``: died of signal N), or ``None`` if it still runs at
+    ``deadline``."""
     while True:
         done, status = os.waitpid(pid, os.WNOHANG)
         if done:
-            code = os.waitstatus_to_exitcode(status)
-            return 128 - code if code < 0 else code  # killed by a signal: the shell's number
+            return os.waitstatus_to_exitcode(status)  # -N: died of signal N
         if deadline is not None and time.monotonic() >= deadline:
             return None
         ready, _, _ = select.select([read_fd], [], [], _POLL_S)
