@@ -1,26 +1,192 @@
-"""``cover.png``: the uncertainty cover per joint (plotting only; the data come from
-:func:`scara_robust.cover.cover_response`).
+"""``cover.png``: the uncertainty cover per joint.
 
-One panel per joint: every member's relative-error magnitude ``|E_i,kk(jω)|`` (thin grey), the
-per-frequency optimum ``w1,kk w2,kk`` (dots), the fitted bound ``|W1,kk W2,kk|`` (thick) and the
-paper's printed weights (dashed), plus a last panel with ``max_i σ̄(W2⁻¹ E_i W1⁻¹)`` (≤ 1 means
-covered). matplotlib is used with the Agg backend and never opens a window.
+One panel per joint: every member's relative-error magnitude ``|E_i,kk(jω)|`` (grey, drawn as
+one image), the per-frequency optimum ``w1,kk w2,kk`` (dots), the fitted bound ``|W1,kk W2,kk|``
+(thick) and the paper's printed weights (dashed), plus a last panel with
+``max_i σ̄(W2⁻¹ E_i W1⁻¹)`` (≤ 1 means covered). The data come from
+:func:`scara_robust.cover.core.cover_response`; this module only draws.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import control
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
 from ..cover.core import CoverResponse, CoverResult, cover_response
-from ..errors import RenderError
 from ..lti.tf import TFCoeffs
+from .figures import axes_figure, new_figure, panel_grid, save_figure
+from .raster import FamilyStyle, draw_family
 
-__all__ = ["plot_cover", "plot_cover_response"]
+__all__ = ["CoverFigureSettings", "cover_figure", "plot_cover", "plot_cover_response"]
+
+_GREY = (0.6, 0.6, 0.6)
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _decade_label(value: float, _pos: int | None = None) -> str:
+    """``10⁻³`` as plain text (no mathtext: parsing it costs more than drawing the panel)."""
+    if value <= 0:
+        return ""
+    exponent = round(math.log10(value))
+    if not math.isclose(value, 10.0**exponent, rel_tol=1e-9):
+        return f"{value:g}"
+    return "10" + str(exponent).translate(_SUPERSCRIPT)
+
+
+@dataclass(frozen=True)
+class CoverFigureSettings:
+    """Look of :func:`cover_figure`.
+
+    Attributes
+    ----------
+    dpi
+        Resolution [1/in].
+    panel_size_in
+        Width and height of one panel's cell [in].
+    n_cols
+        Panels per row.
+    family
+        Opacity and thickness of the members' curves.
+    """
+
+    dpi: float = 120.0
+    panel_size_in: tuple[float, float] = (5.5, 2.9)
+    n_cols: int = 2
+    family: FamilyStyle = field(default_factory=lambda: FamilyStyle(alpha=0.35, line_px=1))
+
+
+def _log_axes(ax: Axes) -> None:
+    """Log-log axes with decade ticks and no minor ticks (each tick is costly to draw)."""
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(LogLocator(base=10.0, numticks=8))
+        axis.set_major_formatter(FuncFormatter(_decade_label))
+        axis.set_minor_locator(NullLocator())
+
+
+def _joint_panel(ax: Axes, data: CoverResponse, k: int, style: FamilyStyle, legend: bool) -> None:
+    w = data.omega
+    errors = data.error_diag[:, :, k]
+    positive = errors[errors > 0]
+    lo = max(float(positive.min()) if positive.size else 1e-6, 1e-6)
+    hi = max(float(data.bound[:, k].max()), float(positive.max()) if positive.size else 1.0)
+    _log_axes(ax)
+    ax.set_xlim(float(w[0]), float(w[-1]))
+    ax.set_ylim(lo / 2, hi * 2)
+    draw_family(ax, w, errors, np.tile(_GREY, (errors.shape[0], 1)), style=style)
+    ax.plot([], [], color="0.6", lw=0.8, label="|E_i,kk| (members)")
+    ax.plot(
+        data.optimum_omega,
+        data.optimum[:, k],
+        ".",
+        ms=3,
+        color="tab:blue",
+        label="per-frequency optimum",
+        zorder=3,
+    )
+    ax.plot(w, data.bound[:, k], color="tab:red", lw=2, label="fitted |W₁ W₂|", zorder=4)
+    if data.paper is not None:
+        ax.plot(w, data.paper[:, k], "--", color="k", lw=1, label="paper |W₁ W₂|", zorder=2)
+    ax.set_title(f"joint {k + 1}", y=1.0)
+    ax.set_xlabel("ω [rad/s]")
+    ax.grid(True, which="major", alpha=0.3)
+    if legend:
+        ax.legend(fontsize=7, loc="lower right")
+
+
+def _ratio_panel(ax: Axes, data: CoverResponse) -> None:
+    w = data.omega
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, numticks=8))
+    ax.xaxis.set_major_formatter(FuncFormatter(_decade_label))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.plot(w, data.max_ratio, color="tab:green")
+    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax.set_title("max over members of σ̄(W₂⁻¹ Eᵢ W₁⁻¹)  (≤ 1: covered)", y=1.0)
+    ax.set_xlabel("ω [rad/s]")
+    ax.set_xlim(float(w[0]), float(w[-1]))
+    ax.set_ylim(0, max(1.1, float(np.nanmax(data.max_ratio)) * 1.05))
+    ax.grid(True, which="major", alpha=0.3)
+
+
+def cover_figure(
+    data: CoverResponse,
+    *,
+    axes: Sequence[Axes] | None = None,
+    settings: CoverFigureSettings = CoverFigureSettings(),
+) -> Figure:
+    """Draw a :class:`~scara_robust.cover.core.CoverResponse`: one panel per joint plus the ratio.
+
+    Parameters
+    ----------
+    data
+        What to draw (:func:`scara_robust.cover.core.cover_response`).
+    axes
+        ``n + 1`` axes to draw into (the joints, then the coverage ratio), all of one figure;
+        default: a new figure. Their scales and limits are set here.
+    settings
+        Resolution, panel size, family style.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (save it with :func:`scara_robust.render.figures.save_figure`).
+
+    Raises
+    ------
+    RenderError
+        ``axes`` not ``n + 1``.
+    """
+    n = data.bound.shape[1]
+    if axes is None:
+        cols = settings.n_cols
+        rows = math.ceil((n + 1) / cols)
+        w, h = settings.panel_size_in
+        height = h * rows + 0.6
+        fig = new_figure((w * cols, height), settings.dpi)
+        margins = (0.08, 0.98, 0.5 / height, 1.0 - 0.6 / height)
+        panels = panel_grid(fig, n + 1, cols, margins=margins)
+    else:
+        fig, panels = axes_figure(axes, n + 1, "cover_figure"), list(axes)
+    for k in range(n):
+        _joint_panel(panels[k], data, k, settings.family, legend=k == 0)
+    _ratio_panel(panels[n], data)
+    if axes is None:
+        fig.suptitle(
+            "Uncertainty cover: diagonal relative errors of the family and fitted bound "
+            "(the bound also covers the coupling terms)"
+        )
+    return fig
+
+
+def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120) -> Path:
+    """Draw :func:`cover_figure` and save it to ``path`` (atomically).
+
+    Parameters
+    ----------
+    data
+        What to draw.
+    path
+        Output PNG file; its folder must exist.
+    dpi
+        Resolution [1/in].
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    fig = cover_figure(data, settings=CoverFigureSettings(dpi=float(dpi)))
+    return save_figure(fig, path)
 
 
 def plot_cover(
@@ -34,7 +200,7 @@ def plot_cover(
     omega: np.ndarray | None = None,
     dpi: int = 120,
 ) -> Path:
-    """Compute the cover's response on ``family`` and write ``cover.png`` to ``path``.
+    """Compute the cover's response on ``family`` and save its :func:`cover_figure` to ``path``.
 
     Parameters
     ----------
@@ -51,7 +217,7 @@ def plot_cover(
     omega : array_like, optional
         Frequencies [rad/s]; default 300 points over 1e-3 .. 1e3.
     dpi : int, optional
-        Resolution of the PNG.
+        Resolution of the PNG [1/in].
 
     Returns
     -------
@@ -62,76 +228,3 @@ def plot_cover(
         cover, G0, family, omega, reference_w1=reference_w1, reference_w2=reference_w2
     )
     return plot_cover_response(data, path, dpi=dpi)
-
-
-def plot_cover_response(data: CoverResponse, path: str | Path, *, dpi: int = 120) -> Path:
-    """Draw a :class:`~scara_robust.cover.CoverResponse` into a PNG file."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        from matplotlib.collections import LineCollection
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # matplotlib is a dependency; keep the message useful anyway
-        raise RenderError(
-            "cover.png needs matplotlib; install it with `pip install matplotlib`"
-        ) from exc
-    out = Path(path)
-    n = data.bound.shape[1]
-    fig = Figure(figsize=(11, 2.6 * (n + 1) / 2 + 1.5), layout="constrained")
-    ncols = 2
-    nrows = (n + 1 + ncols - 1) // ncols
-    axes: list[Any] = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
-    w = data.omega
-    for k in range(n):
-        ax = axes[k]
-        # one LineCollection for all members: hundreds of separate lines are slow to draw
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        curves = np.stack(
-            [np.broadcast_to(w, data.error_diag[:, :, k].shape), data.error_diag[:, :, k]], axis=-1
-        )
-        curves = np.where(curves > 0, curves, np.nan)
-        ax.add_collection(LineCollection(list(curves), colors="0.75", linewidths=0.5, zorder=1))
-        ax.loglog([], [], color="0.75", lw=0.8, label=r"$|E_{i,kk}|$ (members)")
-        ax.loglog(
-            data.optimum_omega,
-            data.optimum[:, k],
-            ".",
-            ms=3,
-            color="tab:blue",
-            label="per-frequency optimum",
-            zorder=3,
-        )
-        ax.loglog(w, data.bound[:, k], color="tab:red", lw=2, label=r"fitted $|W_1 W_2|$", zorder=4)
-        if data.paper is not None:
-            ax.loglog(
-                w, data.paper[:, k], "--", color="k", lw=1, label=r"paper $|W_1 W_2|$", zorder=2
-            )
-        ax.set_title(f"joint {k + 1}")
-        ax.set_xlabel("ω [rad/s]")
-        ax.grid(True, which="both", alpha=0.3)
-        positive = data.error_diag[..., k][data.error_diag[..., k] > 0]
-        lo = max(float(positive.min()) if positive.size else 1e-6, 1e-6)
-        hi = max(float(data.bound[:, k].max()), float(positive.max()) if positive.size else 1.0)
-        ax.set_ylim(lo / 2, hi * 2)
-        if k == 0:
-            ax.legend(fontsize=7, loc="lower right")
-    ax = axes[n]
-    ax.semilogx(w, data.max_ratio, color="tab:green")
-    ax.axhline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_title(r"$\max_i\ \bar\sigma(W_2^{-1} E_i W_1^{-1})$  (≤ 1: covered)")
-    ax.set_xlabel("ω [rad/s]")
-    ax.set_ylim(0, max(1.1, float(np.nanmax(data.max_ratio)) * 1.05))
-    ax.grid(True, which="both", alpha=0.3)
-    for ax in axes[n + 1 :]:
-        ax.set_visible(False)
-    fig.suptitle(
-        "Uncertainty cover: diagonal relative errors of the family and fitted bound "
-        "(the bound also covers the coupling terms)"
-    )
-    try:
-        fig.savefig(out, dpi=dpi)
-    except OSError as exc:
-        raise RenderError(f"cannot write {out}: {exc}") from exc
-    return out

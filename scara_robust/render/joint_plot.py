@@ -1,35 +1,211 @@
 """Figures of a simulated family: the paper's figures 3 and 4.
 
-One panel per joint, one thin curve per vertex (coloured by payload mass), the reference-model
-output ``M r`` dashed. Diverged vertices are drawn in red up to their divergence time only and
-counted in the title, so that no NaN is plotted silently. Computing and plotting are separate:
-:func:`scara_robust.simulate.simulate_grid` computes, this module only draws.
-
-Matplotlib's object API is used (no ``pyplot`` state), so figures can be drawn from threads.
+One panel per joint, every vertex's trajectory (coloured by payload mass) and the
+reference-model output ``M r`` dashed. Diverged vertices are drawn in red up to their divergence
+time only and counted in the title, so that no NaN is plotted silently. The family of a panel is
+one image (:mod:`scara_robust.render.raster`), not one artist per vertex.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import matplotlib
 import numpy as np
-from numpy.typing import ArrayLike
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RenderError
-from ..io.files import atomic_write
+from .figures import axes_figure, new_figure, panel_grid, save_figure
+from .raster import FamilyStyle, axes_size_px, column_extents, extents_image, place_image
 
 if TYPE_CHECKING:
     from ..sim.core import SimulationResult
 
-__all__ = ["plot_joint_family"]
+__all__ = ["JointFigureSettings", "joint_family_figure", "plot_joint_family"]
 
 _TITLES = {
     "without": "computed torque without compensator",
     "prefilter": "with the prefilter compensator",
     "two-dof": "with the two-dof compensator",
 }
+_DIVERGED_RGB = (0.84, 0.15, 0.16)  # matplotlib's tab:red
+
+
+@dataclass(frozen=True)
+class JointFigureSettings:
+    """Look of :func:`joint_family_figure`.
+
+    Attributes
+    ----------
+    dpi
+        Resolution [1/in] (the family images are made for it).
+    panel_size_in
+        Width and height of one panel's cell [in].
+    n_cols
+        Panels per row.
+    cmap
+        Colour map over the payload mass of the vertices.
+    family
+        Opacity and thickness of the vertex curves.
+    """
+
+    dpi: float = 120.0
+    panel_size_in: tuple[float, float] = (6.0, 3.2)
+    n_cols: int = 2
+    cmap: str = "viridis"
+    family: FamilyStyle = field(default_factory=lambda: FamilyStyle(alpha=0.7, line_px=1))
+
+
+def _vertex_colors(masses: NDArray[np.float64], cmap: str) -> tuple[NDArray, float, float]:
+    """RGBA per vertex over the mass range, and that range [kg]."""
+    finite = np.isfinite(masses)
+    lo = float(masses[finite].min()) if finite.any() else 0.0
+    hi = float(masses[finite].max()) if finite.any() else 1.0
+    frac = np.full(masses.shape, 0.5)
+    if hi > lo:
+        frac[finite] = (masses[finite] - lo) / (hi - lo)
+    return matplotlib.colormaps[cmap](frac), lo, hi
+
+
+def _limits(lo: NDArray[np.float64], hi: NDArray[np.float64], ym: NDArray[np.float64]) -> tuple:
+    """Axis limits holding every extent and ``M r``, with 5 % margins."""
+    values = np.concatenate([lo[np.isfinite(lo)], hi[np.isfinite(hi)], ym[np.isfinite(ym)]])
+    bottom, top = (float(values.min()), float(values.max())) if values.size else (-1.0, 1.0)
+    span = top - bottom if top > bottom else max(1.0, abs(top))
+    return bottom - 0.05 * span, top + 0.05 * span
+
+
+def _extents(
+    result: SimulationResult, panels: Sequence[Axes], oversample: int
+) -> list[tuple[NDArray[np.float64], NDArray[np.float64], int]]:
+    """Per panel: the ``(V, W)`` column extents of every vertex and the image height [px].
+
+    Panels of one width share one pass over the trajectories (all joints at once).
+    """
+    t = result.t
+    u = (t - t[0]) / (t[-1] - t[0] if t[-1] > t[0] else 1.0)
+    sizes = [axes_size_px(ax, oversample) for ax in panels]
+    shared: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    out = []
+    for j, (width, height) in enumerate(sizes):
+        if width not in shared:
+            shared[width] = column_extents(u, result.q, width)
+        lo, hi = shared[width]
+        out.append((lo[:, :, j], hi[:, :, j], height))
+    return out
+
+
+def _draw_panel(
+    ax: Axes,
+    result: SimulationResult,
+    ym: NDArray[np.float64],
+    j: int,
+    extents: tuple[NDArray[np.float64], NDArray[np.float64], int],
+    colors: NDArray[np.float64],
+    style: FamilyStyle,
+) -> None:
+    t = result.t
+    lo, hi, height = extents
+    ylim = _limits(lo, hi, ym[:, j])
+    ax.set_xlim(float(t[0]), float(t[-1]))
+    ax.set_ylim(*ylim)
+    ok = ~np.asarray(result.diverged, dtype=bool)
+    if ok.any():
+        image = extents_image(lo[ok], hi[ok], colors[ok], height_px=height, vlim=ylim, style=style)
+        place_image(ax, image, smooth=style.oversample > 1, zorder=1)
+    if not ok.all():
+        red = np.tile(_DIVERGED_RGB, (int((~ok).sum()), 1))
+        diverged = FamilyStyle(0.9, style.line_px, style.oversample)
+        image = extents_image(lo[~ok], hi[~ok], red, height_px=height, vlim=ylim, style=diverged)
+        place_image(ax, image, smooth=style.oversample > 1, zorder=2)
+    ax.plot(t, ym[:, j], color="black", ls="--", lw=1.2, zorder=3)
+    unit = "m" if result.joint_types[j] == "prismatic" else "rad"
+    name = result.joint_names[j]
+    label = f"joint {j + 1}" + ("" if name == f"joint{j + 1}" else f" ({name})")
+    ax.set_title(label, fontsize=10, y=1.0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"q{j + 1} [{unit}]")
+    ax.grid(True, lw=0.3, alpha=0.5)
+
+
+def joint_family_figure(
+    result: SimulationResult,
+    y_model: ArrayLike,
+    *,
+    title: str | None = None,
+    axes: Sequence[Axes] | None = None,
+    settings: JointFigureSettings = JointFigureSettings(),
+) -> Figure:
+    """Every vertex's joint trajectories and ``M r``, one panel per joint.
+
+    Parameters
+    ----------
+    result
+        A simulated family.
+    y_model
+        ``(T, n)`` reference-model output at ``result.t`` [rad or m].
+    title
+        Figure title (default: the family's structure).
+    axes
+        ``n`` axes to draw into (one per joint, all of one figure); default: a new figure.
+        Their scales and limits are set here.
+    settings
+        Resolution, panel size, colours.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (save it with :func:`scara_robust.render.figures.save_figure`).
+
+    Raises
+    ------
+    RenderError
+        ``y_model`` of the wrong shape, or ``axes`` not one per joint.
+    """
+    ym = np.asarray(y_model, dtype=float)
+    V, T, n = result.q.shape
+    if ym.shape != (T, n):
+        raise RenderError(f"y_model has shape {ym.shape}, expected {(T, n)}.")
+    if axes is None:
+        cols = min(settings.n_cols, n)
+        rows = math.ceil(n / cols)
+        w, h = settings.panel_size_in
+        fig = new_figure((w * cols, h * rows + 0.9), settings.dpi)
+        bottom = 0.62 / (h * rows + 0.9)
+        top = 1.0 - 0.55 / (h * rows + 0.9)
+        panels = panel_grid(fig, n, cols, margins=(0.07, 0.97, bottom + 0.05, top))
+    else:
+        fig, panels = axes_figure(axes, n, "joint_family_figure"), list(axes)
+    colors, lo, hi = _vertex_colors(np.asarray(result.payload_mass, dtype=float), settings.cmap)
+    style = settings.family
+    style = FamilyStyle(style.alpha, style.line_px * style.oversample, style.oversample)
+    for j, (ax, extents) in enumerate(
+        zip(panels, _extents(result, panels, style.oversample), strict=True)
+    ):
+        _draw_panel(ax, result, ym, j, extents, colors, style)
+    cmap = matplotlib.colormaps[settings.cmap]
+    handles = [
+        Line2D([], [], color=cmap(0.0), lw=1.0, label=f"vertex, payload {lo:.3g} kg"),
+        Line2D([], [], color=cmap(1.0), lw=1.0, label=f"vertex, payload {hi:.3g} kg"),
+        Line2D([], [], color="black", ls="--", lw=1.2, label="M r (reference model)"),
+    ]
+    if result.n_diverged:
+        handles.append(Line2D([], [], color="tab:red", lw=1.0, label="diverged (until divergence)"))
+    if axes is None:
+        fig.legend(handles=handles, loc="lower center", ncols=len(handles), fontsize=8)
+        head = title or _TITLES.get(result.structure, result.structure)
+        sub = f"{V} vertices" + (f", {result.n_diverged} diverged" if result.n_diverged else "")
+        fig.suptitle(f"{head} ({sub})", fontsize=11)
+    else:
+        panels[0].legend(handles=handles, fontsize=7, loc="best")
+    return fig
 
 
 def plot_joint_family(
@@ -42,92 +218,27 @@ def plot_joint_family(
     linewidth: float = 0.4,
     cmap: str = "viridis",
 ) -> Path:
-    """Draw every vertex's joint trajectories and ``M r`` into a PNG file (written atomically).
+    """Draw :func:`joint_family_figure` and save it to ``path`` (atomically; folder created).
 
     Parameters
     ----------
-    result
-        A simulated family.
-    y_model
-        ``(T, n)`` reference-model output at ``result.t``.
+    result, y_model, title
+        As for :func:`joint_family_figure`.
     path
         Output PNG file.
-    title
-        Figure title (default: the family's structure).
     dpi, linewidth, cmap
-        Resolution, width of the vertex curves [pt], colour map over the payload mass.
+        Resolution [1/in], width of the vertex curves [pt], colour map over the payload mass.
 
     Returns
     -------
-    Path
+    pathlib.Path
         The file written.
     """
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-        from matplotlib.lines import Line2D
-    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
-        raise RenderError("matplotlib is needed for figures: pip install matplotlib") from exc
-    ym = np.asarray(y_model, dtype=float)
-    V, T, n = result.q.shape
-    if ym.shape != (T, n):
-        raise RenderError(f"y_model has shape {ym.shape}, expected {(T, n)}.")
-    cols = 2 if n > 1 else 1
-    rows = math.ceil(n / cols)
-    fig = Figure(figsize=(6.0 * cols, 3.2 * rows), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    masses = np.asarray(result.payload_mass, dtype=float)
-    finite = np.isfinite(masses)
-    lo = float(masses[finite].min()) if finite.any() else 0.0
-    hi = float(masses[finite].max()) if finite.any() else 1.0
-    import matplotlib
-    from matplotlib.collections import LineCollection
-
-    colormap = matplotlib.colormaps[cmap]
-    t = result.t
-    for j in range(n):
-        ax = axes[j]
-        # one LineCollection per panel: hundreds of separate lines are slow to draw
-        segments, colors = [], []
-        for i in range(V):
-            q = result.q[i, :, j]
-            if result.diverged[i]:
-                ok = np.isfinite(q)
-                ax.plot(t[ok], q[ok], color="tab:red", lw=linewidth, alpha=0.9)
-                continue
-            frac = 0.5 if hi == lo or not finite[i] else (masses[i] - lo) / (hi - lo)
-            segments.append(np.column_stack([t, q]))
-            colors.append(colormap(frac))
-        if segments:
-            ax.add_collection(
-                LineCollection(segments, colors=colors, linewidths=linewidth, alpha=0.7)
-            )
-            ax.autoscale_view()
-        ax.plot(t, ym[:, j], color="black", ls="--", lw=1.2)
-        unit = "m" if result.joint_types[j] == "prismatic" else "rad"
-        name = result.joint_names[j]
-        label = f"joint {j + 1}" + ("" if name == f"joint{j + 1}" else f" ({name})")
-        ax.set_title(label, fontsize=10)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(f"q{j + 1} [{unit}]")
-        ax.grid(True, lw=0.3, alpha=0.5)
-        ax.set_xlim(float(t[0]), float(t[-1]))
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    handles = [
-        Line2D([], [], color=colormap(0.0), lw=1.0, label=f"vertex, payload {lo:.3g} kg"),
-        Line2D([], [], color=colormap(1.0), lw=1.0, label=f"vertex, payload {hi:.3g} kg"),
-        Line2D([], [], color="black", ls="--", lw=1.2, label="M r (reference model)"),
-    ]
-    if result.n_diverged:
-        handles.append(Line2D([], [], color="tab:red", lw=1.0, label="diverged (until divergence)"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
-    head = title or _TITLES.get(result.structure, result.structure)
-    sub = f"{V} vertices"
-    if result.n_diverged:
-        sub += f", {result.n_diverged} diverged"
-    fig.suptitle(f"{head} ({sub})", fontsize=11)
+    line_px = max(1, round(linewidth * dpi / 72.0))
+    settings = JointFigureSettings(
+        dpi=float(dpi), cmap=cmap, family=FamilyStyle(alpha=0.7, line_px=line_px)
+    )
+    fig = joint_family_figure(result, y_model, title=title, settings=settings)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    return atomic_write(target, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
+    return save_figure(fig, target)

@@ -1,0 +1,296 @@
+"""Families of curves drawn as one image per panel.
+
+A panel of hundreds of curves with thousands of samples each is slow to stroke one segment at a
+time. Here every curve is reduced to its vertical extent in each pixel column of the panel (the
+polyline's min and max over the column), the extents are accumulated into per-pixel coverage
+counts and colour sums, and the result is placed in the axes as one image: where ``k`` curves
+cross a pixel it shows their mean colour with opacity ``1 - (1 - alpha)^k``. The image fills the
+axes exactly (``transAxes``), so it works on linear and logarithmic axes alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.image import AxesImage
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import RenderError
+
+__all__ = [
+    "FamilyStyle",
+    "axes_size_px",
+    "column_extents",
+    "draw_family",
+    "extents_image",
+    "family_image",
+    "place_image",
+]
+
+
+@dataclass(frozen=True)
+class FamilyStyle:
+    """How a family of curves is drawn.
+
+    Attributes
+    ----------
+    alpha
+        Opacity of one curve (0, 1]; ``k`` overlapping curves reach ``1 - (1 - alpha)^k``.
+    line_px
+        Thickness of a curve [pixels of the output image], at least 1.
+    oversample
+        Pixels of the family image per output pixel along each axis (2 smooths the edges).
+    """
+
+    alpha: float = 0.7
+    line_px: int = 1
+    oversample: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha <= 1.0:
+            raise RenderError(f"alpha must be in (0, 1], got {self.alpha}.")
+        if self.line_px < 1 or self.oversample < 1:
+            raise RenderError("line_px and oversample must be whole numbers >= 1.")
+
+
+def _transformed(values: NDArray[np.float64], log: bool) -> NDArray[np.float64]:
+    """``values`` in the axis's linear display units: ``log10`` on a log axis (NaN if <= 0)."""
+    if not log:
+        return values
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log10(np.where(values > 0, values, np.nan))
+
+
+def _span_units(x: ArrayLike, lim: tuple[float, float], log: bool) -> NDArray[np.float64]:
+    """``x`` in units of the axis span: 0 at ``lim[0]``, 1 at ``lim[1]``."""
+    lo, hi = _transformed(np.asarray(lim, dtype=float), log)
+    return (_transformed(np.asarray(x, dtype=float), log) - lo) / (hi - lo)
+
+
+def column_extents(
+    u: NDArray[np.float64], curves: NDArray[np.float64], n_columns: int, *, log: bool = False
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Min and max of each polyline over each of ``n_columns`` equal columns of ``[0, 1]``.
+
+    Parameters
+    ----------
+    u
+        ``(T,)`` increasing abscissae in units of the axis span (0 and 1 are the axis ends).
+    curves
+        ``(V, T, ...)`` ordinates along axis 1 (trailing axes, e.g. joints, are reduced alike in
+        one pass); NaN samples break a curve.
+    n_columns
+        Number of pixel columns.
+    log
+        The ordinate axis is logarithmic: extents are returned as ``log10`` of the values.
+
+    Returns
+    -------
+    lo, hi
+        ``(V, n_columns, ...)`` extents in display units (``log10`` on a log axis); NaN where a
+        curve does not reach a column.
+    """
+    edges = np.linspace(0.0, 1.0, n_columns + 1)
+    last = u.size - 1
+    # the polyline at the column edges (interpolated in display units between the neighbouring
+    # samples), so that columns between two sparse samples are covered too
+    k = np.clip(np.searchsorted(u, edges, side="right") - 1, 0, max(last - 1, 0))
+    k1 = np.minimum(k + 1, last)
+    step = np.where(u[k1] > u[k], u[k1] - u[k], 1.0)
+    w = np.clip((edges - u[k]) / step, 0.0, 1.0)
+    w = w.reshape((1, -1) + (1,) * (curves.ndim - 2))
+    at_edges = _transformed(curves[:, k], log) * (1.0 - w) + _transformed(curves[:, k1], log) * w
+    at_edges[:, (edges < u[0]) | (edges > u[-1])] = np.nan
+    lo = np.fmin(at_edges[:, :-1], at_edges[:, 1:])
+    hi = np.fmax(at_edges[:, :-1], at_edges[:, 1:])
+    col = np.floor(u * n_columns).astype(np.int64)
+    col[u == 1.0] = n_columns - 1  # the right end belongs to the last column
+    inside = (col >= 0) & (col < n_columns)
+    if np.any(inside):
+        idx = np.flatnonzero(inside)
+        cols = col[idx]
+        samples = curves if idx.size == u.size else curves[:, idx]
+        starts = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
+        which = cols[starts]
+        # reduced in data units, then transformed (log10 is monotone); a column holding a NaN
+        # sample keeps only its edge values (fmin/fmax ignore the NaN)
+        lo[:, which] = np.fmin(
+            lo[:, which], _transformed(np.minimum.reduceat(samples, starts, 1), log)
+        )
+        hi[:, which] = np.fmax(
+            hi[:, which], _transformed(np.maximum.reduceat(samples, starts, 1), log)
+        )
+    return lo, hi
+
+
+def extents_image(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    colors: ArrayLike,
+    *,
+    height_px: int,
+    vlim: tuple[float, float],
+    style: FamilyStyle = FamilyStyle(),
+) -> NDArray[np.float64]:
+    """The RGBA image ``(height_px, W, 4)`` (row 0 at the bottom) of column extents.
+
+    Parameters
+    ----------
+    lo, hi
+        ``(V, W)`` extents of each curve in each column, display units (see
+        :func:`column_extents`).
+    colors
+        ``(V, 3 or 4)`` RGB(A) colour of each curve in [0, 1] (alpha ignored: see ``style``).
+    height_px
+        Image height [pixels].
+    vlim
+        Display-unit range of the image's rows (``log10`` of the limits on a log axis).
+    style
+        Opacity and thickness.
+    """
+    rgb = np.asarray(colors, dtype=float)[:, :3]
+    n_curves, width = lo.shape
+    height = int(height_px)
+    if rgb.shape[0] != n_curves:
+        raise RenderError(f"{rgb.shape[0]} colours for {n_curves} curves.")
+    if width < 1 or height < 1 or n_curves == 0:
+        return np.zeros((max(height, 1), max(width, 1), 4))
+    v0, v1 = vlim
+    lo_px = (lo - v0) / (v1 - v0) * height
+    hi_px = (hi - v0) / (v1 - v0) * height
+    pad = 0.5 * (style.line_px - 1)
+    with np.errstate(invalid="ignore"):
+        reach = (hi_px >= -pad) & (lo_px <= height + pad)  # False where NaN
+    v_idx, c_idx = np.nonzero(reach)
+    r0 = np.clip(np.floor(lo_px[reach] - pad), 0, height - 1).astype(np.int64)
+    r1 = np.clip(np.floor(hi_px[reach] + pad), 0, height - 1).astype(np.int64) + 1
+    # difference arrays along the rows: +1 where a span starts, -1 one past its end
+    n_cells = (height + 1) * width
+    starts, ends = r0 * width + c_idx, r1 * width + c_idx
+
+    def accumulate(weights: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        d = np.bincount(starts, weights, n_cells) - np.bincount(ends, weights, n_cells)
+        return np.cumsum(d.reshape(height + 1, width), axis=0)[:height]
+
+    count = accumulate(None)
+    image = np.zeros((height, width, 4))
+    covered = count > 0.5
+    for ch in range(3):
+        image[..., ch][covered] = accumulate(rgb[v_idx, ch])[covered] / count[covered]
+    image[..., 3] = 1.0 - (1.0 - style.alpha) ** np.maximum(count, 0.0)
+    return image
+
+
+def family_image(
+    x: ArrayLike,
+    curves: ArrayLike,
+    colors: ArrayLike,
+    *,
+    size_px: tuple[int, int],
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+    log: tuple[bool, bool] = (False, False),
+    style: FamilyStyle = FamilyStyle(),
+) -> NDArray[np.float64]:
+    """The RGBA image ``(height, width, 4)`` (row 0 at the bottom) of a family of curves.
+
+    Parameters
+    ----------
+    x
+        ``(T,)`` increasing abscissae shared by every curve (data units).
+    curves
+        ``(V, T)`` ordinates (data units); NaN breaks a curve.
+    colors
+        ``(V, 3 or 4)`` RGB(A) colour of each curve in [0, 1] (alpha ignored: see ``style``).
+    size_px
+        ``(width, height)`` of the image [pixels].
+    xlim, ylim
+        Data range that the image spans; logarithmic axes need positive limits.
+    log
+        Whether the x and the y axis are logarithmic.
+    style
+        Opacity and thickness.
+    """
+    xlog, ylog = log
+    xs = np.asarray(x, dtype=float).reshape(-1)
+    ys = np.asarray(curves, dtype=float)
+    if ys.ndim != 2 or ys.shape[1] != xs.size or xs.size < 1:
+        raise RenderError(f"curves must be (V, T) with x (T,): got {ys.shape} and {xs.shape}.")
+    width, height = (max(1, int(s)) for s in size_px)
+    lo, hi = column_extents(_span_units(xs, xlim, xlog), ys, width, log=ylog)
+    vlim = tuple(float(v) for v in _transformed(np.asarray(ylim, dtype=float), ylog))
+    return extents_image(lo, hi, colors, height_px=height, vlim=vlim, style=style)  # type: ignore[arg-type]
+
+
+def axes_size_px(ax: Axes, oversample: int = 1) -> tuple[int, int]:
+    """Width and height of ``ax`` [pixels] at its figure's dpi, times ``oversample``."""
+    fig = ax.get_figure()
+    if fig is None:  # pragma: no cover - axes always belong to a figure
+        raise RenderError("the axes belong to no figure.")
+    bbox = ax.get_position()
+    width_in, height_in = fig.get_size_inches()
+    dpi = float(fig.get_dpi()) * oversample
+    return max(1, round(bbox.width * width_in * dpi)), max(1, round(bbox.height * height_in * dpi))
+
+
+def place_image(ax: Axes, image: NDArray[np.float64], *, smooth: bool, zorder: float) -> AxesImage:
+    """Put ``image`` over the whole of ``ax`` (axes coordinates) and freeze the limits."""
+    ax.set_autoscale_on(False)
+    artist = AxesImage(
+        ax,
+        origin="lower",
+        interpolation="antialiased" if smooth else "nearest",
+        extent=(0.0, 1.0, 0.0, 1.0),
+        transform=ax.transAxes,
+        zorder=zorder,
+    )
+    artist.set_data(image)
+    ax.add_image(artist)
+    return artist
+
+
+def draw_family(
+    ax: Axes,
+    x: ArrayLike,
+    curves: ArrayLike,
+    colors: ArrayLike,
+    *,
+    style: FamilyStyle = FamilyStyle(),
+    zorder: float = 1.0,
+) -> AxesImage:
+    """Draw a family of curves into ``ax`` as one image spanning its current limits.
+
+    Set the axes' scales and limits first (they are frozen here: autoscaling would move the
+    image off its curves). The image has the axes' current size in pixels times
+    ``style.oversample``.
+
+    Parameters
+    ----------
+    ax
+        The axes.
+    x, curves, colors
+        As for :func:`family_image`.
+    style
+        Opacity and thickness.
+    zorder
+        Drawing order of the image among the axes' artists.
+
+    Returns
+    -------
+    matplotlib.image.AxesImage
+        The image artist added to ``ax``.
+    """
+    size = axes_size_px(ax, style.oversample)
+    image = family_image(
+        x,
+        curves,
+        colors,
+        size_px=size,
+        xlim=tuple(float(v) for v in ax.get_xlim()),  # type: ignore[arg-type]
+        ylim=tuple(float(v) for v in ax.get_ylim()),  # type: ignore[arg-type]
+        log=(ax.get_xscale() == "log", ax.get_yscale() == "log"),
+        style=FamilyStyle(style.alpha, style.line_px * style.oversample, style.oversample),
+    )
+    return place_image(ax, image, smooth=style.oversample > 1, zorder=zorder)

@@ -1,0 +1,232 @@
+"""Figures: the family raster against a brute-force reference, the joint and cover figures as
+``Figure`` objects and as PNG files looked at pixel by pixel, and atomic saving."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from matplotlib.image import AxesImage
+
+from scara_robust.cover.core import CoverResponse
+from scara_robust.errors import DesignFileError, RenderError
+from scara_robust.render.cover_plot import cover_figure, plot_cover_response
+from scara_robust.render.figures import new_figure, save_figure
+from scara_robust.render.joint_plot import (
+    JointFigureSettings,
+    joint_family_figure,
+    plot_joint_family,
+)
+from scara_robust.render.raster import FamilyStyle, column_extents, family_image
+from scara_robust.sim.core import SimulationResult
+
+from .pixels import coloured_fraction, non_background_fraction, panel_frames
+
+
+def brute_extents(u: np.ndarray, y: np.ndarray, n_columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max of the polyline in each column by sampling it 200 times per column."""
+    fine = np.linspace(0.0, 1.0, 200 * n_columns + 1)
+    inside = (fine >= u[0]) & (fine <= u[-1])
+    lo = np.full((y.shape[0], n_columns), np.nan)
+    hi = np.full((y.shape[0], n_columns), np.nan)
+    for v in range(y.shape[0]):
+        vals = np.interp(fine, u, y[v])
+        vals[~inside] = np.nan
+        col = np.minimum((fine * n_columns).astype(int), n_columns - 1)
+        for c in range(n_columns):
+            sel = vals[(col == c) | (np.arange(fine.size) == 200 * (c + 1))]
+            if np.isfinite(sel).any():
+                lo[v, c], hi[v, c] = np.nanmin(sel), np.nanmax(sel)
+    return lo, hi
+
+
+@pytest.mark.parametrize("n_samples", [7, 50, 2000])
+def test_column_extents_match_the_polyline(n_samples):
+    rng = np.random.default_rng(n_samples)
+    u = np.sort(np.r_[0.0, rng.uniform(0.0, 1.0, n_samples - 2), 1.0])
+    y = rng.normal(size=(3, n_samples)).cumsum(axis=1)
+    lo, hi = column_extents(u, y, 40)
+    ref_lo, ref_hi = brute_extents(u, y, 40)
+    # the brute force samples the polyline finely; the exact extents can only be wider by the
+    # sampling step of the reference
+    step = np.abs(np.diff(y, axis=1)).max() / 200 * n_samples
+    np.testing.assert_allclose(lo, ref_lo, atol=step + 1e-12)
+    np.testing.assert_allclose(hi, ref_hi, atol=step + 1e-12)
+    assert np.all(lo <= ref_lo + 1e-12) and np.all(hi >= ref_hi - 1e-12)
+
+
+def test_column_extents_of_a_partial_and_a_broken_curve():
+    u = np.linspace(0.3, 0.7, 101)  # the curve covers the middle of the axis
+    y = np.vstack([u, u])
+    y[1, 60:] = np.nan  # diverged: nothing after sample 59
+    lo, hi = column_extents(u, y, 8)
+    assert np.isnan(lo[0, :2]).all() and np.isnan(lo[0, 6:]).all()
+    np.testing.assert_allclose(lo[0, 2:6], [0.3, 0.375, 0.5, 0.625])
+    np.testing.assert_allclose(hi[0, 2:6], [0.375, 0.5, 0.625, 0.7])
+    assert np.isfinite(hi[1, 3]) and np.isnan(hi[1, 5])
+    # on a log axis the extents are log10 of the values
+    lo_log, _ = column_extents(u, 10.0 ** y[:1], 8, log=True)
+    np.testing.assert_allclose(lo_log[0, 2:6], lo[0, 2:6])
+
+
+def test_family_image_counts_overlaps():
+    x = np.linspace(0.0, 1.0, 11)
+    # two horizontal lines at y = 0.25 (twice, red and blue) and one at y = 0.75 (green)
+    curves = np.array([np.full(11, 0.25), np.full(11, 0.25), np.full(11, 0.75)])
+    colors = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
+    img = family_image(
+        x, curves, colors, size_px=(20, 8), xlim=(0, 1), ylim=(0, 1), style=FamilyStyle(0.5)
+    )
+    assert img.shape == (8, 20, 4)
+    np.testing.assert_allclose(img[2, :, 3], 0.75)  # 1 - (1 - 0.5)^2: two curves
+    np.testing.assert_allclose(img[2, :, :3], [[0.5, 0.0, 0.5]] * 20)  # their mean colour
+    np.testing.assert_allclose(img[6, :, 3], 0.5)
+    np.testing.assert_allclose(img[6, :, :3], [[0.0, 1.0, 0.0]] * 20)
+    untouched = np.delete(np.arange(8), [2, 6])
+    assert np.all(img[untouched, :, 3] == 0.0)
+    thick = family_image(
+        x, curves[2:], colors[2:], size_px=(20, 8), xlim=(0, 1), ylim=(0, 1),
+        style=FamilyStyle(1.0, line_px=3),
+    )  # fmt: skip
+    assert np.flatnonzero(thick[:, 0, 3]).tolist() == [5, 6, 7]
+
+
+def family(
+    n_vertices: int = 12, n_joints: int = 4, diverged: tuple[int, ...] = ()
+) -> SimulationResult:
+    t = np.linspace(0.0, 5.0, 2001)
+    r = np.sin(t)[:, None] * np.ones(n_joints)
+    gain = np.linspace(-0.3, 0.3, n_vertices)[:, None, None]
+    q = r[None] + gain * np.sin(3.0 * t)[None, :, None]
+    div = np.zeros(n_vertices, dtype=bool)
+    at = np.full(n_vertices, np.nan)
+    for v in diverged:
+        q[v, 1200:] = np.nan
+        div[v], at[v] = True, t[1200]
+    names = tuple(f"joint{j + 1}" for j in range(n_joints))
+    return SimulationResult(
+        t=t, q=q, qd=q, y_r=q, r=r, params=np.zeros((n_vertices, 1)), param_names=("m",),
+        payload_mass=np.linspace(1.0, 3.0, n_vertices), diverged=div, diverged_at=at,
+        structure="without", method="exponential", dt=1e-3, n_steps=t.size,
+        n_evaluations=t.size, joint_names=names, joint_types=("revolute",) * n_joints, urdf="",
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("n_joints", [4, 3, 1])
+def test_joint_figure_has_one_panel_per_joint(tmp_path, n_joints):
+    res = family(n_joints=n_joints)
+    fig = joint_family_figure(res, res.r)
+    assert isinstance(fig, Figure)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == n_joints
+    for ax in visible:
+        images = [a for a in ax.get_children() if isinstance(a, AxesImage)]
+        assert len(images) == 1  # the whole family is one artist
+        assert len(ax.lines) == 1  # M r
+    png = save_figure(fig, tmp_path / "joints.png")
+    frames = panel_frames(png)
+    assert len(frames) == n_joints
+    for box in frames:
+        assert coloured_fraction(png, box) > 0.02  # the viridis family is drawn in every panel
+
+
+def test_png_of_a_family_with_diverged_vertices(tmp_path):
+    res = family(diverged=(3,))
+    png = plot_joint_family(res, res.r, tmp_path / "sub" / "div.png", title="diverged case")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(panel_frames(png)) == 4
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(png).convert("RGB"), dtype=int)
+    red = (rgb[..., 0] > 150) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)
+    assert red.sum() > 200  # the diverged vertex, in red, until its divergence
+
+
+def test_joint_figure_into_given_axes():
+    res = family(n_joints=2)
+    fig = new_figure((8.0, 3.0), 100)
+    axes = fig.subplots(1, 3)
+    out = joint_family_figure(res, res.r, axes=axes[:2])
+    assert out is fig
+    assert [len(ax.images) for ax in axes] == [1, 1, 0]
+    with pytest.raises(RenderError, match="needs 2 axes"):
+        joint_family_figure(res, res.r, axes=axes)
+    with pytest.raises(RenderError, match="y_model"):
+        joint_family_figure(res, res.r[:, :1])
+
+
+def test_joint_figure_settings_change_the_image(tmp_path):
+    res = family()
+    small = JointFigureSettings(dpi=60.0)
+    a = save_figure(joint_family_figure(res, res.r, settings=small), tmp_path / "a.png")
+    b = save_figure(joint_family_figure(res, res.r), tmp_path / "b.png")
+    from PIL import Image
+
+    assert Image.open(a).size[0] * 2 == Image.open(b).size[0]
+
+
+def cover_data(n: int = 4, n_members: int = 30) -> CoverResponse:
+    w = np.geomspace(1e-2, 1e2, 120)
+    s = 1j * w[None, :, None]
+    size = np.linspace(0.05, 0.8, n_members)[:, None, None] * np.ones((1, 1, n))
+    err = np.abs(size * s / (s + 1.0))
+    bound = err.max(axis=0) * 1.2
+    return CoverResponse(
+        omega=w, error_diag=err, error_row=err, bound=bound, optimum_omega=w[::8],
+        optimum=bound[::8] / 1.1, paper=bound * 2, max_ratio=err.max(axis=(0, 2)) / bound.max(1),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("n", [4, 3])
+def test_cover_figure_panels_and_pixels(tmp_path, n):
+    fig = cover_figure(cover_data(n))
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == n + 1  # one per joint and the coverage ratio
+    assert all(ax.get_yscale() == "log" for ax in visible[:n])
+    png = plot_cover_response(cover_data(n), tmp_path / "cover.png")
+    frames = panel_frames(png)
+    assert len(frames) == n + 1
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(png).convert("RGB"), dtype=int)
+    red = (rgb[..., 0] > 180) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)
+    green = (rgb[..., 1] > 120) & (rgb[..., 0] < 90) & (rgb[..., 2] < 90)
+    with_bound = [b for b in frames if red[b[1] : b[3], b[0] : b[2]].sum() > 300]
+    with_ratio = [b for b in frames if green[b[1] : b[3], b[0] : b[2]].sum() > 300]
+    assert len(with_bound) == n and len(with_ratio) == 1  # joints: the fitted bound; ratio
+    for box in with_bound:  # and the grey family under it
+        assert non_background_fraction(png, box) > 0.1
+
+
+def test_cover_figure_into_given_axes():
+    fig = new_figure((6.0, 6.0), 80)
+    axes = fig.subplots(5, 1)
+    assert cover_figure(cover_data(4), axes=axes) is fig
+    with pytest.raises(RenderError, match="needs 5 axes"):
+        cover_figure(cover_data(4), axes=axes[:3])
+
+
+def test_save_figure_is_atomic_and_checks_the_name(tmp_path):
+    fig = joint_family_figure(family(n_joints=1), family(n_joints=1).r)
+    out = save_figure(fig, tmp_path / "f.svg")
+    assert out.read_text().lstrip().startswith("<?xml")
+    with pytest.raises(RenderError, match=r"\.png, \.pdf or \.svg"):
+        save_figure(fig, tmp_path / "f.jpeg")
+    (tmp_path / "dir.png").mkdir()
+    with pytest.raises(RenderError, match="folder"):
+        save_figure(fig, tmp_path / "dir.png")
+    with pytest.raises(DesignFileError, match="does not exist"):
+        save_figure(fig, tmp_path / "missing" / "f.png")
+
+    class Boom(Exception):
+        pass
+
+    def fail(*args, **kwargs):
+        raise Boom
+
+    fig.savefig = fail  # type: ignore[method-assign]
+    (tmp_path / "keep.png").write_bytes(b"old")
+    with pytest.raises(Boom):
+        save_figure(fig, tmp_path / "keep.png")
+    assert (tmp_path / "keep.png").read_bytes() == b"old"  # untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.png", "f.svg", "keep.png"]
