@@ -229,9 +229,10 @@ def axes_size_px(ax: Axes, oversample: int = 1) -> tuple[int, int]:
     fig = ax.get_figure()
     if fig is None:  # pragma: no cover - axes always belong to a figure
         raise RenderError("the axes belong to no figure.")
-    bbox = ax.get_position()
-    width_in, height_in = fig.get_size_inches()
-    dpi = float(fig.get_dpi()) * oversample
+    root = fig.figure  # the figure itself, or the one holding a subfigure
+    bbox = ax.get_position()  # fraction of the root figure
+    width_in, height_in = root.get_size_inches()
+    dpi = float(root.get_dpi()) * oversample
     return max(1, round(bbox.width * width_in * dpi)), max(1, round(bbox.height * height_in * dpi))
 
 
