@@ -33,11 +33,11 @@ from scara_robust.render.animate import (
     DEFAULT_VIEWS,
     AnimationResult,
     Track,
-    _json_for_script,
-    _quaternions_xyzw,
     animate_trajectories,
     build_animation,
+    json_for_script,
     nominal_vertex,
+    quaternions_xyzw,
     worst_vertex,
 )
 
@@ -131,8 +131,21 @@ def geometry(obj: dict[str, Any]) -> dict[str, Any]:
 
 
 def is_triangle_mesh(obj: dict[str, Any]) -> bool:
+    """A mesh drawn as itself: triangles, or the mesh file (STL, OBJ, DAE) for the viewer."""
     geo = geometry(obj)
+    if geo.get("type") == "_meshfile" or obj.get("object", {}).get("type") == "_meshfile_object":
+        return True
     return geo.get("type") == "BufferGeometry" and "index" in geo.get("data", {})
+
+
+def mesh_file_bytes(obj: dict[str, Any]) -> bytes:
+    """The embedded mesh file of a ``_meshfile`` / ``_meshfile_object`` object."""
+    data = (
+        obj["object"]["data"]
+        if obj["object"]["type"] == "_meshfile_object"
+        else geometry(obj)["data"]
+    )
+    return data.data if hasattr(data, "data") else str(data).encode()
 
 
 def sine_track(name: str, n: int = 4, horizon_s: float = 2.0, **kw: Any) -> Track:
@@ -225,12 +238,14 @@ def test_meshes_are_embedded_as_triangles():
     robot = load_robot(MESH_ARM)
     assert robot.warnings == ()
     page = build_animation(robot, [sine_track("arm")], fps=10)
-    meshes = {p: o for p, o in objects_of(page).items() if is_triangle_mesh(o)}
-    assert sorted(p.rsplit("/", 1)[1] for p in meshes) == ["01_link1_0", "02_link2_0"]
-    for obj in meshes.values():
-        attr = obj["geometries"][0]["data"]["attributes"]["position"]
-        xyz = np.frombuffer(attr["array"].data, dtype=np.float32)
-        assert xyz.size % 9 == 0 and xyz.size > 0
+    meshes = {p.rsplit("/", 1)[1]: o for p, o in objects_of(page).items() if is_triangle_mesh(o)}
+    assert sorted(meshes) == ["01_link1_0", "02_link2_0"]
+    # Pinocchio's converter embeds the files themselves, for the viewer's STL and OBJ loaders
+    assert geometry(meshes["01_link1_0"])["format"] == "stl"
+    assert geometry(meshes["02_link2_0"])["format"] == "obj"
+    folder = MESH_ARM.parent / "meshes"
+    assert mesh_file_bytes(meshes["01_link1_0"]) == (folder / "link1.stl").read_bytes()
+    assert mesh_file_bytes(meshes["02_link2_0"]) == (folder / "link2.obj").read_bytes()
     # the file names never reach the page
     assert "link1.stl" not in page and "link2.obj" not in page
 
@@ -276,10 +291,9 @@ def test_dae_mesh_is_drawn(tmp_path):
     assert robot.warnings == ()
     page = build_animation(robot, [sine_track("arm")], fps=5)
     flange = [o for p, o in objects_of(page).items() if p.endswith("link4_0")]
-    assert len(flange) == 1 and is_triangle_mesh(flange[0])
-    xyz = np.frombuffer(geometry(flange[0])["data"]["attributes"]["position"]["array"].data, "<f4")
-    assert xyz.size == 4 * 3 * 3  # 4 triangles, one vertex per corner
-    np.testing.assert_allclose(xyz.reshape(-1, 3).max(axis=0), [0.04, 0.04, 0.04], atol=1e-6)
+    assert len(flange) == 1 and flange[0]["object"]["type"] == "_meshfile_object"
+    assert flange[0]["object"]["format"] == "dae"  # drawn by the viewer's COLLADA loader
+    assert mesh_file_bytes(flange[0]) == (folder / "flange.dae").read_bytes()
 
 
 def test_quaternions_match_pinocchio():
@@ -288,7 +302,7 @@ def test_quaternions_match_pinocchio():
     rng = np.random.default_rng(3)
     rots = np.array([pin.Quaternion(*rng.normal(size=4)).normalized().matrix() for _ in range(200)])
     rots[:4] = [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
-    quats = _quaternions_xyzw(rots)
+    quats = quaternions_xyzw(rots)
     for r, q in zip(rots, quats, strict=True):
         expected = pin.Quaternion(r).coeffs()
         assert abs(float(np.dot(q, expected))) == pytest.approx(1.0, abs=1e-9)
@@ -558,7 +572,7 @@ def test_robot_name_is_data_not_markup(tmp_path, name):
 
 
 def test_json_for_script_escapes():
-    text = _json_for_script({"s": "</script>\u2028\u2029&<!--"})
+    text = json_for_script({"s": "</script>\u2028\u2029&<!--"})
     assert not set("<>&") & set(text)
     assert "\u2028" not in text and "\u2029" not in text
     assert json.loads(text) == {"s": "</script>\u2028\u2029&<!--"}
@@ -567,7 +581,7 @@ def test_json_for_script_escapes():
 @settings(max_examples=300, deadline=None)
 @given(st.text())
 def test_json_for_script_is_inert_for_any_text(text):
-    out = _json_for_script({"title": text, "tracks": [text]})
+    out = json_for_script({"title": text, "tracks": [text]})
     assert not set("<>&\u2028\u2029") & set(out)
     assert out.isascii()
     assert json.loads(out) == {"title": text, "tracks": [text]}
