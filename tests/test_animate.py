@@ -8,20 +8,15 @@ environment variable ``CI`` is set: then a missing browser is a failure.
 
 from __future__ import annotations
 
-import base64
 import json
-import os
 import re
 import shutil
 import socket
 import subprocess
-import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
-import umsgpack
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -29,7 +24,6 @@ from scara_robust.cases import sr60 as paper
 from scara_robust.errors import DesignFileError, RenderError, UnsafePathError
 from scara_robust.model.robot import load_robot
 from scara_robust.render.animate import (
-    CHROMIUM_HEADLESS_FLAGS,
     DEFAULT_VIEWS,
     AnimationResult,
     Track,
@@ -41,118 +35,35 @@ from scara_robust.render.animate import (
     worst_vertex,
 )
 
-from .conftest import DATA
+from .browser import (
+    BLUE,
+    ORANGE,
+    check_drawn,
+    chromium_or_skip,
+    dom_marks,
+    run_chromium,
+)
+from .render_helpers import (
+    MESH_ARM,
+    animation_of,
+    commands,
+    geometry,
+    is_triangle_mesh,
+    keyframes,
+    mesh_file_bytes,
+    objects_of,
+    page_data,
+    sine_track,
+    write_npz,
+)
 
-MESH_ARM = DATA / "mesh_arm" / "mesh_arm.urdf"
-SR60_PARAM_NAMES = ("m4", "Fv1", "Fv2", "Fv3", "Fv4")
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    return chromium_or_skip()
+
+
 HOSTILE = "</script><script>document.documentElement.setAttribute('data-pwned','1')</script>"
-
-
-# ----------------------------------------------------------------------------------------------
-# helpers
-# ----------------------------------------------------------------------------------------------
-
-
-def write_npz(
-    path: Path,
-    *,
-    urdf: Path | None = None,
-    horizon_s: float = 4.0,
-    dt: float = 0.02,
-    n_joints: int = 4,
-    param_names: tuple[str, ...] = SR60_PARAM_NAMES,
-    worst: int = 2,
-    with_keys: tuple[str, ...] = ("q_with",),
-    extra: dict[str, Any] | None = None,
-) -> dict[str, np.ndarray]:
-    """A synthetic trajectories.npz: 5 vertices, vertex ``worst`` with the largest error."""
-    t = np.arange(0.0, horizon_s + dt / 2, dt)
-    r = np.column_stack([np.sin(t)] * n_joints)
-    r[:, 2] = 0.05 * (1.0 - np.cos(t))
-    y_model = 0.9 * r
-    n_vertices = 5
-    params = np.array([[2.0 + 0.5 * v] + [0.5] * (len(param_names) - 1) for v in range(n_vertices)])
-    amplitude = np.array([0.01, 0.02, 0.1, 0.03, 0.05])
-    amplitude[[worst, int(np.argmax(amplitude))]] = amplitude[[int(np.argmax(amplitude)), worst]]
-    q_without = np.stack([y_model + a * np.sin(3.0 * t)[:, None] for a in amplitude])
-    q_without[:, :, 2] = np.clip(q_without[:, :, 2], 0.0, 0.2)
-    arrays: dict[str, np.ndarray] = {
-        "t": t,
-        "params": params,
-        "param_names": np.array(param_names),
-        "q_without": q_without,
-        "r": r,
-        "y_model": y_model,
-    }
-    for key in with_keys:
-        arrays[key] = y_model[None] + 0.1 * (q_without - y_model[None])
-    if urdf is not None:
-        arrays["urdf"] = np.array(str(urdf))
-    arrays.update(extra or {})
-    np.savez(path, **arrays)  # type: ignore[arg-type]
-    return arrays
-
-
-def page_data(page: str) -> dict[str, Any]:
-    """The JSON data block of a generated page."""
-    m = re.search(
-        r'<script type="application/json" id="scara-robust-data">(.*?)</script>', page, re.S
-    )
-    assert m is not None
-    return json.loads(m.group(1))
-
-
-def commands(page: str) -> list[dict[str, Any]]:
-    """The meshcat scene commands embedded in a page, decoded."""
-    return [umsgpack.unpackb(base64.b64decode(c)) for c in page_data(page)["commands"]]
-
-
-def animation_of(page: str) -> list[dict[str, Any]]:
-    anims = [c for c in commands(page) if c["type"] == "set_animation"]
-    assert len(anims) == 1
-    return anims[0]["animations"]
-
-
-def keyframes(clip: dict[str, Any], name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times [frames] and values ``(K, 3 or 4)`` of a clip's track (Float32Array-packed)."""
-    track = next(tr for tr in clip["tracks"] if tr["name"] == name)
-    times = np.frombuffer(track["times"].data, dtype="<f4")
-    values = np.frombuffer(track["values"].data, dtype="<f4").reshape(times.size, -1)
-    return times, values
-
-
-def objects_of(page: str) -> dict[str, dict[str, Any]]:
-    return {c["path"]: c["object"] for c in commands(page) if c["type"] == "set_object"}
-
-
-def geometry(obj: dict[str, Any]) -> dict[str, Any]:
-    """The (first) geometry of a lowered object, ``{}`` for sprites and such."""
-    return obj["geometries"][0] if obj.get("geometries") else {}
-
-
-def is_triangle_mesh(obj: dict[str, Any]) -> bool:
-    """A mesh drawn as itself: triangles, or the mesh file (STL, OBJ, DAE) for the viewer."""
-    geo = geometry(obj)
-    if geo.get("type") == "_meshfile" or obj.get("object", {}).get("type") == "_meshfile_object":
-        return True
-    return geo.get("type") == "BufferGeometry" and "index" in geo.get("data", {})
-
-
-def mesh_file_bytes(obj: dict[str, Any]) -> bytes:
-    """The embedded mesh file of a ``_meshfile`` / ``_meshfile_object`` object."""
-    data = (
-        obj["object"]["data"]
-        if obj["object"]["type"] == "_meshfile_object"
-        else geometry(obj)["data"]
-    )
-    return data.data if hasattr(data, "data") else str(data).encode()
-
-
-def sine_track(name: str, n: int = 4, horizon_s: float = 2.0, **kw: Any) -> Track:
-    t = np.linspace(0.0, horizon_s, 51)
-    q = np.column_stack([np.sin(t + k) for k in range(n)])
-    q[:, 2] = 0.05 + 0.05 * np.sin(t)
-    return Track(name=name, q=q, t=t, **kw)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -662,106 +573,6 @@ def test_missing_mesh_warns_and_draws_a_box(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # headless Chromium
 # ----------------------------------------------------------------------------------------------
-
-
-def find_chromium() -> str | None:
-    env = os.environ.get("SCARA_ROBUST_CHROMIUM")
-    if env:
-        return env
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-@pytest.fixture(scope="module")
-def chromium() -> str:
-    exe = find_chromium()
-    if exe is None:
-        if os.environ.get("CI"):
-            pytest.fail(
-                "CI is set but no Chromium was found (install chromium or set "
-                "SCARA_ROBUST_CHROMIUM=/path/to/chromium)"
-            )
-        pytest.skip("no Chromium found: install chromium or set SCARA_ROBUST_CHROMIUM")
-    return exe
-
-
-def run_chromium(exe: str, page: Path, *args: str, budget_ms: int = 4000) -> str:
-    with tempfile.TemporaryDirectory(prefix="scara-chromium-") as profile:
-        cmd = [
-            exe,
-            *CHROMIUM_HEADLESS_FLAGS,
-            f"--user-data-dir={profile}",
-            f"--virtual-time-budget={budget_ms}",
-            *args,
-            page.resolve().as_uri(),
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return proc.stdout
-
-
-def dom_marks(exe: str, page: Path) -> dict[str, str]:
-    dom = run_chromium(exe, page, "--dump-dom")
-    tag = re.search(r"<html[^>]*>", dom)
-    assert tag is not None
-    return dict(re.findall(r'(data-[a-z-]+)="([^"]*)"', tag.group(0)))
-
-
-def screenshot(exe: str, page: Path, out: Path, size: tuple[int, int] = (1000, 700)) -> np.ndarray:
-    from PIL import Image
-
-    run_chromium(exe, page, f"--screenshot={out}", f"--window-size={size[0]},{size[1]}")
-    return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
-
-
-def hidden_arms_copy(page: Path, out: Path) -> Path:
-    """The same page with the arms hidden (CSP removed so that the test's script may run)."""
-    text = page.read_text(encoding="utf-8")
-    text = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", text)
-    hide = '<script>viewer.scene_tree.find(["meshcat","scara"]).set_property("visible",false);</script>'
-    out.write_text(text.replace("</body>", hide + "</body>"), encoding="utf-8")
-    return out
-
-
-#: The viewer's control panel (dat.GUI, open by default) at the top right: width, height [px].
-GUI_PANEL_PX = (250, 320)
-
-
-def column_groups(mask: np.ndarray, gap_px: int = 50) -> int:
-    """Number of groups of image columns holding ``True`` pixels, split by gaps >= gap_px."""
-    cols = np.flatnonzero(mask.any(axis=0))
-    return 0 if cols.size == 0 else 1 + int(np.sum(np.diff(cols) >= gap_px))
-
-
-def check_drawn(
-    exe: str, page: Path, tmp_path: Path, n_arms: int, colors: dict[str, Any]
-) -> dict[str, str]:
-    """Assert that the viewer started, the clip plays and the arms are drawn; the DOM marks."""
-    marks = dom_marks(exe, page)
-    assert marks["data-scara-status"] == "ready", marks
-    assert int(marks["data-scara-clips"]) > 0
-    assert float(marks["data-scara-duration"]) > 1.0
-    # playback has started and advances with the (virtual) clock
-    assert 0.0 < float(marks.get("data-scara-time", "0")) <= float(marks["data-scara-duration"])
-    shot = screenshot(exe, page, tmp_path / "shot.png")
-    empty = screenshot(exe, hidden_arms_copy(page, tmp_path / "empty.html"), tmp_path / "e.png")
-    changed = np.abs(shot - empty).sum(axis=2) > 40  # pixels that only the arms explain
-    changed[: GUI_PANEL_PX[1], -GUI_PANEL_PX[0] :] = False  # the controls (their clock runs)
-    assert changed.mean() > 0.005, f"only {changed.mean():.4%} of the pixels show the robot"
-    for name, test in colors.items():
-        mask = np.zeros_like(changed)
-        mask[changed] = test(shot[changed])
-        assert mask.sum() > 30 * n_arms, f"too few {name} pixels where the robot is drawn"
-        # the colour shows up once per arm, side by side
-        assert column_groups(mask) == n_arms, f"{name}: expected {n_arms} arms"
-    return marks
-
-
-ORANGE = {"orange link 1": lambda px: (px[:, 0] > px[:, 1] + 40) & (px[:, 1] > px[:, 2] + 30)}
-BLUE = {"blue link 2": lambda px: (px[:, 2] > px[:, 0] + 60) & (px[:, 2] > px[:, 1] + 20)}
 
 
 @pytest.mark.browser

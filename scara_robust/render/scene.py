@@ -470,13 +470,18 @@ def build_scene(robot: Robot, tracks: Sequence[Track], settings: SceneSettings) 
     root = mcp.Path(("meshcat", _SCENE_ROOT))
     commands: list[dict[str, Any]] = []
     clips: list[dict[str, Any]] = []
+    references: dict[tuple[int, int, int], NDArray[np.float64]] = {}
     for ti, tr in enumerate(tracks):
         tk = time.perf_counter()
         key_frames = _key_frames(times.shape[0], settings.fps, tr.keyframe_fps)
         poses, tool_xyz = _placements(model, _resample(tr, times[key_frames]), tool)
         reference = None
-        if tr.q_reference is not None:
-            reference = _placements(model, _resample(tr, times[key_frames], "q_reference"), tool)[1]
+        if tr.q_reference is not None:  # arms usually share one reference: its path once
+            key = (id(tr.q_reference), id(tr.t), key_frames.size)
+            if key not in references:
+                sampled = _resample(tr, times[key_frames], "q_reference")
+                references[key] = _placements(model, sampled, tool)[1]
+            reference = references[key]
         timings["kinematics"] += time.perf_counter() - tk
         arm = _Arm(tr, root.append(slug(tr.name, ti)), key_frames, poses, tool_xyz)
         commands.append(mcc.SetTransform(_translation(tr.offset), arm.path).lower())
