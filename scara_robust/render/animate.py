@@ -204,6 +204,7 @@ class Animation:
         """
         out = check_output(path, inputs)
         try:
+            out.parent.mkdir(parents=True, exist_ok=True)
             return atomic_write_text(out, self.html)
         except OSError as exc:
             raise RenderError(f"cannot write '{out}': {exc.strerror or exc}.") from exc
@@ -538,7 +539,6 @@ def animate_trajectories(
     finally:
         data.close()
     t_built = time.perf_counter()
-    out.parent.mkdir(parents=True, exist_ok=True)
     animation.save(out, inputs=inputs)
     t_end = time.perf_counter()
     timings = {**animation.timings, "write": t_end - t_built, "total": t_end - t_start}

@@ -135,6 +135,7 @@ def serve_commands(
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "scara_robust.render.live_server"],
+        bufsize=0,  # unbuffered: select() then sees each line the server prints
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         stdin=subprocess.DEVNULL,
