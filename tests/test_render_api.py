@@ -8,6 +8,10 @@ import html
 import os
 import re
 import shutil
+import signal
+import subprocess
+import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -210,3 +214,32 @@ def test_live_viewer_serves_the_scene_on_loopback_only(sr60):
         not Path(f"/proc/{pid}/status").exists()
         or "zombie" in Path(f"/proc/{pid}/status").read_text()
     )
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc")
+def test_cli_animate_serve_until_ctrl_c(tmp_path):
+    write_npz(tmp_path / "tr.npz")
+    cmd = [sys.executable, "-m", "scara_robust", "animate", str(tmp_path / "tr.npz")]
+    cmd += ["--out", str(tmp_path / "a.html"), "--fps", "5", "--serve"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline() for _ in range(2)]
+        assert lines[0].startswith("animation written to")
+        url = re.search(r"live viewer at (http://127\.0\.0\.1:\d+/static/)", lines[1])
+        assert url is not None, lines
+        with urllib.request.urlopen(url.group(1), timeout=10) as reply:
+            assert reply.status == 200
+        assert (tmp_path / "a.html").is_file()  # the static page is written as always
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.stderr is not None and "Traceback" not in proc.stderr.read()
+    port = int(url.group(1).rsplit(":", 1)[1].split("/")[0])
+    deadline = time.monotonic() + 10
+    while listening_addresses(port) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert listening_addresses(port) == set()  # the server is gone with the command

@@ -121,6 +121,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="worst, nominal, all (ghosts), or a comma-separated list (default: worst,nominal)",
     )
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument(
+        "--serve",
+        action="store_true",
+        help="also show the scene in meshcat's live viewer on 127.0.0.1 until Ctrl-C",
+    )
     _add_urdf_options(p, payload=False)
     p.set_defaults(handler=_handler("animate"))
     return parser

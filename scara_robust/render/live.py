@@ -69,6 +69,13 @@ class LiveViewer:
         """The server's own static page of the current scene (meshcat's ``get_scene``)."""
         return str(self._window.get_scene())
 
+    def wait(self, timeout_s: float | None = None) -> None:
+        """Block until the server ends (or ``timeout_s`` [s] pass); Ctrl-C stops waiting."""
+        try:
+            self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pass
+
     def close(self) -> None:
         """Stop the server process (and its web server)."""
         if self.process.poll() is None:

@@ -8,6 +8,9 @@ The server prints ``zmq_url=...`` and ``web_url=...`` and runs until it is termi
 from __future__ import annotations
 
 import functools
+import os
+import threading
+import time
 import warnings
 from typing import Any
 
@@ -29,8 +32,21 @@ class LoopbackBridge(ZMQWebSocketBridge):
         return app
 
 
+def _exit_with_parent(period_s: float = 0.5) -> None:
+    """End this server when the process that started it is gone (even if it was killed)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period_s)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def main() -> None:
     """Start the bridge on free ports, print its addresses, serve until terminated."""
+    _exit_with_parent()
     bridge = LoopbackBridge(host=LOOPBACK)
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)

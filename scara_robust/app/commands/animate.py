@@ -28,4 +28,8 @@ def run(args: argparse.Namespace) -> int:
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(f"animation written to {Path(res.path).resolve()} ({res.size_bytes / 1e6:.2f} MB)")
+    if getattr(args, "serve", False) and res.animation is not None:
+        with res.animation.serve() as viewer:
+            print(f"live viewer at {viewer.url} (Ctrl-C to stop)", flush=True)
+            viewer.wait()
     return 0
