@@ -1,9 +1,12 @@
 """Size and speed of the HTML animation (printed, never asserted).
 
-Target (issue 6): a 20 s, two-arm animation at 30 fps is under 10 MB and generated in under 2 s.
-Run ``python benchmarks/bench_animate.py`` (add ``--keep DIR`` to keep the files). The input is a
+Targets: a 20 s animation at 30 fps of the reproduce default (worst pair plus nominal, three
+arms) stays near 1.3 MB and 0.2 s; any view is under 10 MB and 2 s. Run
+``python benchmarks/bench_animate.py`` (add ``--keep DIR`` to keep the files). The input is a
 synthetic ``trajectories.npz`` of the bundled SR 60 with the simulation's sampling (1 ms, 20 s,
-3^5 = 243 vertices), so that loading the file is part of the figure.
+3^5 = 243 vertices), so that loading the file is part of the figure; the last case builds the
+same animation from the arrays in memory (what ``reproduce`` can do instead of writing the file
+and reading it back).
 """
 
 from __future__ import annotations
@@ -51,7 +54,9 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, default=None, help="write the files into this folder")
     args = parser.parse_args()
     t_import = time.perf_counter()
-    from scara_robust.render.animate import animate_trajectories
+    from scara_robust.cases import sr60 as paper
+    from scara_robust.model.robot import load_robot
+    from scara_robust.render.animate import animate_arrays, animate_trajectories
 
     t_import = time.perf_counter() - t_import
     with tempfile.TemporaryDirectory() as tmp:
@@ -81,6 +86,15 @@ def main() -> None:
                 f"{label:46s} {res.size_bytes / 1e6:6.2f} MB  {wall:5.2f} s  "
                 f"{res.n_frames} frames  [{verdict}]  ({stages})"
             )
+        arrays = dict(np.load(npz))
+        robot = load_robot(paper.sr60_urdf_path())
+        t0 = time.perf_counter()
+        anim = animate_arrays(robot, arrays)
+        wall = time.perf_counter() - t0
+        print(
+            f"{'worst + nominal from memory (animate_arrays)':46s} {anim.size_bytes / 1e6:6.2f} MB"
+            f"  {wall:5.2f} s  {anim.n_frames} frames  (no file written or read)"
+        )
 
 
 if __name__ == "__main__":

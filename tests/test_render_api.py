@@ -243,3 +243,24 @@ def test_cli_animate_serve_until_ctrl_c(tmp_path):
     while listening_addresses(port) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert listening_addresses(port) == set()  # the server is gone with the command
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "random", "member"])
+def test_damaged_trajectories_files_are_one_clear_error(tmp_path, damage):
+    npz = tmp_path / "tr.npz"
+    write_npz(npz)
+    data = npz.read_bytes()
+    if damage == "empty":
+        npz.write_bytes(b"")
+    elif damage == "truncated":
+        npz.write_bytes(data[: len(data) // 2])
+    elif damage == "random":
+        npz.write_bytes(np.random.default_rng(0).bytes(4096))
+    else:  # a member's bytes damaged after its header: the zip directory is intact
+        start = data.index(b"q_without.npy") + 200
+        npz.write_bytes(data[:start] + bytes(200) + data[start + 200 :])
+    with pytest.raises(Exception) as info:
+        animate_trajectories(npz, tmp_path / "a.html", fps=5)
+    assert type(info.value).__module__ == "scara_robust.errors", repr(info.value)
+    assert "\n" not in str(info.value)
+    assert not (tmp_path / "a.html").exists()
