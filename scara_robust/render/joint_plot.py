@@ -9,6 +9,7 @@ one image (:mod:`scara_robust.render.raster`), not one artist per vertex.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,8 +77,12 @@ def _vertex_colors(masses: NDArray[np.float64], cmap: str) -> tuple[NDArray, flo
 
 def _limits(lo: NDArray[np.float64], hi: NDArray[np.float64], ym: NDArray[np.float64]) -> tuple:
     """Axis limits holding every extent and ``M r``, with 5 % margins."""
-    values = np.concatenate([lo[np.isfinite(lo)], hi[np.isfinite(hi)], ym[np.isfinite(ym)]])
-    bottom, top = (float(values.min()), float(values.max())) if values.size else (-1.0, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: every vertex diverged
+        bottom = float(np.nanmin([np.nanmin(lo), np.nanmin(ym)]))
+        top = float(np.nanmax([np.nanmax(hi), np.nanmax(ym)]))
+    if not (math.isfinite(bottom) and math.isfinite(top)):
+        bottom, top = -1.0, 1.0
     span = top - bottom if top > bottom else max(1.0, abs(top))
     return bottom - 0.05 * span, top + 0.05 * span
 

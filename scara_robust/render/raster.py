@@ -114,14 +114,14 @@ def column_extents(
         samples = curves if idx.size == u.size else curves[:, idx]
         starts = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
         which = cols[starts]
+        # every column holds samples (dense data): a slice, not a fancy index
+        sel = slice(None) if which.size == n_columns else which
         # reduced in data units, then transformed (log10 is monotone); a column holding a NaN
         # sample keeps only its edge values (fmin/fmax ignore the NaN)
-        lo[:, which] = np.fmin(
-            lo[:, which], _transformed(np.minimum.reduceat(samples, starts, 1), log)
-        )
-        hi[:, which] = np.fmax(
-            hi[:, which], _transformed(np.maximum.reduceat(samples, starts, 1), log)
-        )
+        sample_lo = _transformed(np.minimum.reduceat(samples, starts, 1), log)
+        sample_hi = _transformed(np.maximum.reduceat(samples, starts, 1), log)
+        lo[:, sel] = np.fmin(lo[:, sel], sample_lo)
+        hi[:, sel] = np.fmax(hi[:, sel], sample_hi)
     return lo, hi
 
 
@@ -167,19 +167,19 @@ def extents_image(
     r0 = np.clip(np.floor(lo_px[reach] - pad), 0, height - 1).astype(np.int64)
     r1 = np.clip(np.floor(hi_px[reach] + pad), 0, height - 1).astype(np.int64) + 1
     # difference arrays along the rows: +1 where a span starts, -1 one past its end
-    n_cells = (height + 1) * width
+    cells = (height + 1) * width
     starts, ends = r0 * width + c_idx, r1 * width + c_idx
 
     def accumulate(weights: NDArray[np.float64] | None) -> NDArray[np.float64]:
-        d = np.bincount(starts, weights, n_cells) - np.bincount(ends, weights, n_cells)
+        d = np.bincount(starts, weights, cells) - np.bincount(ends, weights, cells)
         return np.cumsum(d.reshape(height + 1, width), axis=0)[:height]
 
-    count = accumulate(None)
-    image = np.zeros((height, width, 4))
-    covered = count > 0.5
+    count = accumulate(None).astype(float)
+    inverse = np.divide(1.0, count, out=np.zeros_like(count), where=count > 0.5)
+    image = np.empty((height, width, 4))
     for ch in range(3):
-        image[..., ch][covered] = accumulate(rgb[v_idx, ch])[covered] / count[covered]
-    image[..., 3] = 1.0 - (1.0 - style.alpha) ** np.maximum(count, 0.0)
+        image[..., ch] = accumulate(rgb[v_idx, ch]) * inverse  # mean colour of the curves
+    image[..., 3] = 1.0 - np.power(1.0 - style.alpha, np.maximum(count, 0.0))
     return image
 
 
@@ -247,7 +247,8 @@ def place_image(ax: Axes, image: NDArray[np.float64], *, smooth: bool, zorder: f
         transform=ax.transAxes,
         zorder=zorder,
     )
-    artist.set_data(image)
+    # 8-bit RGBA: what Agg composites anyway, and much cheaper to resample than floats
+    artist.set_data(np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8))
     ax.add_image(artist)
     return artist
 
