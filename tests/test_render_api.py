@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scara_robust.errors import RenderError
+from scara_robust.errors import OutputPathError, RenderError
 from scara_robust.io.trajectories import save_trajectories
 from scara_robust.render import animate as animate_module
 from scara_robust.render.animate import (
@@ -126,7 +126,7 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, monkeyp
     before = {p: p.read_bytes() for p in (npz, urdf, folder / "meshes" / "link1.stl")}
     if how != "mesh":  # the mesh is known only once the URDF is read
         monkeypatch.setattr(animate_module, "load_robot", lambda *a, **k: pytest.fail("work done"))
-    with pytest.raises(RenderError, match="is the input file"):
+    with pytest.raises(OutputPathError, match="is the input file"):
         animate_trajectories(npz, out, urdf=urdf if how == "urdf" else None)
     assert {p: p.read_bytes() for p in before} == before  # every input byte-identical
 
@@ -134,19 +134,19 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, monkeyp
 def test_output_folders_are_checked(tmp_path, sr60):
     write_npz(tmp_path / "tr.npz")
     (tmp_path / "dir.html").mkdir()
-    with pytest.raises(RenderError, match="is a folder"):
+    with pytest.raises(OutputPathError, match="is a folder"):
         animate_trajectories(tmp_path / "tr.npz", tmp_path / "dir.html")
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
     try:
         if not os.access(locked, os.W_OK):  # root may write anyway
-            with pytest.raises(RenderError, match="not writable"):
+            with pytest.raises(OutputPathError, match="not writable"):
                 animate_trajectories(tmp_path / "tr.npz", locked / "a.html")
     finally:
         locked.chmod(0o700)
     anim = make_animation(sr60, [sine_track("a")])
-    with pytest.raises(RenderError, match="is the input file"):
+    with pytest.raises(OutputPathError, match="is the input file"):
         anim.save(tmp_path / "tr.npz", inputs=[tmp_path / "tr.npz"])
     assert anim.save(tmp_path / "sub" / "a.html").read_text() == anim.html
 

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import DesignFileError, RenderError
+from ..errors import DesignFileError, OutputPathError, RenderError
 from ..io.files import atomic_write_text
 from ..model.bundled import bundled_urdf
 from ..model.robot import Robot, load_robot
@@ -199,8 +199,10 @@ class Animation:
 
         Raises
         ------
+        OutputPathError
+            ``path`` is one of ``inputs``, a folder, or in a folder that cannot be written.
         RenderError
-            ``path`` is one of ``inputs``, a folder, or cannot be written.
+            The file cannot be written.
         """
         out = check_output(path, inputs)
         try:
@@ -277,12 +279,12 @@ def check_output(path: str | Path, inputs: Sequence[str | Path]) -> Path:
 
     Raises
     ------
-    RenderError
+    OutputPathError
         With what to do instead.
     """
     out = Path(path)
     if out.is_dir():
-        raise RenderError(f"the output '{out}' is a folder; name an .html file.")
+        raise OutputPathError(f"the output '{out}' is a folder; name an .html file.")
     target = out.resolve()
     for given in inputs:
         src = Path(given)
@@ -290,14 +292,16 @@ def check_output(path: str | Path, inputs: Sequence[str | Path]) -> Path:
         if not same and out.exists() and src.exists():
             same = os.path.samefile(out, src)
         if same:
-            raise RenderError(
+            raise OutputPathError(
                 f"the output '{out}' is the input file '{src}'; write the animation to another "
                 "file (for example animation.html beside it)."
             )
     folder = target.parent
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is None or not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise RenderError(f"cannot write '{out}': folder '{existing or folder}' is not writable.")
+        raise OutputPathError(
+            f"cannot write '{out}': folder '{existing or folder}' is not writable."
+        )
     return out
 
 
@@ -510,9 +514,10 @@ def animate_trajectories(
 
     Raises
     ------
+    OutputPathError
+        The output is an input file, a folder or not writable (checked before any work).
     RenderError
-        The output is an input file, a folder or not writable (checked before any work), or the
-        animation cannot be drawn.
+        The animation cannot be drawn.
     DesignFileError
         The npz is missing, unreadable or inconsistent.
     UnsafePathError
