@@ -261,3 +261,79 @@ def test_browser_draws_every_shape_as_itself(chromium, tmp_path):
     assert 1.7 < aspect["stl_scaled"] < 2.3, found
     # the DAE is drawn in the magenta of its own material (the URDF gives it none)
     assert fill["dae"] > 0.85, found
+
+
+def textured_quad_dae(texture: str) -> str:
+    """A COLLADA square (0.3 m, facing +x) whose colour comes from a texture image only."""
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
+  <library_images><image id="img"><init_from>{texture}</init_from></image></library_images>
+  <library_effects><effect id="fx"><profile_COMMON>
+    <newparam sid="surf"><surface type="2D"><init_from>img</init_from></surface></newparam>
+    <newparam sid="samp"><sampler2D><source>surf</source></sampler2D></newparam>
+    <technique sid="common"><lambert><emission><color>0.3 0.3 0.3 1</color></emission>
+      <diffuse><texture texture="samp" texcoord="UV"/></diffuse></lambert></technique>
+  </profile_COMMON></effect></library_effects>
+  <library_materials><material id="mat"><instance_effect url="#fx"/></material></library_materials>
+  <library_geometries><geometry id="g"><mesh>
+    <source id="pos"><float_array id="pos-a" count="12">0 -0.15 -0.15 0 0.15 -0.15 0 0.15 0.15 0 -0.15 0.15</float_array>
+      <technique_common><accessor source="#pos-a" count="4" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common></source>
+    <source id="uv"><float_array id="uv-a" count="8">0 0 1 0 1 1 0 1</float_array>
+      <technique_common><accessor source="#uv-a" count="4" stride="2">
+        <param name="S" type="float"/><param name="T" type="float"/>
+      </accessor></technique_common></source>
+    <vertices id="vtx"><input semantic="POSITION" source="#pos"/></vertices>
+    <triangles material="m" count="4">
+      <input semantic="VERTEX" source="#vtx" offset="0"/>
+      <input semantic="TEXCOORD" source="#uv" offset="1" set="0"/>
+      <p>0 0 1 1 2 2 0 0 2 2 3 3 0 0 2 2 1 1 0 0 3 3 2 2</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="s"><node id="n"><instance_geometry url="#g">
+    <bind_material><technique_common><instance_material symbol="m" target="#mat">
+      <bind_vertex_input semantic="UV" input_semantic="TEXCOORD" input_set="0"/>
+    </instance_material></technique_common></bind_material></instance_geometry></node>
+  </visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#s"/></scene>
+</COLLADA>
+"""
+
+
+@pytest.mark.browser
+def test_browser_draws_a_collada_texture_under_the_page_csp(chromium, tmp_path):
+    from PIL import Image
+
+    folder = tmp_path / "tex"
+    (folder / "textures").mkdir(parents=True)
+    Image.new("RGB", (4, 4), (20, 200, 40)).save(folder / "textures" / "green.png")
+    (folder / "quad.dae").write_text(textured_quad_dae("textures/green.png"))
+    urdf = folder / "quad.urdf"
+    urdf.write_text(
+        """<?xml version="1.0"?><robot name="quad"><link name="base">
+  <visual><geometry><mesh filename="quad.dae"/></geometry></visual></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 -1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l1"><inertial><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l2"><inertial><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+</robot>"""
+    )
+    robot = load_robot(urdf, payload=None)
+    t = np.linspace(0.0, 1.0, 11)
+    track = Track("quad", np.zeros((t.size, 2)), t, show_label=False, show_path=False)
+    scene = SceneSettings(fps=10, camera_position=(1.2, 0.0, 0.0))
+    animation = make_animation(robot, [track], AnimationSettings(scene=scene))
+    assert animation.warnings == ()
+    page = animation.save(tmp_path / "quad.html")
+    assert "default-src 'none'" in page.read_text()  # the CSP of every page
+    shot = screenshot(chromium, page, tmp_path / "quad.png").copy()
+    shot[: GUI_PANEL_PX[1], -GUI_PANEL_PX[0] :] = 255
+    green = silhouette(shot.astype(np.uint8), 128.0, tol_deg=20.0)
+    count, fill, aspect = measure(green)
+    assert count > 2000, f"the texture's green is not drawn ({count} pixels)"
+    assert fill > 0.85 and 0.8 < aspect < 1.25  # the square, in the texture's colour

@@ -135,7 +135,8 @@ def _collada_problem(path: Path, allow_outside: bool) -> str | None:
     except Exception as exc:  # defusedxml's errors, ParseError, OSError: all mean "refuse"
         return f"cannot be parsed safely ({type(exc).__name__})"
     folder = path.resolve().parent
-    for element in root.iter(f"{_COLLADA_NS}init_from"):
+    images = root.iter(f"{_COLLADA_NS}library_images")  # what the converter embeds
+    for element in (e for lib in images for e in lib.iter(f"{_COLLADA_NS}init_from")):
         text = (element.text or "").strip()
         if not text:
             continue
