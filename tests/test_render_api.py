@@ -264,3 +264,17 @@ def test_damaged_trajectories_files_are_one_clear_error(tmp_path, damage):
     assert type(info.value).__module__ == "scara_robust.errors", repr(info.value)
     assert "\n" not in str(info.value)
     assert not (tmp_path / "a.html").exists()
+
+
+def test_view_selection_keeps_the_old_unpacking_and_keywords(tmp_path):
+    from scara_robust.render.tracks import ViewSelection, ViewSettings, tracks_for_views
+
+    arrays = write_npz(tmp_path / "tr.npz", worst=0)
+    selection = tracks_for_views(arrays, ["all"], max_ghosts=2)
+    assert isinstance(selection, ViewSelection)
+    tracks, warnings = tracks_for_views(arrays, ["all"], settings=ViewSettings(max_ghosts=2))
+    assert [t.name for t in tracks] == [t.name for t in selection.tracks]
+    assert sum(t.name.startswith("ghost") for t in tracks) == 2 * 2
+    assert any("max_ghosts" in w for w in warnings)
+    with pytest.raises(RenderError, match="unknown view option"):
+        tracks_for_views(arrays, ["worst"], colour="red")
