@@ -229,22 +229,27 @@ def measure(mask: np.ndarray) -> tuple[int, float, float]:
     return int(rows.size), rows.size / float(width * height), width / float(height)
 
 
-@pytest.mark.browser
-def test_browser_draws_every_shape_as_itself(chromium, tmp_path):
-    robot = shapes_arm(tmp_path / "arm")
+def still_shot(chromium: str, robot: Robot, folder: Path, distance_m: float) -> np.ndarray:
+    """Screenshot of ``robot`` at rest, seen along -x from ``distance_m`` (controls blanked)."""
     t = np.linspace(0.0, 1.0, 11)
-    track = Track("shapes", np.zeros((t.size, 2)), t, show_label=False, show_path=False)
-    # look along -x from 2.6 m at the height of the shapes: y to the left, z up
-    scene = SceneSettings(fps=10, camera_position=(2.6, 0.0, 0.0))
+    track = Track("still", np.zeros((t.size, robot.n)), t, show_label=False, show_path=False)
+    scene = SceneSettings(fps=10, camera_position=(distance_m, 0.0, 0.0))
     animation = make_animation(robot, [track], AnimationSettings(scene=scene))
     assert animation.warnings == ()
-    page = animation.save(tmp_path / "shapes.html")
-    shot = screenshot(chromium, page, tmp_path / "shapes.png")
-    shot = shot.copy()
+    page = animation.save(folder / "still.html")
+    assert "default-src 'none'" in page.read_text()  # the CSP of every page
+    shot = screenshot(chromium, page, folder / "still.png").copy()
     shot[: GUI_PANEL_PX[1], -GUI_PANEL_PX[0] :] = 255  # the controls
+    return shot.astype(np.uint8)
+
+
+@pytest.mark.browser
+def test_browser_draws_every_shape_as_itself(chromium, tmp_path):
+    # look along -x from 2.6 m at the height of the shapes: y to the left, z up
+    shot = still_shot(chromium, shapes_arm(tmp_path / "arm"), tmp_path, 2.6)
     found = {}
     for name, (hue, _) in SHAPES.items():
-        found[name] = measure(silhouette(shot.astype(np.uint8), hue))
+        found[name] = measure(silhouette(shot, hue))
     for name, (count, _, _) in found.items():
         assert count > 300, f"{name} is not drawn ({count} pixels): {found}"
     fill = {k: v[1] for k, v in found.items()}
@@ -323,17 +328,8 @@ def test_browser_draws_a_collada_texture_under_the_page_csp(chromium, tmp_path):
     <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
 </robot>"""
     )
-    robot = load_robot(urdf, payload=None)
-    t = np.linspace(0.0, 1.0, 11)
-    track = Track("quad", np.zeros((t.size, 2)), t, show_label=False, show_path=False)
-    scene = SceneSettings(fps=10, camera_position=(1.2, 0.0, 0.0))
-    animation = make_animation(robot, [track], AnimationSettings(scene=scene))
-    assert animation.warnings == ()
-    page = animation.save(tmp_path / "quad.html")
-    assert "default-src 'none'" in page.read_text()  # the CSP of every page
-    shot = screenshot(chromium, page, tmp_path / "quad.png").copy()
-    shot[: GUI_PANEL_PX[1], -GUI_PANEL_PX[0] :] = 255
-    green = silhouette(shot.astype(np.uint8), 128.0, tol_deg=20.0)
+    shot = still_shot(chromium, load_robot(urdf, payload=None), tmp_path, 1.2)
+    green = silhouette(shot, 128.0, tol_deg=20.0)
     count, fill, aspect = measure(green)
     assert count > 2000, f"the texture's green is not drawn ({count} pixels)"
     assert fill > 0.85 and 0.8 < aspect < 1.25  # the square, in the texture's colour
