@@ -55,9 +55,6 @@ MAX_PUBLIC_PARAMS = 8
 
 #: Functions still over a limit, each with its reason. Keep this list short.
 LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
-    "scara_robust.cover.core.fit_magnitude_overbound": "to split into named steps (issue 12)",
-    "scara_robust.cover.core.fit_cover": "to split into named steps (issue 12)",
-    "scara_robust.cover.core._barrier_trace": "to split into named steps (issue 12)",
     "scara_robust.lti.linearize.linearize_family": "to split into named steps (issue 12)",
     "scara_robust.model.robot.load_robot": "to split into named steps (issue 12)",
     "scara_robust.sim.core.simulate_grid": "to split into named steps (issue 12)",
@@ -65,9 +62,6 @@ LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
     "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",
 }
 MANY_PARAMS_ALLOWED: dict[str, str] = {
-    "scara_robust.cover.core.optimal_scalings": "to take a settings object (issue 12)",
-    "scara_robust.cover.core.fit_magnitude_overbound": "to take a settings object (issue 12)",
-    "scara_robust.cover.core.fit_cover": "to take a settings object (issue 12)",
     "scara_robust.lti.linearize.residual_bound": "to take a settings object (issue 12)",
     "scara_robust.lti.linearize.linearize_family": "to take a settings object (issue 12)",
     "scara_robust.model.robot.load_robot": "to take a settings object (issue 12)",
@@ -79,7 +73,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
 }
 #: Function-level imports still to move (to be emptied).
 LOCAL_IMPORTS_ALLOWED: set[str] = {
-    "scara_robust.cover.core:scipy.linalg",
     "scara_robust.model.uncertainty:json",
     "scara_robust.model.uncertainty:tomllib",
     "scara_robust.sim.core:tqdm.auto",

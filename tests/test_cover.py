@@ -9,9 +9,10 @@ import control
 import numpy as np
 import pytest
 
+from scara_robust import cover as cv
 from scara_robust.cases import sr60 as paper
 from scara_robust.cases.sr60 import PAPER_W1, PAPER_W2
-from scara_robust.cover import core as cv
+from scara_robust.cover import CoverSettings
 from scara_robust.errors import CoverError, ParameterError
 from scara_robust.lti import linearize
 from scara_robust.model.robot import Payload
@@ -143,7 +144,8 @@ def test_relative_errors_recover_known_perturbation() -> None:
 def test_scalar_optimum_matches_closed_form() -> None:
     G0, fam = _scalar_family()
     omega = np.geomspace(1e-3, 1e3, 41)
-    w1, w2 = cv.optimal_scalings(cv.relative_errors(G0, fam, omega))
+    opt = cv.optimal_scalings(cv.relative_errors(G0, fam, omega))
+    w1, w2 = opt.w1, opt.w2
     exact = _closed_form_bound(omega)
     prod = w1[:, 0] * w2[:, 0]
     # feasible (never below the closed form) and optimal to the barrier's duality gap
@@ -160,7 +162,8 @@ def test_diagonal_family_optimum_is_per_joint_maximum() -> None:
     idx = np.arange(3)
     E[:, :, idx, idx] = rng.normal(size=(15, 6, 3)) + 1j * rng.normal(size=(15, 6, 3))
     E[:, :, 2, 2] *= 1e-3  # very different scales per joint
-    w1, w2 = cv.optimal_scalings(E)
+    opt = cv.optimal_scalings(E)
+    w1, w2 = opt.w1, opt.w2
     expected = np.abs(E[:, :, idx, idx]).max(axis=0)
     ratio = w1 * w2 / expected
     assert np.all(ratio >= 1 - 1e-9)  # strictly feasible barrier iterate: never below
@@ -176,7 +179,8 @@ def test_coupled_optimum_matches_cvxpy_sdp() -> None:
     rng = np.random.default_rng(7)
     V, F, n = 12, 3, 3
     E = 0.3 * (rng.normal(size=(V, F, n, n)) + 1j * rng.normal(size=(V, F, n, n)))
-    w1, w2 = cv.optimal_scalings(E)
+    opt = cv.optimal_scalings(E)
+    w1, w2 = opt.w1, opt.w2
     for f in range(F):
         x1 = cp.Variable(n, nonneg=True)
         x2 = cp.Variable(n, nonneg=True)
@@ -202,7 +206,7 @@ def test_coupled_optimum_matches_cvxpy_sdp() -> None:
 def test_overbound_recovers_rational_target() -> None:
     omega = np.geomspace(1e-2, 1e3, 80)
     target = np.abs((1j * omega + 1.0) / (1j * omega + 10.0))  # order 1, stable, min phase
-    W = cv.fit_magnitude_overbound(omega, target, 1, tol_db=0.05)
+    W = cv.fit_magnitude_overbound(omega, target, 1, settings=cv.OverboundSettings(tol_db=0.05))
     mag = np.abs(np.asarray(W(1j * omega))).ravel()
     assert np.all(mag >= target * (1 - 1e-9))
     assert np.max(20 * np.log10(mag / target)) < 0.3  # [dB]
@@ -229,7 +233,7 @@ def test_overbound_rejects_negative_order() -> None:
 
 def test_scalar_cover_recovers_closed_form_bound() -> None:
     G0, fam = _scalar_family()
-    res = cv.fit_cover(G0, fam, order=2)
+    res = cv.fit_cover(G0, fam, settings=CoverSettings(order=2))
     omega = res.check.omega[(res.check.omega > 0) & (res.check.omega < 1e5)]
     exact = _closed_form_bound(omega)
     prod = res.product_magnitude(omega)[:, 0]
@@ -286,7 +290,12 @@ def test_check_detects_undersized_weights(corners: Family, corner_cover: cv.Cove
 
 def test_refit_always_returns_a_verified_cover(corners: Family) -> None:
     # a fit grid far too coarse: the check grid fails, the refit loop must repair it
-    res = cv.fit_cover(corners.G0, corners.vertices, omega=np.geomspace(1e-3, 1e3, 5), margin=1.0)
+    res = cv.fit_cover(
+        corners.G0,
+        corners.vertices,
+        omega=np.geomspace(1e-3, 1e3, 5),
+        settings=CoverSettings(margin=1.0),
+    )
     assert res.covered_fraction == 1.0
     assert res.refits >= 1 and len(res.refit_log) >= 1
 
@@ -334,7 +343,7 @@ def test_mismatched_dimensions_are_rejected(corners: Family) -> None:
 
 def test_negative_order_is_rejected(corners: Family) -> None:
     with pytest.raises(ParameterError, match="order must be a non-negative integer"):
-        cv.fit_cover(corners.G0, corners.vertices, order=-1)
+        CoverSettings(order=-1)
 
 
 @pytest.mark.parametrize(
@@ -343,7 +352,10 @@ def test_negative_order_is_rejected(corners: Family) -> None:
 )
 def test_bad_options_are_rejected(corners: Family, kwargs, match) -> None:
     with pytest.raises(ParameterError, match=match):
-        cv.fit_cover(corners.G0, corners.vertices[:2], **kwargs)
+        if "kind" in kwargs:
+            cv.fit_cover(corners.G0, corners.vertices[:2], **kwargs)
+        else:
+            cv.fit_cover(corners.G0, corners.vertices[:2], settings=CoverSettings(**kwargs))
 
 
 def test_g0_with_imaginary_axis_zero_is_rejected() -> None:
@@ -386,7 +398,10 @@ def test_validation_outside_the_grid_is_reported_or_refitted(corners: Family) ->
     # cover of the corners: reported as such, or folded in and refitted
     other = sr60_family(levels=2, radius_of_gyration=0.26).vertices[:6]
     rep = cv.fit_cover(
-        corners.G0, corners.vertices, validation_family=other, refit_on_validation=False
+        corners.G0,
+        corners.vertices,
+        validation_family=other,
+        settings=CoverSettings(refit_on_validation=False),
     )
     assert rep.covered_fraction == 1.0
     assert rep.validation is not None and rep.validation.covered_fraction < 1.0
@@ -426,7 +441,10 @@ def test_sr60_table1_cover_as_the_issue_asks() -> None:
     """
     fam = sr60_family(levels=3, n_samples=200, seed=0)
     res = cv.fit_cover(
-        fam.G0, fam.vertices, validation_family=fam.samples, refit_on_validation=False
+        fam.G0,
+        fam.vertices,
+        validation_family=fam.samples,
+        settings=CoverSettings(refit_on_validation=False),
     )
     assert res.covered_fraction == 1.0 and res.max_ratio <= 1.0
     assert res.validation is not None and res.validation.covered_fraction >= 0.98

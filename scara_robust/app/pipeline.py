@@ -21,9 +21,9 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from .. import _lazy
+from .. import cover as cover_mod
 from .._version import __version__
 from ..cases import sr60 as paper
-from ..cover import core as cover_mod
 from ..errors import ParameterError
 from ..io.design import ControllerSpec, Design, RobotSpec
 from ..lti import linearize
@@ -491,8 +491,8 @@ def _cover_step(lin: _Linearized, settings: DesignSettings) -> cover_mod.CoverRe
     return cover_mod.fit_cover(
         lin.family.G0,
         lin.family.systems,
-        order=settings.cover_order,
         omega=settings.fit_omega,
+        settings=cover_mod.CoverSettings(order=settings.cover_order),
         validation_family=None if lin.validation is None else lin.validation.systems,
     )
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from ..cover.core import CoverComparison, CoverResult, compare_weights
+from ..cover import CoverComparison, CoverResult, compare_weights
 from ..errors import ParameterError
 from ..lti.tf import TFCoeffs
 from ..model.bundled import bundled_urdf

@@ -20,7 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
-from ..cover.core import CoverResponse, CoverResult, cover_response
+from ..cover import CoverResponse, CoverResult, cover_response
 from ..lti.tf import TFCoeffs
 from .figures import axes_figure, new_figure, panel_grid, save_figure
 from .raster import FamilyStyle, draw_family
