@@ -139,8 +139,7 @@ class _Barrier:
     def newton(self, act: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> _Newton:
         """Gradient, Hessian and Newton step at ``(a, b)`` of the frequencies ``act``."""
         K, m = self.K, self.m
-        Lc, _, ld_cur = _cholesky(self.slack(self.outer[act], a, b))
-        Q = _hpd_inverse(Lc)  # (n, K, m, m)
+        Q, ld_cur = _inverse_logdet(self.slack(self.outer[act], a, b))  # (n, K, m, m), (n, K)
         barrier = -ld_cur.sum(axis=1) - (0.0 if self.one_sided else K * np.log(b).sum(axis=1))
         g = np.empty((act.size, self.nv))
         H = np.empty((act.size, self.nv, self.nv))
@@ -263,6 +262,22 @@ def _predictor_update(
         ba[up] += beta[:, None] * dx[:, m:]
     ta[up] = t_new
     path.stalled[act[up]] = False
+
+
+def _inverse_logdet(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``S⁻¹`` and ``log det S`` of Hermitian positive definite matrices ``(..., m, m)``.
+
+    LAPACK (batched Cholesky for the determinant, LU for the inverse) when every matrix is
+    numerically positive definite, as the iterates of the barrier are; the unrolled
+    factorisation otherwise.
+    """
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        Lc, _, logdet = _cholesky(S)
+        return _hpd_inverse(Lc), logdet
+    logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1).real).sum(axis=-1)
+    return np.linalg.inv(S), logdet
 
 
 def _cholesky(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -206,6 +206,24 @@ class _Problem:
             g0_rcond_min=self.cfg.g0_rcond_min,
         )
 
+    def add_fit_frequencies(self, add: np.ndarray, refresh: bool) -> None:
+        """Fit at ``add`` [rad/s] too; only the new errors are computed unless ``refresh``.
+
+        The errors at one frequency do not depend on the others, so the merged array equals
+        the errors computed on the whole new grid.
+        """
+        w_old = self.w_ext
+        self.w_fit = np.unique(np.concatenate([self.w_fit, add]))
+        w_new = self.w_ext
+        if refresh or add.size == 0:
+            self.E_ext = self.errors(self.fam, w_new)
+            return
+        E = np.empty((self.E_ext.shape[0], w_new.size, *self.E_ext.shape[2:]), dtype=complex)
+        old = np.isin(w_new, w_old)
+        E[:, old] = self.E_ext
+        E[:, ~old] = self.errors(self.fam, w_new[~old])
+        self.E_ext = E
+
     def new_family(self, fam: list[control.StateSpace]) -> None:
         """Fit ``fam`` from now on (its optima are solved afresh)."""
         self.fam = fam
@@ -317,8 +335,7 @@ def _fit_and_refit(
         with timer("freqresp"):
             if new_members:
                 prob.new_family(prob.fam + new_members)
-            prob.w_fit = np.unique(np.concatenate([prob.w_fit, add]))
-            prob.E_ext = prob.errors(prob.fam, prob.w_ext)
+            prob.add_fit_frequencies(add, refresh=bool(new_members))
     # last resort: uniform scaling, covers the check grid by construction
     worst = max(chk.max_ratio, val.max_ratio if (val and new_members) else 0.0)
     return _scale_uniformly(prob, W1, W2, worst, bool(new_members), E_val, margin, log)
