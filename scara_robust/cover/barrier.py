@@ -113,6 +113,9 @@ class _Barrier:
         # outer products of the rows of E, so that E^H diag(y) E = outer @ y
         self.outer = np.einsum("fkpi,fkpj->fkijp", np.conj(E), E).reshape(F, K * m * m, p)
         self.one_sided = one_sided
+        # with b = 1 fixed, E^H diag(1/b) E is a constant
+        ones = np.ones((F, p, 1), dtype=complex)
+        self.EHE = (self.outer @ ones).reshape(F, K, m, m) if one_sided else None
         self.K, self.p, self.m = K, p, m
         self.nv = m if one_sided else m + p
         self.m_bar = K * self.nv
@@ -121,16 +124,23 @@ class _Barrier:
     def objective(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return a.sum(axis=1) + (0.0 if self.one_sided else b.sum(axis=1))
 
-    def slack(self, outer: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Schur complements ``diag(a) − E^H diag(1/b) E``, shape ``(n, K, m, m)``."""
-        M = (outer @ (1.0 / b)[:, :, None].astype(complex)).reshape(-1, self.K, self.m, self.m)
+    def slack(self, rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Schur complements ``diag(a) − E^H diag(1/b) E`` of the frequencies ``rows``.
+
+        Shape ``(n, K, m, m)``.
+        """
+        if self.EHE is not None:
+            M = self.EHE[rows]
+        else:
+            inv_b = (1.0 / b)[:, :, None].astype(complex)
+            M = (self.outer[rows] @ inv_b).reshape(-1, self.K, self.m, self.m)
         return self.eye_m * a[:, None, None, :] - M
 
-    def value(self, outer: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """``t (Σa + Σb) + barrier``; ``inf`` outside the feasible set."""
+    def value(self, rows: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """``t (Σa + Σb) + barrier`` of the frequencies ``rows``; ``inf`` where infeasible."""
         good = (a.min(axis=1) > 0) & (b.min(axis=1) > 0)
         b_safe = np.where(good[:, None], b, 1.0)
-        _, ok, ld = _cholesky(self.slack(outer, np.where(good[:, None], a, 1.0), b_safe))
+        ok, ld = _logdet(self.slack(rows, np.where(good[:, None], a, 1.0), b_safe))
         val = t * self.objective(a, b) - ld.sum(axis=1)
         if not self.one_sided:
             val = val - self.K * np.log(b_safe).sum(axis=1)
@@ -139,7 +149,7 @@ class _Barrier:
     def newton(self, act: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> _Newton:
         """Gradient, Hessian and Newton step at ``(a, b)`` of the frequencies ``act``."""
         K, m = self.K, self.m
-        Q, ld_cur = _inverse_logdet(self.slack(self.outer[act], a, b))  # (n, K, m, m), (n, K)
+        Q, ld_cur = _inverse_logdet(self.slack(act, a, b))  # (n, K, m, m), (n, K)
         barrier = -ld_cur.sum(axis=1) - (0.0 if self.one_sided else K * np.log(b).sum(axis=1))
         g = np.empty((act.size, self.nv))
         H = np.empty((act.size, self.nv, self.nv))
@@ -203,7 +213,6 @@ def _newton_update(
     if far.any():
         rows = mv[far]
         dzf = nt.dz[rows]
-        outer = bar.outer[act[rows]]
         val0 = ta[rows] * nt.objective[rows] + nt.barrier[rows]
         slope = (nt.g[rows] * dzf).sum(axis=1)
         af = np.minimum(1.0, 4.0 / (1.0 + lam[far]))
@@ -211,7 +220,7 @@ def _newton_update(
         for _ in range(40):
             a_new = aa[rows] + af[:, None] * dzf[:, :m]
             b_new = ba[rows] if bar.one_sided else ba[rows] + af[:, None] * dzf[:, m:]
-            val = bar.value(outer, a_new, b_new, ta[rows])
+            val = bar.value(act[rows], a_new, b_new, ta[rows])
             okf = val <= val0 + 0.25 * af * slope
             if okf.all():
                 break
@@ -245,13 +254,12 @@ def _predictor_update(
     dx *= ((1.0 - 1.0 / growth) * ta[up])[:, None]
     t_new = ta[up] * growth
     val_c = t_new * nt.objective[up] + nt.barrier[up]
-    outer = bar.outer[act[up]]
     beta = np.minimum(1.0, 2.0 * path.beta[act[up]])
     okp = np.zeros(up.size, dtype=bool)
     for _ in range(30):
         a_new = aa[up] + beta[:, None] * dx[:, :m]
         b_new = ba[up] if bar.one_sided else ba[up] + beta[:, None] * dx[:, m:]
-        okp = bar.value(outer, a_new, b_new, t_new) <= val_c
+        okp = bar.value(act[up], a_new, b_new, t_new) <= val_c
         if okp.all():
             break
         beta = np.where(okp, beta, 0.5 * beta)
@@ -278,6 +286,21 @@ def _inverse_logdet(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return _hpd_inverse(Lc), logdet
     logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1).real).sum(axis=-1)
     return np.linalg.inv(S), logdet
+
+
+def _logdet(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``ok`` (positive definite) and ``log det S`` of Hermitian matrices ``(..., m, m)``.
+
+    LAPACK's batched Cholesky when every matrix is positive definite (it raises otherwise); the
+    unrolled factorisation, which reports failures per matrix, when one is not.
+    """
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        _, ok, logdet = _cholesky(S)
+        return ok, logdet
+    logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1).real).sum(axis=-1)
+    return np.ones(S.shape[:-2], dtype=bool), logdet
 
 
 def _cholesky(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -185,6 +185,7 @@ class _OverboundLP:
                 b_ub=b / rs,
                 bounds=[(None, None)] * (2 * r + 2),
                 method="highs",
+                options={"presolve": False},  # nothing to presolve in 2 r + 2 dense columns
             )
             if res.status == 0 and res.x is not None:
                 return np.asarray(res.x)
@@ -197,16 +198,14 @@ def _bisect(lp: _OverboundLP, tol_db: float) -> np.ndarray:
     """Coefficients at the lowest feasible level, to ``tol_db`` [dB of magnitude].
 
     The bracket comes from one LP minimising the summed relative over-bound, which gives a
-    feasible level close to the optimum; the constant weight's level is the fallback (always
+    feasible level close to the optimum: its solution is feasible at its own level, hence also
+    the optimum of the LP at that level. The constant weight's level is the fallback (always
     feasible).
     """
     best = lp.solve(None)
     g_hi = math.inf
     if best is not None:
-        g_hi = lp.level(best)
-        if math.isfinite(g_hi):
-            g_hi *= 1.0 + 1e-9
-            best = lp.solve(g_hi)
+        g_hi = lp.level(best) * (1.0 + 1e-9)
     if best is None or not math.isfinite(g_hi):
         g_hi = max(lp.L.max(), lp.L_hf, lp.L_dc) / min(lp.L.min(), lp.L_hf)
         g_hi = max(g_hi, 1.0) * 1.05
