@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
 import math
+import sys
 from dataclasses import dataclass
 
 import control
@@ -451,3 +453,58 @@ def test_sr60_table1_cover_as_the_issue_asks() -> None:
     for w in res.W1 + res.W2:
         poles, zeros = _tf_poles_zeros(w)
         assert np.all(poles.real < 0) and np.all(zeros.real < 0)
+
+
+# ------------------------------------------------------------------------------------------
+# Settings, the deprecated spellings, the per-frequency independence the refits rely on
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "match"),
+    [
+        (CoverSettings, {"order": 1.5}, "order must be a non-negative integer"),
+        (CoverSettings, {"margin_growth": 0.9}, "margin_growth must be"),
+        (CoverSettings, {"split": "right"}, "split must be"),
+        (CoverSettings, {"max_refits": -1}, "max_refits must be"),
+        (CoverSettings, {"check_density": 0}, "check_density must be"),
+        (CoverSettings, {"tol_db": 0.0}, "tol_db must be"),
+        (cv.ScalingSettings, {"gap_tol": -1e-3}, "gap_tol must be"),
+        (cv.ScalingSettings, {"path_growth": 1.0}, "path_growth must be"),
+        (cv.OverboundSettings, {"spectral_points": 1}, "spectral_points must be"),
+    ],
+)
+def test_settings_reject_bad_values(cls, kwargs, match) -> None:
+    with pytest.raises(ParameterError, match=match):
+        cls(**kwargs)
+
+
+def test_deprecated_keywords_give_the_same_cover() -> None:
+    G0, fam = _scalar_family()
+    new = cv.fit_cover(G0, fam, settings=CoverSettings(order=1, margin=1.05))
+    with pytest.warns(DeprecationWarning, match="CoverSettings"):
+        old = cv.fit_cover(G0, fam, order=1, margin=1.05)
+    assert old.coefficients() == new.coefficients() and old.margin == new.margin
+    with pytest.raises(TypeError, match="ordre"):
+        cv.fit_cover(G0, fam, ordre=1)
+
+
+def test_core_module_is_a_deprecated_alias() -> None:
+    sys.modules.pop("scara_robust.cover.core", None)
+    with pytest.warns(DeprecationWarning, match=r"import these names from scara_robust\.cover"):
+        core = importlib.import_module("scara_robust.cover.core")
+    assert core.fit_cover is cv.fit_cover and core.CoverResult is cv.CoverResult
+
+
+@pytest.mark.parametrize("w2_fixed", [False, True])
+def test_per_frequency_optimum_ignores_the_other_frequencies(w2_fixed: bool) -> None:
+    # what the refits rely on when they solve only the frequencies they add: solving a subset
+    # of the frequencies gives exactly the rows of solving all of them
+    rng = np.random.default_rng(5)
+    E = 0.4 * (rng.normal(size=(30, 9, 3, 3)) + 1j * rng.normal(size=(30, 9, 3, 3)))
+    fixed = rng.uniform(0.5, 2.0, size=(9, 3)) if w2_fixed else None
+    full = cv.optimal_scalings(E, w2_fixed=fixed)
+    sub = [0, 4, 8]
+    part = cv.optimal_scalings(E[:, sub], w2_fixed=None if fixed is None else fixed[sub])
+    assert np.array_equal(part.w1, full.w1[sub]) and np.array_equal(part.w2, full.w2[sub])
+    assert full.rounds >= 1 and full.timings["total"] > 0
