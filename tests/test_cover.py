@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import sys
 from dataclasses import dataclass
 
 import control
@@ -490,10 +489,13 @@ def test_deprecated_keywords_give_the_same_cover() -> None:
 
 
 def test_core_module_is_a_deprecated_alias() -> None:
-    sys.modules.pop("scara_robust.cover.core", None)
-    with pytest.warns(DeprecationWarning, match=r"import these names from scara_robust\.cover"):
-        core = importlib.import_module("scara_robust.cover.core")
-    assert core.fit_cover is cv.fit_cover and core.CoverResult is cv.CoverResult
+    core = importlib.import_module("scara_robust.cover.core")
+    with pytest.warns(DeprecationWarning, match=r"import it from scara_robust\.cover"):
+        assert core.fit_cover is cv.fit_cover
+    with pytest.warns(DeprecationWarning, match="CoverResult"):
+        from scara_robust.cover.core import CoverResult  # noqa: F401
+    with pytest.raises(AttributeError):
+        core.FitCover  # noqa: B018
 
 
 @pytest.mark.parametrize("w2_fixed", [False, True])
@@ -507,4 +509,4 @@ def test_per_frequency_optimum_ignores_the_other_frequencies(w2_fixed: bool) -> 
     sub = [0, 4, 8]
     part = cv.optimal_scalings(E[:, sub], w2_fixed=None if fixed is None else fixed[sub])
     assert np.array_equal(part.w1, full.w1[sub]) and np.array_equal(part.w2, full.w2[sub])
-    assert full.rounds >= 1 and full.timings["total"] > 0
+    assert full.rounds >= 1 and set(full.timings) == {"total"}
