@@ -510,3 +510,23 @@ def test_per_frequency_optimum_ignores_the_other_frequencies(w2_fixed: bool) -> 
     part = cv.optimal_scalings(E[:, sub], w2_fixed=None if fixed is None else fixed[sub])
     assert np.array_equal(part.w1, full.w1[sub]) and np.array_equal(part.w2, full.w2[sub])
     assert full.rounds >= 1 and set(full.timings) == {"total"}
+
+
+@pytest.mark.parametrize("shape", [(25, 30, 4, 4), (25, 30, 2, 3), (25, 30, 1, 3)])
+def test_sigma_bounds_are_exact_where_they_decide(shape) -> None:
+    # against numpy's SVD: never below sigma_max, exact at the decisions sigma <= 1, at every
+    # frequency's maximum (group axis 1) and at the overall maximum
+    from scara_robust.cover.sigma import SigmaMax
+
+    rng = np.random.default_rng(2)
+    Z = rng.normal(size=shape) + 1j * rng.normal(size=shape)
+    Z /= np.median(np.linalg.svd(Z, compute_uv=False)[..., 0])  # half the points above 1
+    exact = np.linalg.svd(Z, compute_uv=False)[..., 0]
+    overall = SigmaMax(Z).exact_maxima(None).values
+    per_f = SigmaMax(Z).exact_maxima(1).values
+    for vals in (overall, per_f):
+        assert np.all(vals >= exact * (1 - 1e-12))
+        assert np.array_equal(vals <= 1.0, exact <= 1.0)
+    assert overall.max() == pytest.approx(exact.max(), rel=1e-12)
+    assert np.allclose(per_f.max(axis=1), exact.max(axis=1), rtol=1e-12)
+    assert 0.05 < np.mean(exact <= 1.0) < 0.95  # the decisions are not all one way

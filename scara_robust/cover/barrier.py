@@ -154,17 +154,17 @@ class _Barrier:
         g = np.empty((act.size, self.nv))
         H = np.empty((act.size, self.nv, self.nv))
         g[:, :m] = t[:, None] - np.einsum("fkjj->fj", Q).real
-        H[:, :m, :m] = (np.abs(Q) ** 2).sum(axis=1)
+        H[:, :m, :m] = _abs2(Q).sum(axis=1)
         if not self.one_sided:
             ib = 1.0 / b
             P = _small_matmul(Q, self.EH[act])  # (n, K, m, p)
             R = _small_matmul(self.E[act], P)  # (n, K, p, p): E Q E^H
             Rd = np.einsum("fkii->fi", R).real
             g[:, m:] = t[:, None] - K * ib - Rd * ib**2
-            Hab = (np.abs(P) ** 2).sum(axis=1) * ib[:, None, :] ** 2
+            Hab = _abs2(P).sum(axis=1) * ib[:, None, :] ** 2
             H[:, :m, m:] = Hab
             H[:, m:, :m] = np.swapaxes(Hab, -1, -2)
-            H[:, m:, m:] = (np.abs(R) ** 2).sum(axis=1) * ib[:, :, None] ** 2 * ib[:, None, :] ** 2
+            H[:, m:, m:] = _abs2(R).sum(axis=1) * ib[:, :, None] ** 2 * ib[:, None, :] ** 2
             diag = m + np.arange(self.p)
             H[:, diag, diag] += K * ib**2 + 2.0 * Rd * ib**3
         dz = -np.linalg.solve(H, g[..., None])[..., 0]
@@ -316,7 +316,7 @@ def _cholesky(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     logdet = np.zeros(S.shape[:-2])
     for j in range(m):
         Lj = L[..., j, :j]
-        d2 = S[..., j, j].real - (np.abs(Lj) ** 2).sum(axis=-1)
+        d2 = S[..., j, j].real - _abs2(Lj).sum(axis=-1)
         ok &= d2 > 0
         d = np.sqrt(np.where(d2 > 0, d2, 1.0))
         logdet += 2.0 * np.log(d)
@@ -336,6 +336,11 @@ def _hpd_inverse(L: np.ndarray) -> np.ndarray:
         acc = eye[i] - (L[..., i, :i, None] * X[..., :i, :]).sum(axis=-2)
         X[..., i, :] = acc / L[..., i, i, None]
     return _small_matmul(np.conj(np.swapaxes(X, -1, -2)), X)
+
+
+def _abs2(Z: np.ndarray) -> np.ndarray:
+    """``|Z|²`` elementwise without the square root of ``abs``."""
+    return Z.real**2 + Z.imag**2
 
 
 def _small_matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -17,9 +17,10 @@ from .freqresp import relative_errors
 from .inputs import as_omega
 from .magnitudes import tf_magnitudes
 from .results import CoverCheck, CoverResult
-from .sigma import sigma_max
+from .sigma import SigmaMax, sigma_max
 
 __all__ = [
+    "Ratios",
     "check_cover",
     "cover_ratios",
     "coverage",
@@ -85,20 +86,52 @@ def cover_ratios(
     (:func:`~scara_robust.cover.sigma.sigma_max`); a zero weight gives ``inf`` unless the
     error vanishes there too.
     """
-    m1 = tf_magnitudes(W1, omega)  # (F, m)
-    m2 = tf_magnitudes(W2, omega)  # (F, p)
-    if np.all(np.isfinite(m1) & (m1 > 0)) and np.all(np.isfinite(m2) & (m2 > 0)):
-        scale = (1.0 / m2)[:, :, None] * (1.0 / m1)[:, None, :]  # (F, p, m)
-        return sigma_max(E * scale[None], group_axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        Z = E / m2[None, :, :, None] / m1[None, :, None, :]
-    Z = np.where(np.isfinite(Z), Z, np.where(E == 0, 0.0, np.inf))
-    if not np.all(np.isfinite(Z)):
-        r = np.full(Z.shape[:2], np.inf)
-        fin = np.all(np.isfinite(Z), axis=(2, 3))
-        r[fin] = sigma_max(Z[fin])
-        return r
-    return sigma_max(Z, group_axis=0)
+    return Ratios(W1, W2, E, omega).per_frequency()
+
+
+class Ratios:
+    """The ratios of :func:`cover_ratios`, with the exact maxima computed on demand.
+
+    :meth:`overall` is exact where "covered" is decided and at the overall maximum only, which
+    is all a failing check needs; :meth:`per_frequency` adds each frequency's maximum.
+    """
+
+    def __init__(
+        self,
+        W1: Sequence[control.TransferFunction],
+        W2: Sequence[control.TransferFunction],
+        E: np.ndarray,
+        omega: np.ndarray,
+    ) -> None:
+        m1 = tf_magnitudes(W1, omega)  # (F, m)
+        m2 = tf_magnitudes(W2, omega)  # (F, p)
+        self._fixed: np.ndarray | None = None
+        if np.all(np.isfinite(m1) & (m1 > 0)) and np.all(np.isfinite(m2) & (m2 > 0)):
+            scale = (1.0 / m2)[:, :, None] * (1.0 / m1)[:, None, :]  # (F, p, m)
+            self._sigma = SigmaMax(E * scale[None])
+            return
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Z = E / m2[None, :, :, None] / m1[None, :, None, :]
+        Z = np.where(np.isfinite(Z), Z, np.where(E == 0, 0.0, np.inf))
+        if not np.all(np.isfinite(Z)):
+            r = np.full(Z.shape[:2], np.inf)
+            fin = np.all(np.isfinite(Z), axis=(2, 3))
+            r[fin] = sigma_max(Z[fin])
+            self._fixed = r
+            return
+        self._sigma = SigmaMax(Z)
+
+    def overall(self) -> np.ndarray:
+        """Ratios ``(V, F)`` exact where they decide "covered" and at their overall maximum."""
+        if self._fixed is not None:
+            return self._fixed
+        return self._sigma.exact_maxima(None).values
+
+    def per_frequency(self) -> np.ndarray:
+        """Ratios ``(V, F)`` exact also at each frequency's maximum over the members."""
+        if self._fixed is not None:
+            return self._fixed
+        return self._sigma.exact_maxima(0).values
 
 
 def coverage(

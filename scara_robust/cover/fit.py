@@ -18,7 +18,14 @@ import control
 import numpy as np
 
 from ..errors import ParameterError, VerificationError
-from .check import cover_ratios, coverage, coverage_of_ratios, covered_points, default_check_omega
+from .check import (
+    Ratios,
+    cover_ratios,
+    coverage,
+    coverage_of_ratios,
+    covered_points,
+    default_check_omega,
+)
 from .freqresp import relative_errors
 from .inputs import as_omega, as_ss_list, check_kind, check_no_imaginary_zeros, check_stable
 from .magnitudes import tf_magnitudes
@@ -305,8 +312,7 @@ def _fit_and_refit(
     for refits in range(cfg.max_refits + 1):
         W1, W2 = _fit_weights(prob, margin, timer)
         with timer("check"):
-            chk = coverage(W1, W2, prob.E_chk, prob.w_chk, cfg.cover_tol)
-        failing = ~covered_points(chk.ratio_per_omega, cfg.cover_tol)
+            chk, failing = _check_round(W1, W2, prob, cfg.cover_tol)
         trigger = ""
         new_members: list[control.StateSpace] = []
         if not failing.any() and val_fam is not None:
@@ -339,6 +345,22 @@ def _fit_and_refit(
     # last resort: uniform scaling, covers the check grid by construction
     worst = max(chk.max_ratio, val.max_ratio if (val and new_members) else 0.0)
     return _scale_uniformly(prob, W1, W2, worst, bool(new_members), E_val, margin, log)
+
+
+def _check_round(
+    W1: Weights, W2: Weights, prob: _Problem, cover_tol: float
+) -> tuple[CoverCheck, np.ndarray]:
+    """The check on the check grid and its failing frequencies.
+
+    A failing check needs the exact overall maximum only (for the log and the last resort);
+    the exact maximum of every frequency is computed when the check passes.
+    """
+    ratios = Ratios(W1, W2, prob.E_chk, prob.w_chk)
+    quick = ratios.overall()
+    failing = ~covered_points(quick.max(axis=0), cover_tol)
+    if failing.any():
+        return coverage_of_ratios(quick, prob.w_chk, cover_tol), failing
+    return coverage_of_ratios(ratios.per_frequency(), prob.w_chk, cover_tol), failing
 
 
 def _validate(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sigma_max"]
+__all__ = ["SigmaMax", "sigma_max"]
 
 
 def sigma_max(Z: np.ndarray, group_axis: int | None = None) -> np.ndarray:
@@ -28,18 +28,47 @@ def sigma_max(Z: np.ndarray, group_axis: int | None = None) -> np.ndarray:
     numpy.ndarray
         Shape ``Z.shape[:-2]``.
     """
-    if Z.shape[-1] == 1 or Z.shape[-2] == 1:
-        return np.sqrt((np.abs(Z) ** 2).sum(axis=(-2, -1)))
-    if Z.shape[-1] > Z.shape[-2]:
-        Z = np.swapaxes(Z, -1, -2)
-    G = np.conj(np.swapaxes(Z, -1, -2)) @ Z
-    dG = np.diagonal(G, axis1=-2, axis2=-1).real
-    upper2 = np.minimum(dG.sum(axis=-1), np.abs(G).sum(axis=-1).max(axis=-1))
-    lower2 = dG.max(axis=-1)
-    need = (upper2 > 1.0) & (lower2 <= 1.0)
+    sig = SigmaMax(Z)
     if group_axis is not None:
-        need |= upper2 >= lower2.max(axis=group_axis, keepdims=True)
-    out2 = upper2.copy()
-    if np.any(need):
-        out2[need] = np.linalg.eigvalsh(G[need])[..., -1]
-    return np.sqrt(np.maximum(out2, 0.0))
+        sig.exact_maxima(group_axis)
+    return sig.values
+
+
+class SigmaMax:
+    """Bounds on ``σ̄`` of a stack of small matrices, exact where decisions need it.
+
+    Made exact where the bounds straddle 1; :meth:`exact_maxima` makes the maxima along an axis
+    (or the overall maximum) exact too, reusing the Gram matrices.
+    """
+
+    def __init__(self, Z: np.ndarray) -> None:
+        if Z.shape[-1] == 1 or Z.shape[-2] == 1:
+            self._G = None
+            self._out2 = (np.abs(Z) ** 2).sum(axis=(-2, -1))
+            return
+        if Z.shape[-1] > Z.shape[-2]:
+            Z = np.swapaxes(Z, -1, -2)
+        self._G = np.conj(np.swapaxes(Z, -1, -2)) @ Z
+        dG = np.diagonal(self._G, axis1=-2, axis2=-1).real
+        self._upper2 = np.minimum(dG.sum(axis=-1), np.abs(self._G).sum(axis=-1).max(axis=-1))
+        self._lower2 = dG.max(axis=-1)
+        self._out2 = self._upper2.copy()
+        self._exact = np.zeros(self._out2.shape, dtype=bool)
+        self._solve((self._upper2 > 1.0) & (self._lower2 <= 1.0))
+
+    def _solve(self, need: np.ndarray) -> None:
+        need = need & ~self._exact
+        if np.any(need):
+            self._out2[need] = np.linalg.eigvalsh(self._G[need])[..., -1]  # type: ignore[index]
+            self._exact |= need
+
+    def exact_maxima(self, axis: int | None) -> SigmaMax:
+        """Make the maxima along ``axis`` (the overall maximum for ``None``) exact."""
+        if self._G is not None:
+            self._solve(self._upper2 >= self._lower2.max(axis=axis, keepdims=True))
+        return self
+
+    @property
+    def values(self) -> np.ndarray:
+        """``σ̄`` where exact, its upper bound elsewhere; shape of the leading dimensions."""
+        return np.sqrt(np.maximum(self._out2, 0.0))
