@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scara_robust.cover.core import CoverResponse
+from scara_robust.cover import CoverResponse
 from scara_robust.render.cover_plot import cover_figure
 from scara_robust.render.figures import save_figure
 from scara_robust.render.joint_plot import joint_family_figure

@@ -8,7 +8,7 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.image import AxesImage
 
-from scara_robust.cover.core import CoverResponse
+from scara_robust.cover import CoverResponse
 from scara_robust.errors import DesignFileError, RenderError
 from scara_robust.render.cover_plot import cover_figure, plot_cover_response
 from scara_robust.render.figures import new_figure, save_figure

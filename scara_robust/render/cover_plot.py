@@ -4,7 +4,7 @@ One panel per joint: every member's relative-error magnitude ``|E_i,kk(jω)|`` (
 one image), the per-frequency optimum ``w1,kk w2,kk`` (dots), the fitted bound ``|W1,kk W2,kk|``
 (thick) and the paper's printed weights (dashed), plus a last panel with
 ``max_i σ̄(W2⁻¹ E_i W1⁻¹)`` (≤ 1 means covered). The data come from
-:func:`scara_robust.cover.core.cover_response`; this module only draws.
+:func:`scara_robust.cover.cover_response`; this module only draws.
 """
 
 from __future__ import annotations
@@ -124,12 +124,12 @@ def cover_figure(
     axes: Sequence[Axes] | None = None,
     settings: CoverFigureSettings = CoverFigureSettings(),
 ) -> Figure:
-    """Draw a :class:`~scara_robust.cover.core.CoverResponse`: one panel per joint plus the ratio.
+    """Draw a :class:`~scara_robust.cover.CoverResponse`: one panel per joint plus the ratio.
 
     Parameters
     ----------
     data
-        What to draw (:func:`scara_robust.cover.core.cover_response`).
+        What to draw (:func:`scara_robust.cover.cover_response`).
     axes
         ``n + 1`` axes to draw into (the joints, then the coverage ratio), all of one figure;
         default: a new figure. Their scales and limits are set here.
