@@ -136,7 +136,7 @@ class DesignSettings:
 
     def __post_init__(self) -> None:
         levels = self.levels
-        if not isinstance(levels, (int, np.integer)):
+        if isinstance(levels, (Sequence, np.ndarray)) and not isinstance(levels, str):
             levels = tuple(_count("levels", v, 1) for v in levels)
         else:
             levels = _count("levels", levels, 1)
@@ -241,6 +241,35 @@ class DesignResult:
     def failed(self) -> tuple[Verification, ...]:
         """The verifications that failed."""
         return tuple(v for v in self.verifications if not v.passed)
+
+    def _repr_markdown_(self) -> str:
+        """What a notebook shows: the verdict, the cover and one row per compensator."""
+        n = len(self.verifications)
+        verdict = (
+            f"all {n} verifications passed"
+            if self.passed
+            else f"{len(self.failed)} of {n} verifications FAILED: "
+            + "; ".join(v.detail for v in self.failed)
+        )
+        cov = self.cover
+        lines = [
+            f"**Design for {self.robot.name}**: {len(self.family)} vertices over "
+            f"{', '.join(self.box.names)}; {verdict}.",
+            "",
+            f"Cover: {100 * cov.covered_fraction:.2f} % of the vertex × frequency points "
+            f"(max ratio {cov.max_ratio:.4g}), conservatism {cov.conservatism_db:.2f} dB.",
+            "",
+            "| structure | γ plain | γ after D–K | verified norm | order | vertices stable |",
+            "|---|---|---|---|---|---|",
+        ]
+        for s, res in self.synthesis.items():
+            rs = self.robust_stability.get(s)
+            stable = "–" if rs is None else f"{rs.stable_vertices}/{rs.vertices}"
+            lines.append(
+                f"| {s} | {res.gamma_plain:.4g} | {res.gamma:.4g} | {res.verified_norm:.4g} | "
+                f"{res.order} | {stable} |"
+            )
+        return "\n".join(lines)
 
     def to_design(self, design_dir: Path) -> Design:
         """The ``design.json`` content, with the URDF path relative to ``design_dir``."""

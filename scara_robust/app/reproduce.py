@@ -23,7 +23,13 @@ from ..sim import core as simulate
 from .pipeline import STRUCTURES, DesignResult, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output
-from .summary import format_summary, simulation_checks, summary_document, verification_entries
+from .summary import (
+    SummaryDocument,
+    format_summary,
+    simulation_checks,
+    summary_document,
+    verification_entries,
+)
 
 __all__ = ["REPRODUCE_FILES", "reproduce"]
 
@@ -47,7 +53,7 @@ def reproduce(
     progress: bool = True,
     animation: bool = True,
     echo: Callable[[str], None] | None = print,
-) -> dict[str, Any]:
+) -> SummaryDocument:
     """Run the paper's case end to end on the bundled SR 60 and write every result file.
 
     Files: ``summary.json``, ``design.json``, ``trajectories.npz``, ``joints_without.png``,
@@ -71,8 +77,9 @@ def reproduce(
 
     Returns
     -------
-    dict
-        The ``summary.json`` document; ``doc["passed"]`` tells whether every verification passed.
+    SummaryDocument
+        The ``summary.json`` document (a ``dict``); ``doc["passed"]`` tells whether every
+        verification passed.
     """
     t0 = time.perf_counter()
     names = [f for f in REPRODUCE_FILES if animation or f != "animation.html"]

@@ -18,7 +18,62 @@ from ..lti.tf import tf_coeffs
 from ..sim import core as simulate
 from .pipeline import DesignResult, Verification
 
-__all__ = ["format_summary", "simulation_checks", "summary_document", "verification_entries"]
+__all__ = [
+    "SummaryDocument",
+    "format_summary",
+    "simulation_checks",
+    "summary_document",
+    "verification_entries",
+]
+
+
+class SummaryDocument(dict[str, Any]):
+    """A ``summary.json`` document: a plain ``dict`` that a notebook shows as tables."""
+
+    @property
+    def passed(self) -> bool:
+        """Whether every verification passed (``doc["passed"]``)."""
+        return bool(self.get("passed", all(v["passed"] for v in self.get("verifications", []))))
+
+    def _repr_markdown_(self) -> str:
+        return summary_markdown(self)
+
+
+def summary_markdown(doc: Mapping[str, Any]) -> str:
+    """The document as Markdown: the verdict, the compensators and the worst tracking errors."""
+    checks = doc.get("verifications", [])
+    failed = [v for v in checks if not v["passed"]]
+    verdict = (
+        f"all {len(checks)} verifications passed"
+        if not failed
+        else f"{len(failed)} of {len(checks)} verifications FAILED: "
+        + "; ".join(v["detail"] for v in failed)
+    )
+    lines = [f"**{doc.get('robot', 'summary')}**: {verdict}.", ""]
+    if doc.get("synthesis"):
+        lines += [
+            "| structure | γ | verified norm | order | vertices stable |",
+            "|---|---|---|---|---|",
+        ]
+        for s, r in doc["synthesis"].items():
+            rs = doc.get("robust_stability", {}).get(s, {})
+            lines.append(
+                f"| {s} | {r['gamma']:.4g} | {r['verified_norm']:.4g} | {r['order']} | "
+                f"{rs.get('stable_vertices', '–')}/{rs.get('vertices', '–')} |"
+            )
+        lines.append("")
+    sim = doc.get("simulation") or {}
+    families = [k for k, v in sim.items() if isinstance(v, Mapping) and "per_joint" in v]
+    if families:
+        joints = [j.get("joint", str(i + 1)) for i, j in enumerate(sim[families[0]]["per_joint"])]
+        lines += [
+            "| worst-vertex RMS error | " + " | ".join(joints) + " |",
+            "|---" * (len(joints) + 1) + "|",
+        ]
+        for k in families:
+            cells = [f"{j['worst_rms_error']:.3g} {j.get('unit', '')}" for j in sim[k]["per_joint"]]
+            lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return "\n".join(lines).rstrip()
 
 
 def summary_document(
@@ -26,7 +81,7 @@ def summary_document(
     sims: Mapping[str, Any] | None,
     metrics: Mapping[str, Any] | None,
     timings: Mapping[str, float],
-) -> dict[str, Any]:
+) -> SummaryDocument:
     """The ``summary.json`` document (schema ``scara-robust/summary/1``).
 
     Parameters
@@ -40,24 +95,26 @@ def summary_document(
     timings
         Seconds per stage, ``total`` included when known.
     """
-    doc: dict[str, Any] = {
-        "schema": SUMMARY_SCHEMA,
-        "version": __version__,
-        "robot": design.robot.name,
-        "grid": {
-            "levels": design.levels,
-            "vertices": len(design.family),
-            "parameters": list(design.box.names),
-        },
-        "ctc_alone": {"worst_real_pole": float(design.family.max_real_pole.max())},
-        "cover": _cover_section(design),
-        "synthesis": {s: _synthesis_section(design, s, r) for s, r in design.synthesis.items()},
-        "robust_stability": {
-            s: _robust_stability_section(design, s) for s in design.robust_stability
-        },
-        "verifications": verification_entries(design.verifications),
-        "timing_s": dict(timings),
-    }
+    doc = SummaryDocument(
+        {
+            "schema": SUMMARY_SCHEMA,
+            "version": __version__,
+            "robot": design.robot.name,
+            "grid": {
+                "levels": design.levels,
+                "vertices": len(design.family),
+                "parameters": list(design.box.names),
+            },
+            "ctc_alone": {"worst_real_pole": float(design.family.max_real_pole.max())},
+            "cover": _cover_section(design),
+            "synthesis": {s: _synthesis_section(design, s, r) for s, r in design.synthesis.items()},
+            "robust_stability": {
+                s: _robust_stability_section(design, s) for s in design.robust_stability
+            },
+            "verifications": verification_entries(design.verifications),
+            "timing_s": dict(timings),
+        }
+    )
     if metrics is not None:
         doc["simulation"] = simulate.simulation_summary(metrics)
         if sims is not None:
