@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from scara_robust.io import schema
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -182,6 +184,8 @@ def test_design_simulate_animate_on_your_own_arm(tmp_path):
     ).resolve()
     summary = json.loads((design.parent / "summary.json").read_text())
     assert summary["passed"] is True
+    schema.validate(doc, schema.DESIGN_SCHEMA)
+    schema.validate(summary, schema.SUMMARY_SCHEMA)
 
     proc = run_cli("simulate", str(design), "--out", str(tmp_path / "sim"), "--quiet", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -189,6 +193,8 @@ def test_design_simulate_animate_on_your_own_arm(tmp_path):
     assert sim["without"]["vertices"] == 32
     for name in ("trajectories.npz", "joints_without.png", "joints_with.png", "simulation.json"):
         assert (tmp_path / "sim" / name).is_file()
+    sim_doc = json.loads((tmp_path / "sim" / "simulation.json").read_text())
+    schema.validate(sim_doc, schema.SUMMARY_SCHEMA)
 
     proc = run_cli(
         "animate", str(tmp_path / "sim" / "trajectories.npz"), "--out", str(tmp_path / "a.html")

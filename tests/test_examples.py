@@ -8,7 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import nbformat
 import pytest
+from nbclient import NotebookClient
+
+from scara_robust.io import schema
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -58,6 +62,7 @@ def _check_contracts(folder: Path, doc: dict) -> None:
     import numpy as np
 
     assert doc["schema"] == "scara-robust/summary/1"
+    schema.validate(doc, schema.SUMMARY_SCHEMA)
     V = doc["grid"]["vertices"]
     for key in ("covered_fraction", "max_ratio", "validation"):
         assert key in doc["cover"]
@@ -85,6 +90,7 @@ def _check_contracts(folder: Path, doc: dict) -> None:
 
     design = json.loads((folder / "design.json").read_text())
     assert design["schema"] == "scara-robust/design/1"
+    schema.validate(design, schema.DESIGN_SCHEMA)
     robot = design["robot"]
     assert {"urdf", "sha256", "joints", "friction_nominal", "payload"} <= set(robot)
     assert {"parent_joint", "placement", "mass_nominal", "com", "inertia_per_kg"} <= set(
@@ -130,3 +136,20 @@ def test_inspect_design_example(small_design, tmp_path):
     )
     assert "two-dof" in proc.stdout and "|W1,kk W2,kk|" in proc.stdout
     assert (tmp_path / "b.png").stat().st_size > 10_000
+
+
+def test_the_walkthrough_notebook_runs():
+    nb = nbformat.read(EXAMPLES / "walkthrough.ipynb", as_version=4)
+    client = NotebookClient(
+        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(EXAMPLES)}}
+    )
+    client.execute()  # raises CellExecutionError on the first cell that fails
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    shown = [
+        o.get("data", {}) for o in outputs if o.output_type in ("execute_result", "display_data")
+    ]
+    verdicts = [d["text/markdown"] for d in shown if "text/markdown" in d]
+    assert len(verdicts) == 2 and all("verifications passed" in v for v in verdicts), verdicts
+    assert sum("image/png" in d for d in shown) == 4
+    assert any("text/html" in d and "<iframe srcdoc=" in d["text/html"] for d in shown)
