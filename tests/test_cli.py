@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import faulthandler
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -201,3 +206,66 @@ def test_design_simulate_animate_on_your_own_arm(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "a.html").stat().st_size > 100_000
+
+
+# The supervisor (in process: the child is a fork of the test process) ---------------------------
+
+
+def test_the_supervisor_returns_the_exit_status_of_its_child():
+    from scara_robust.app.supervise import run_supervised
+
+    reports: list[str] = []
+    assert run_supervised(lambda: 3, report=reports.append) == 3
+    assert run_supervised(lambda: 0, report=reports.append) == 0
+    assert reports == []
+
+
+def test_the_supervisor_reports_a_child_that_crashed():
+    from scara_robust.app.supervise import run_supervised
+
+    reports: list[str] = []
+
+    def crash() -> int:
+        faulthandler.disable()  # pytest's dump of the crash is not wanted here
+        os.kill(os.getpid(), signal.SIGSEGV)
+        return 0
+
+    assert run_supervised(crash, report=reports.append) == 128 + signal.SIGSEGV
+    assert reports == ["SIGSEGV"]
+
+
+def test_ctrl_c_kills_a_child_stuck_in_compiled_code_and_removes_its_temporaries(tmp_path):
+    # the child blocks SIGINT, as a long call into compiled code effectively does, and announces
+    # a temporary file and folder; the supervisor must kill it after the grace period and remove
+    # both
+    from scara_robust.app.supervise import run_supervised
+    from scara_robust.io.files import temporary_path
+
+    def stuck() -> int:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        folder = tmp_path / "stage"
+        folder.mkdir()
+        (folder / "half.npz").write_bytes(b"half")
+        with temporary_path(folder), temporary_path(tmp_path / "new", only_if_empty=True):
+            (tmp_path / "new").mkdir()
+            (tmp_path / "ready").write_text("")
+            time.sleep(60)
+        return 0
+
+    reports: list[str] = []
+    timer = threading.Timer(30, lambda: None)  # a bound, in case the test itself is broken
+    timer.start()
+
+    def interrupt_when_ready() -> None:
+        while not (tmp_path / "ready").exists():
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_when_ready, daemon=True).start()
+    t0 = time.perf_counter()
+    status = run_supervised(stuck, report=reports.append, grace_s=0.3)
+    elapsed = time.perf_counter() - t0
+    timer.cancel()
+    assert status == 130 and reports == ["interrupted"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ready"]
+    print(f"killed and cleaned {elapsed:.2f} s after the start")
