@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from scara_robust.cases import sr60 as paper
-from scara_robust.errors import DesignFileError, ScaraRobustError
+from scara_robust.errors import DesignFileError, OutputPathError, ScaraRobustError
 from scara_robust.io import schema
 from scara_robust.io.design import ControllerSpec, Design, RobotSpec, load_design, save_design
 from scara_robust.io.files import (
@@ -385,3 +385,12 @@ def test_atomic_write_announces_its_temporary_file(tmp_path):
 
 def test_package_errors_derive_from_the_builtins():
     assert issubclass(DesignFileError, ValueError) and issubclass(DesignFileError, ScaraRobustError)
+
+
+def test_atomic_write_reports_an_os_failure_as_a_package_error(tmp_path):
+    def full_disk(tmp):
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OutputPathError, match="No space left on device"):
+        atomic_write(tmp_path / "x.bin", full_disk)
+    assert list(tmp_path.iterdir()) == []

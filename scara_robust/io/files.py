@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DesignFileError, ScaraRobustError
+from ..errors import DesignFileError, OutputPathError, ScaraRobustError
 
 __all__ = [
     "announce_temporaries_to",
@@ -73,6 +73,13 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it onto ``path``.
 
     The temporary file is removed if ``write`` fails, so ``path`` is either untouched or complete.
+
+    Raises
+    ------
+    DesignFileError
+        The folder of ``path`` does not exist.
+    OutputPathError
+        The file cannot be written (permissions, a full disk, ...).
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
@@ -81,7 +88,10 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
             f"cannot write '{target}': folder '{folder}' does not exist. Create it or pick another "
             "output folder."
         )
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise OutputPathError(f"cannot write into '{folder}': {exc.strerror or exc}.") from exc
     os.close(fd)
     tmp = Path(tmp_name)
     with temporary_path(tmp):
@@ -90,6 +100,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
             # mkstemp creates the file 0600; give it the permissions a plain open() would have.
             os.chmod(tmp, 0o666 & ~_umask())
             os.replace(tmp, target)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise OutputPathError(f"cannot write '{target}': {exc.strerror or exc}.") from exc
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
