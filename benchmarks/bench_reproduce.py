@@ -16,11 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from bench_startup import wall_s
 
 #: Stage budgets of the performance issue [s] (None: no budget of its own).
 BUDGETS = {
@@ -45,16 +45,10 @@ BASELINES = {
 }
 
 
-def _wall(cmd: list[str]) -> float:
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
-
-
 def _reproduce(levels: int) -> tuple[float, dict[str, float]]:
     with tempfile.TemporaryDirectory() as folder:
         cmd = [sys.executable, "-m", "scara_robust", "reproduce", "--quiet", "--out", folder]
-        wall = _wall([*cmd, "--levels", str(levels)])
+        wall = wall_s([*cmd, "--levels", str(levels)])
         timing = json.loads((Path(folder) / "summary.json").read_text())["timing_s"]
     return wall, timing
 
@@ -69,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     base: dict[str, list[float]] = {name: [] for name in BASELINES}
     for _ in range(args.repeat):
         for name, cmd in BASELINES.items():
-            base[name].append(_wall(cmd))
+            base[name].append(wall_s(cmd))
         wall, timing = _reproduce(args.levels)
         walls.append(wall)
         for k, v in timing.items():

@@ -29,9 +29,10 @@ COMMANDS = {
 }
 
 
-def _wall_s(cmd: list[str]) -> float:
+def wall_s(cmd: list[str]) -> float:
+    """Wall-clock seconds of ``cmd`` in a fresh process, its output discarded."""
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
@@ -41,10 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     times: dict[str, list[float]] = {name: [] for name in COMMANDS}
     for cmd in COMMANDS.values():  # warm the file cache
-        _wall_s(cmd)
+        wall_s(cmd)
     for _ in range(args.repeat):
         for name, cmd in COMMANDS.items():  # interleaved: load changes hit every command alike
-            times[name].append(_wall_s(cmd))
+            times[name].append(wall_s(cmd))
     base = statistics.median(times["python -c pass (baseline)"])
     print(f"{'command':<42}{'median [s]':>12}{'- baseline [s]':>16}{'x baseline':>12}")
     for name, ts in times.items():
