@@ -269,3 +269,25 @@ def test_ctrl_c_kills_a_child_stuck_in_compiled_code_and_removes_its_temporaries
     assert status == 130 and reports == ["interrupted"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ready"]
     print(f"killed and cleaned {elapsed:.2f} s after the start")
+
+
+def test_simulate_and_animate_a_saved_design_in_process(small_design, tmp_path, capsys):
+    from scara_robust.app.cli import main
+
+    _, path = small_design
+    out = tmp_path / "sim"
+    assert main(["simulate", str(path), "--out", str(out), "--quiet", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["without"]["vertices"] == 32
+    assert doc["diverged"] == {"without": 0, "prefilter": 0, "two-dof": 0}
+    schema.validate(json.loads((out / "simulation.json").read_text()), schema.SUMMARY_SCHEMA)
+    assert main(["animate", str(out / "trajectories.npz"), "--view", "worst"]) == 0
+    assert (out / "animation.html").stat().st_size > 100_000
+    assert "animation written to" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == [
+        "animation.html",
+        "joints_with.png",
+        "joints_without.png",
+        "simulation.json",
+        "trajectories.npz",
+    ]

@@ -217,6 +217,11 @@ def test_reproduce_fails_and_names_the_checks(design, tmp_path, monkeypatch, cap
     assert sorted(p.name for p in out.iterdir()) == sorted(
         f for f in reproduce.REPRODUCE_FILES if f != "animation.html"
     )
+    shown = summary.SummaryDocument(doc)
+    assert shown.passed is False
+    md = shown._repr_markdown_()
+    assert "1 of 13 verifications FAILED" in md and "| worst-vertex RMS error |" in md
+    assert "| two-dof |" in md.split("worst-vertex")[1]
 
 
 def test_the_disturbance_modes(design, sr60, box):
