@@ -291,3 +291,39 @@ def test_simulate_and_animate_a_saved_design_in_process(small_design, tmp_path, 
         "simulation.json",
         "trajectories.npz",
     ]
+
+
+@pytest.mark.parametrize(
+    ("exc", "line", "status"),
+    [
+        (
+            PermissionError(13, "Permission denied", "/x/y.json"),
+            "scara-robust: error: Permission denied '/x/y.json'.",
+            1,
+        ),
+        (
+            MemoryError(),
+            "scara-robust: error: out of memory; choose a smaller problem (fewer --levels or "
+            "parameters).",
+            1,
+        ),
+        (KeyboardInterrupt(), "scara-robust: interrupted", 130),
+    ],
+)
+def test_anticipated_failures_become_one_line(monkeypatch, capsys, exc, line, status):
+    from scara_robust.app import cli
+
+    def handler(args):
+        raise exc
+
+    monkeypatch.setattr(cli._lazy, "resolve", lambda path: handler)
+    assert cli.main(["info", "arm.urdf"]) == status
+    assert capsys.readouterr().err.splitlines() == [line]
+
+
+def test_a_crash_reported_by_the_supervisor_is_one_line(capsys):
+    from scara_robust.app import cli
+
+    cli._report_from_supervisor("SIGSEGV")
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("scara-robust: error: the command died of SIGSEGV; this is a bug")
