@@ -120,7 +120,10 @@ def _write_results(
     *,
     animation: bool,
 ) -> dict[str, float]:
-    """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind."""
+    """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind.
+
+    The animation is built from the results in memory, not from the file just written.
+    """
     files = write_simulation_files(stage, sims, r, y_model, figure_suffix=" (paper's figure {})")
     t1 = time.perf_counter()
     cover_plot.plot_cover(
@@ -135,6 +138,8 @@ def _write_results(
     written["figures"] += time.perf_counter() - t1
     if animation:
         t2 = time.perf_counter()
-        animate.animate_trajectories(stage / "trajectories.npz", stage / "animation.html")
+        with_ = {k: v for k, v in sims.items() if k != "without"}
+        clip = animate.animate_results(design.robot, sims["without"], with_, y_model=y_model)
+        clip.save(stage / "animation.html")
         written["animation"] = time.perf_counter() - t2
     return written
