@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 import scara_robust
+from scara_robust import cover as cover_mod
 from scara_robust.app import cli, pipeline, reproduce, simulations, summary
 from scara_robust.cases import sr60 as paper
-from scara_robust.cover import core as cover_mod
 from scara_robust.errors import ParameterError, VerificationError
 from scara_robust.io import schema
 from scara_robust.lti import linearize
