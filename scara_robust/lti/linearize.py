@@ -37,7 +37,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import ParameterError, UnstableVertexError
-from ..model.ctc import TrackingGains
+from ..model.ctc import BatchedComputedTorque, ComputedTorque, TrackingGains
 from ..model.robot import Plant, Robot
 from ..model.uncertainty import UncertaintyBox
 
@@ -90,40 +90,25 @@ def closed_loop_jacobians(
     q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
     if q0.shape != (n,):
         raise ParameterError(f"operating point q has shape {q0.shape}, expected ({n},).")
-    dt_ = data_true if data_true is not None else plant.model.createData()
-    dn_ = data_nom if data_nom is not None else nominal_model.createData()
-    l0, l1 = gains.lambda0, gains.lambda1
-    Fn = np.asarray(friction_nominal, dtype=float)
+    data = data_true if data_true is not None else plant.model.createData()
+    ctc = ComputedTorque(nominal_model, friction_nominal, gains, data=data_nom)
     Ft = plant.friction
     qd0 = np.zeros(n)
     if method == "analytic":
-        v0 = np.zeros(n)
-        pin.computeRNEADerivatives(nominal_model, dn_, q0, qd0, v0)
-        dtau_dq_rnea = np.array(dn_.dtau_dq)
-        dtau_dv_rnea = np.array(dn_.dtau_dv)
-        Mn = np.array(dn_.M)
-        Mn = np.triu(Mn) + np.triu(Mn, 1).T
-        tau0 = np.asarray(pin.rnea(nominal_model, dn_, q0, qd0, v0))
-        # d tau / d q, d qd, d y_r of the computed-torque law
-        dtau_dq = dtau_dq_rnea - Mn * l0[None, :]
-        dtau_dqd = dtau_dv_rnea - Mn * l1[None, :] + np.diag(Fn)
-        dtau_dyr = Mn * l0[None, :]
-        pin.computeABADerivatives(plant.model, dt_, q0, qd0, tau0)
-        ddq_dq = np.array(dt_.ddq_dq)
-        ddq_dv = np.array(dt_.ddq_dv)
-        Minv = np.array(dt_.Minv)
+        jac = ctc.jacobians(q0, qd0, q0)
+        pin.computeABADerivatives(plant.model, data, q0, qd0, jac.tau - Ft * qd0)
+        Minv = np.array(data.Minv)
         Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        A21 = ddq_dq + Minv @ dtau_dq
-        A22 = ddq_dv + Minv @ (dtau_dqd - np.diag(Ft))
-        B2 = Minv @ dtau_dyr
+        A21 = np.array(data.ddq_dq) + Minv @ jac.dq
+        A22 = np.array(data.ddq_dv) + Minv @ (jac.dqd - np.diag(Ft))
+        B2 = Minv @ jac.dyr
     elif method == "fd":
         eps = np.finfo(float).eps
 
         def qdd(x: NDArray[np.float64], yr: NDArray[np.float64]) -> NDArray[np.float64]:
             q, qd = x[:n], x[n:]
-            v = l0 * (yr - q) - l1 * qd
-            tau = np.asarray(pin.rnea(nominal_model, dn_, q, qd, v)) + Fn * qd
-            return np.asarray(pin.aba(plant.model, dt_, q, qd, tau - Ft * qd))
+            tau = ctc.torque(q, qd, yr)
+            return np.asarray(pin.aba(plant.model, data, q, qd, tau - Ft * qd))
 
         x0 = np.concatenate([q0, qd0])
         z0 = np.concatenate([x0, q0])
@@ -161,11 +146,11 @@ def closed_loop_offset(
     """
     n = nominal_model.nv
     q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
-    dt_ = data_true if data_true is not None else plant.model.createData()
-    dn_ = data_nom if data_nom is not None else nominal_model.createData()
+    data = data_true if data_true is not None else plant.model.createData()
+    ctc = ComputedTorque(nominal_model, friction_nominal, gains, data=data_nom)
     zero = np.zeros(n)
-    tau = np.asarray(pin.rnea(nominal_model, dn_, q0, zero, zero))
-    return np.array(pin.aba(plant.model, dt_, q0, zero, tau))
+    tau = ctc.torque(q0, zero, q0)
+    return np.array(pin.aba(plant.model, data, q0, zero, tau - plant.friction * zero))
 
 
 def residual_bound(
@@ -215,13 +200,9 @@ def residual_bound(
     q = x0q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
     qd = rng.uniform(-1.0, 1.0, (n_samples, n)) * va
     yr = q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
-    v = gains.lambda0 * (yr - q) - gains.lambda1 * qd
     nominal = robot.plant(box)
-    dn = nominal.model.createData()
-    tau = (
-        np.array([pin.rnea(nominal.model, dn, q[k], qd[k], v[k]) for k in range(n_samples)])
-        + nominal.friction * qd
-    )
+    ctc = BatchedComputedTorque(nominal.model, nominal.friction, gains)
+    tau = ctc.torque(np.asfortranarray(q.T), np.asfortranarray(qd.T), np.asfortranarray(yr.T)).T
     bound = np.zeros(n)
     for p in np.atleast_2d(np.asarray(params, dtype=float)):
         plant = robot.plant(box, p)

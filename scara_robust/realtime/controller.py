@@ -35,8 +35,9 @@ from scipy.signal import cont2discrete
 from ..errors import DesignFileError, ParameterError
 from ..io.design import ControllerSpec, Design, load_design
 from ..io.files import sha256_of
-from ..model.ctc import TrackingGains
+from ..model.ctc import ComputedTorque, TrackingGains
 from ..model.robot import Payload, Plant, Robot, load_robot
+from ..model.structure import input_count
 
 __all__ = [
     "DiscreteCompensator",
@@ -140,16 +141,17 @@ class RobustController:
     ) -> None:
         self.robot = robot
         self.n = robot.n
-        self.model = robot.nominal_model
-        self.data = self.model.createData()
-        self.friction = np.array(robot.friction_nominal, dtype=float)
-        self.lambda0 = np.array(gains.lambda0, dtype=float)
-        self.lambda1 = np.array(gains.lambda1, dtype=float)
+        self.ctc = ComputedTorque(robot.nominal_model, robot.friction_nominal, gains)
+        self.model = self.ctc.model
+        self.data = self.ctc.data
+        self.friction = self.ctc.friction
+        self.lambda0 = self.ctc.gains.lambda0
+        self.lambda1 = self.ctc.gains.lambda1
         self.compensator = compensator
         n = self.n
         if compensator is not None:
             nu = compensator.Bd.shape[1] if compensator.Bd.size else compensator.Dd.shape[1]
-            expected = 2 * n if compensator.structure == "two-dof" else n
+            expected = input_count(compensator.structure, n)
             if nu != expected or compensator.Dd.shape[0] != n:
                 raise DesignFileError(
                     f"the '{compensator.structure}' compensator has {nu} inputs and "
@@ -164,7 +166,6 @@ class RobustController:
             self._u = np.zeros(n)
             self._two_dof = False
         self._yr = np.zeros(n)
-        self._v = np.zeros(n)
         self._tmp = np.zeros(self._x.size)
 
     @property
@@ -217,14 +218,7 @@ class RobustController:
         numpy.ndarray
             Joint torques/forces [N m or N], one per joint.
         """
-        yr = self.reference(q, r)
-        v = self._v
-        np.subtract(yr, q, out=v)
-        v *= self.lambda0
-        v -= self.lambda1 * qd
-        tau = pin.rnea(self.model, self.data, q, qd, v)
-        tau += self.friction * qd
-        return tau
+        return self.ctc.torque(q, qd, self.reference(q, r))
 
 
 def robot_from_design(design: Design, design_path: Path, *, check_hash: bool = True) -> Robot:
