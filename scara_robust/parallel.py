@@ -1,0 +1,239 @@
+"""Where batched work runs: in this process, in a process pool, or on a Dask cluster.
+
+One abstraction for every stage that splits work into independent chunks (the simulation's
+vertex chunks today; linearization, cover checks and robustness sampling can use the same):
+
+* :class:`ParallelSettings` says where (``scheduler``) and how finely (``chunk_size``);
+* :func:`open_executor` turns ``scheduler`` into an executor for the duration of a ``with``
+  block: ``None`` runs in this process, ``"local:N"`` starts a ``dask.distributed``
+  ``LocalCluster`` of ``N`` single-threaded worker processes, any other string is the address of
+  a running Dask scheduler (``"tcp://host:8786"``); a ``concurrent.futures`` executor or a Dask
+  ``Client`` can also be passed directly;
+* :func:`run_chunks` submits one task per chunk and returns the results in chunk order (so the
+  outcome does not depend on which worker finished first), with an optional progress callback;
+  Ctrl-C cancels the pending tasks;
+* :func:`limit_blas_threads` keeps the BLAS libraries single-threaded inside a block
+  (``threadpoolctl``): the small matrix products of the integrators gain nothing from BLAS
+  threads, whose spinning takes the cores from Pinocchio.
+
+A task function must be importable at module level and its arguments picklable; results are
+bit-identical to the in-process run when the task itself does not depend on the chunking.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import re
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, TypeVar
+
+from threadpoolctl import threadpool_limits
+
+from .errors import ParameterError
+
+__all__ = [
+    "Executor",
+    "ParallelSettings",
+    "chunk_slices",
+    "limit_blas_threads",
+    "open_executor",
+    "run_chunks",
+]
+
+T = TypeVar("T")
+
+_LOCAL = re.compile(r"^local:(\d+)$")
+
+
+class Executor(Protocol):
+    """Anything with ``concurrent.futures``' ``submit`` (a process pool, a Dask ``Client``)."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any: ...
+
+
+@dataclass(frozen=True)
+class ParallelSettings:
+    """Where chunked work runs and how it is cut.
+
+    Attributes
+    ----------
+    scheduler
+        ``None`` (this process, default), ``"local:N"`` (a Dask ``LocalCluster`` of ``N``
+        workers, started and stopped around the run), or a Dask scheduler address.
+    executor
+        An already running executor (``concurrent.futures`` pool or Dask ``Client``); takes
+        precedence over ``scheduler``.
+    chunk_size
+        Items (e.g. vertices) per task; default: the items split evenly over the workers
+        (in-process: one chunk).
+    num_threads
+        OpenMP threads of Pinocchio's batch calls inside one task (default 1: OpenMP's barriers
+        stall when another process holds a core, measured 27x slower with 2 threads on a loaded
+        2-core machine; use processes to scale out).
+    blas_threads
+        BLAS threads inside a task (default 1; ``None`` leaves BLAS alone). Results do not
+        depend on it.
+    """
+
+    scheduler: str | None = None
+    executor: Executor | None = None
+    chunk_size: int | None = None
+    num_threads: int | None = None
+    blas_threads: int | None = 1
+
+    def __post_init__(self) -> None:
+        if self.chunk_size is not None and not (
+            isinstance(self.chunk_size, int) and self.chunk_size >= 1
+        ):
+            raise ParameterError(f"chunk_size must be an integer >= 1, got {self.chunk_size!r}.")
+        if self.num_threads is not None and not (
+            isinstance(self.num_threads, int) and self.num_threads >= 1
+        ):
+            raise ParameterError(f"num_threads must be an integer >= 1, got {self.num_threads!r}.")
+        if self.scheduler is not None:
+            _check_scheduler(self.scheduler)
+
+    @property
+    def distributed(self) -> bool:
+        """Whether work leaves this process."""
+        return self.executor is not None or self.scheduler is not None
+
+    def threads_per_task(self) -> int:
+        """OpenMP threads each task uses (see ``num_threads``)."""
+        return 1 if self.num_threads is None else self.num_threads
+
+
+def _check_scheduler(address: str) -> None:
+    if not isinstance(address, str) or not address.strip():
+        raise ParameterError(
+            f"scheduler must be 'local:N' or a Dask scheduler address, got {address!r}."
+        )
+    if address.startswith("local"):
+        m = _LOCAL.match(address)
+        if m is None or not 1 <= int(m.group(1)) <= 256:
+            raise ParameterError(
+                f"scheduler '{address}': use 'local:N' with N workers, 1 <= N <= 256 "
+                "(e.g. local:2)."
+            )
+
+
+def chunk_slices(count: int, size: int | None, workers: int = 1) -> list[slice]:
+    """Cut ``range(count)`` into consecutive slices of ``size`` (default: ``workers`` even parts)."""
+    if count < 0:
+        raise ParameterError(f"cannot cut {count} items into chunks.")
+    step = size if size is not None else max(1, math.ceil(count / max(1, workers)))
+    if step < 1:
+        raise ParameterError(f"chunk size must be >= 1, got {step}.")
+    return [slice(i, min(count, i + step)) for i in range(0, count, step)]
+
+
+def _workers(executor: Any) -> int:
+    """Number of workers of an executor (best effort; 1 if unknown)."""
+    for attr in ("_max_workers",):
+        if isinstance(getattr(executor, attr, None), int):
+            return int(getattr(executor, attr))
+    info = getattr(executor, "nthreads", None)
+    if callable(info):
+        try:
+            return max(1, len(info()))
+        except Exception:  # a scheduler that does not answer: one chunk per item is still right
+            return 1
+    return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def open_executor(settings: ParallelSettings) -> Iterator[Executor | None]:
+    """The executor of ``settings`` for the block (``None``: run in this process).
+
+    ``"local:N"`` starts a ``LocalCluster`` with ``N`` single-threaded worker processes and
+    closes it (and its workers) when the block ends, also on Ctrl-C. A scheduler address
+    connects a ``Client`` and closes it afterwards.
+
+    Raises
+    ------
+    ParameterError
+        A scheduler given without ``dask[distributed]`` installed, or one that cannot be reached.
+    """
+    if settings.executor is not None or settings.scheduler is None:
+        yield settings.executor
+        return
+    try:
+        import distributed
+    except ImportError as exc:
+        raise ParameterError(
+            f"scheduler '{settings.scheduler}' needs Dask: pip install 'dask[distributed]'."
+        ) from exc
+    m = _LOCAL.match(settings.scheduler)
+    with contextlib.ExitStack() as stack:
+        try:
+            if m is not None:
+                cluster = stack.enter_context(
+                    distributed.LocalCluster(
+                        n_workers=int(m.group(1)),
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
+                )
+                client = stack.enter_context(distributed.Client(cluster))
+            else:
+                client = stack.enter_context(distributed.Client(settings.scheduler, timeout=10))
+        except (OSError, TimeoutError) as exc:
+            raise ParameterError(
+                f"cannot reach the Dask scheduler '{settings.scheduler}': {exc}. Start it "
+                "(dask scheduler) or use --scheduler local:N."
+            ) from exc
+        yield client
+
+
+def run_chunks(
+    executor: Executor | None,
+    fn: Callable[..., T],
+    tasks: Sequence[tuple[Any, ...]],
+    *,
+    on_result: Callable[[int, T], None] | None = None,
+) -> list[T]:
+    """Run ``fn(*args)`` for every ``args`` of ``tasks``; results in task order.
+
+    In-process (``executor=None``) the tasks run one after the other. With an executor they are
+    all submitted at once; ``on_result(index, result)`` is called in task order as results
+    arrive (e.g. to stream them to disk and free them: then the returned list holds ``None``).
+    On an exception or Ctrl-C the pending tasks are cancelled before it propagates.
+    """
+    out: list[Any] = []
+    if executor is None:
+        for i, args in enumerate(tasks):
+            res = fn(*args)
+            if on_result is not None:
+                on_result(i, res)
+                res = None
+            out.append(res)
+        return out
+    futures = [executor.submit(fn, *args) for args in tasks]
+    try:
+        for i, fut in enumerate(futures):
+            res = fut.result()
+            futures[i] = None
+            if on_result is not None:
+                on_result(i, res)
+                res = None
+            out.append(res)
+    except BaseException:
+        for fut in futures:
+            if fut is not None:
+                fut.cancel()
+        raise
+    return out
+
+
+@contextlib.contextmanager
+def limit_blas_threads(count: int | None) -> Iterator[None]:
+    """Limit every loaded BLAS library to ``count`` threads inside the block (``None``: no-op)."""
+    if count is None:
+        yield
+        return
+    with threadpool_limits(limits=int(count), user_api="blas"):
+        yield

@@ -1,0 +1,335 @@
+"""The integrators: one chunk of vertices, every family, along a step schedule.
+
+The default is an *exponential Adams-Bashforth* method of order ``p`` (Hochbruck & Ostermann,
+Acta Numerica 19, 2010, section 2.5) on ``z' = L z + B_f r + P g``:
+
+    z_{n+1} = exp(hL) z_n + sum_{i<p} W_i g_{n-i} + F_n,
+
+``W_i`` integrating the polynomial through the last ``p`` values of ``g`` exactly against the
+linear flow and ``F_n`` the exact response of the linear part to the cubic through ``r`` at
+thirds of the step. The compensator (however fast its poles) and the nominal robot loop are
+advanced exactly; each step costs one evaluation of ``g``. The first ``p - 1`` points come from
+exponential collocation (a fixed count of fixed-point iterations, so that a vertex's result does
+not depend on the other vertices) on the finest level of the schedule, whose step then doubles
+level by level. Classical RK4 and Cox-Matthews ETDRK4 are kept for comparison.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .batch import ClosedLoopBatch
+from .exponential import linear_part, phi_functions, phi_times, quadrature_weights
+from .schedule import Level, Schedule
+
+__all__ = ["ChunkOutput", "integrate"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ChunkOutput:
+    """Samples of one chunk: per family ``(V, T, n)`` arrays keyed by signal, in input order."""
+
+    signals: tuple[dict[str, FloatArray], ...]
+    diverged_at: tuple[FloatArray, ...]
+    integrate_s: float
+    pinocchio_s: float
+    evaluations: int
+
+
+class _Recorder:
+    """Output samples and divergence of every family (rows in batch order)."""
+
+    def __init__(
+        self, batch: ClosedLoopBatch, sched: Schedule, store: Sequence[str], bound: float
+    ) -> None:
+        n, V, T = batch.n, batch.V, sched.n_out
+        self.batch, self.n, self.bound = batch, n, bound
+        self.store = tuple(store)
+        self.out = [{k: np.empty((V, T, n)) for k in self.store} for _ in batch.comps]
+        self.div_at = [np.full(V, np.nan) for _ in batch.comps]
+        self.alive = [np.ones(V, dtype=bool) for _ in batch.comps]
+
+    def check(self, zs: list[FloatArray], t: float, z0s: list[FloatArray]) -> list[NDArray[Any]]:
+        """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``."""
+        dead = []
+        n2 = 2 * self.n
+        for f, z in enumerate(zs):
+            ok = np.abs(z[:, :n2]).max(axis=1) <= self.bound
+            if z.shape[1] > n2:
+                ok &= np.isfinite(z[:, n2:].sum(axis=1))
+            bad = ~ok
+            if bad.any():
+                new = bad & self.alive[f]
+                self.div_at[f][new] = t
+                self.alive[f] &= ~new
+                z[bad] = z0s[f]
+            dead.append(~self.alive[f])
+        return dead
+
+    def record(self, zs: list[FloatArray], k: int, yr0s: list[FloatArray]) -> None:
+        n = self.n
+        for f, z in enumerate(zs):
+            o = self.out[f]
+            o["q"][:, k] = z[:, :n]
+            if "qd" in o:
+                o["qd"][:, k] = z[:, n : 2 * n]
+            if "y_r" in o:
+                o["y_r"][:, k] = self.batch.output_yr(f, z, yr0s[f])
+
+    def result(self, sched: Schedule) -> tuple[tuple[dict[str, FloatArray], ...], tuple[Any, ...]]:
+        inv = self.batch.unsort()
+        t = sched.t_out
+        sig = []
+        for f, o in enumerate(self.out):
+            after = t[None, :] > self.div_at[f][:, None]  # NaN compares False: alive rows
+            d = {}
+            for k, arr in o.items():
+                arr[after] = np.nan
+                d[k] = arr[inv]
+            sig.append(d)
+        return tuple(sig), tuple(d[inv] for d in self.div_at)
+
+
+def _stack(weights: Sequence[FloatArray], n: int) -> FloatArray:
+    """``[W_0[:, :n], W_1[:, :n], ...]^T`` so that ``hstack(g_i) @ it = sum_i W_i P g_i``."""
+    return np.ascontiguousarray(np.hstack([w[:, :n] for w in weights]).T)
+
+
+class _AdamsLevel:
+    """Matrices of the exponential Adams method for one family on one level."""
+
+    def __init__(self, L: FloatArray, Bf: FloatArray, D_r: FloatArray, lv: Level, p: int) -> None:
+        n = Bf.shape[1]
+        N = L.shape[0]
+        Pq = np.zeros((N, n))
+        Pq[n : 2 * n] = np.eye(n)
+        h = lv.h
+        phis = phi_times(h * L, np.hstack([Pq, Bf]), max(p, 4))
+        R = lv.R
+        S = (R.shape[0] - 1) // 3
+        Wr = quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])
+        self.F = sum(R[i : i + 3 * S : 3] @ Wr[i][:, n:].T for i in range(4))
+        self.ET = np.ascontiguousarray(phis[0].T)
+        self.W = _stack(quadrature_weights(phis, h, [-i for i in range(p)]), n)
+        self.W_start = [
+            _stack(quadrature_weights(phis, h, [i - m for i in range(p)]), n) for m in range(p - 1)
+        ]
+        self.yr0 = R[::3] @ D_r.T  # D_r r at the level's points
+        self.start = lv.start
+
+    def step(self, z: FloatArray, i: int, hist: FloatArray) -> FloatArray:
+        out: FloatArray = z @ self.ET + hist @ self.W + self.F[i - self.start]
+        return out
+
+
+class _Run:
+    """State of one chunk's integration: the batch, its families' states and the recorder."""
+
+    def __init__(
+        self, batch: ClosedLoopBatch, sched: Schedule, x0: FloatArray, rec: _Recorder
+    ) -> None:
+        self.batch, self.sched, self.rec = batch, sched, rec
+        n = batch.n
+        self.z0s = []
+        for N in batch.sizes:
+            z0 = np.zeros(N)
+            z0[: 2 * n] = x0
+            self.z0s.append(z0)
+        l0, l1 = batch.gains.lambda0, batch.gains.lambda1
+        self.lin = [linear_part(c, l0, l1) for c in batch.comps]
+
+    def point(
+        self, zs: list[FloatArray], lv: Level, i: int, yr0s: list[FloatArray]
+    ) -> list[NDArray[np.bool_]]:
+        """Divergence check and output of the new point ``i`` of level ``lv``; dead rows."""
+        dead = self.rec.check(zs, i * lv.h, self.z0s)
+        if i % lv.out_every == 0:
+            self.rec.record(zs, i // lv.out_every, yr0s)
+        return dead
+
+
+def _zero_dead(gs: list[FloatArray], dead: list[NDArray[np.bool_]]) -> list[FloatArray]:
+    for g, d in zip(gs, dead, strict=True):
+        g[d] = 0.0
+    return gs
+
+
+def _collocation(
+    run: _Run, mats: list[_AdamsLevel], zs: list[FloatArray]
+) -> tuple[list[FloatArray], deque[list[FloatArray]]]:
+    """Points ``0 .. p-1`` of the finest level by exponential collocation (fixed-point)."""
+    batch, p = run.batch, run.sched.order
+    lv = run.sched.levels[0]
+    yr = [[m.yr0[i] for m in mats] for i in range(p)]
+    run.point(zs, lv, 0, yr[0])
+    g0 = batch.g(zs, yr[0])
+    gs = [g0] * p
+    pts = [zs] * p
+    for _ in range(run.sched.iterations):
+        H = [np.hstack([g[f] for g in gs]) for f in range(len(zs))]
+        pts = [zs]
+        for m in range(p - 1):
+            pts.append(
+                [
+                    z @ a.ET + Hf @ a.W_start[m] + a.F[m]
+                    for z, a, Hf in zip(pts[m], mats, H, strict=True)
+                ]
+            )
+        gs = [g0] + [batch.g(pts[m], yr[m]) for m in range(1, p)]
+    for m in range(1, p):
+        dead = run.point(pts[m], lv, m, yr[m])
+        _zero_dead(gs[m], dead)
+    return pts[-1], deque(gs, maxlen=2 * p - 1)
+
+
+def _adams(run: _Run, tick: Callable[[int], None]) -> None:
+    """The exponential Adams method along every level of the schedule."""
+    batch, sched = run.batch, run.sched
+    p = sched.order
+    zs = [np.tile(z0, (batch.V, 1)) for z0 in run.z0s]
+    hist: deque[list[FloatArray]] = deque()
+    for li, lv in enumerate(sched.levels):
+        mats = [
+            _AdamsLevel(L, Bf, c.D_r, lv, p)
+            for (L, Bf), c in zip(run.lin, batch.comps, strict=True)
+        ]
+        first = lv.start
+        if li == 0:
+            zs, hist = _collocation(run, mats, zs)
+            first = p - 1
+        else:  # every other point of the finer level: its step doubled
+            hist = deque(list(hist)[::-2][:p][::-1], maxlen=2 * p - 1)
+        final = lv is sched.levels[-1]
+        for i in range(first, lv.end):
+            H = [np.hstack([hist[-1 - k][f] for k in range(p)]) for f in range(len(zs))]
+            zs = [a.step(z, i, Hf) for a, z, Hf in zip(mats, zs, H, strict=True)]
+            yr0s = [a.yr0[i + 1 - lv.start] for a in mats]
+            dead = run.point(zs, lv, i + 1, yr0s)
+            if any(d.any() for d in dead):
+                for g in hist:
+                    _zero_dead(g, dead)
+            if not (final and i + 1 == lv.end):
+                hist.append(_zero_dead(batch.g(zs, yr0s), dead))
+            tick(1)
+
+
+class _RungeKutta:
+    """Matrices of RK4 (``"rk4"``) or ETDRK4 (``"etdrk4"``) for one family, main level only."""
+
+    def __init__(self, L: FloatArray, Bf: FloatArray, D_r: FloatArray, lv: Level, method: str):
+        n = Bf.shape[1]
+        h, R = lv.h, lv.R
+        self.n, self.h, self.method = n, h, method
+        self.yr0 = R @ D_r.T  # at every half step
+        if method == "rk4":
+            self.LT = np.ascontiguousarray(L.T)
+            self.FL = R @ Bf.T
+            return
+        E, p1, p2, p3 = phi_functions(h * L)
+        E2, q1, _, _ = phi_functions(0.5 * h * L)
+        Q2 = 0.5 * h * q1
+        f1 = h * (p1 - 3.0 * p2 + 4.0 * p3)
+        f2 = h * (2.0 * p2 - 4.0 * p3)
+        f3 = h * (4.0 * p3 - p2)
+        sl = slice(n, 2 * n)
+        self.ET = np.ascontiguousarray(E.T)
+        self.E2T = np.ascontiguousarray(E2.T)
+        self.Q2PT = np.ascontiguousarray(Q2[:, sl].T)
+        self.FPT = np.ascontiguousarray(np.hstack([f1[:, sl], f2[:, sl], f3[:, sl]]).T)
+        self.FQ = R @ (Q2 @ Bf).T
+        self.FQc = 2.0 * self.FQ[1::2] - self.FQ[0:-1:2]
+        self.Fstep = R[0:-1:2] @ (f1 @ Bf).T + 2.0 * R[1::2] @ (f2 @ Bf).T + R[2::2] @ (f3 @ Bf).T
+
+
+def _runge_kutta(run: _Run, tick: Callable[[int], None]) -> None:
+    """Classical RK4 or ETDRK4 on the main level (four evaluations per step)."""
+    batch, lv = run.batch, run.sched.levels[0]
+    mats = [
+        _RungeKutta(L, Bf, c.D_r, lv, run.sched.method)
+        for (L, Bf), c in zip(run.lin, batch.comps, strict=True)
+    ]
+    n = batch.n
+    zs = [np.tile(z0, (batch.V, 1)) for z0 in run.z0s]
+    run.point(zs, lv, 0, [m.yr0[0] for m in mats])
+
+    def g(states: list[FloatArray], k: int) -> list[FloatArray]:
+        return batch.g(states, [m.yr0[k] for m in mats])
+
+    def f(states: list[FloatArray], k: int) -> list[FloatArray]:
+        out = [z @ m.LT + m.FL[k] for z, m in zip(states, mats, strict=True)]
+        for d, gg in zip(out, g(states, k), strict=True):
+            d[:, n : 2 * n] += gg
+        return out
+
+    h = lv.h
+    for j in range(lv.end):
+        k = 2 * j
+        if run.sched.method == "rk4":
+            k1 = f(zs, k)
+            k2 = f([z + 0.5 * h * a for z, a in zip(zs, k1, strict=True)], k + 1)
+            k3 = f([z + 0.5 * h * a for z, a in zip(zs, k2, strict=True)], k + 1)
+            k4 = f([z + h * a for z, a in zip(zs, k3, strict=True)], k + 2)
+            zs = [
+                z + (h / 6.0) * (a + 2.0 * (b + c) + d)
+                for z, a, b, c, d in zip(zs, k1, k2, k3, k4, strict=True)
+            ]
+        else:
+            gu = g(zs, k)
+            Eu = [z @ m.E2T for z, m in zip(zs, mats, strict=True)]
+            a = [e + x @ m.Q2PT + m.FQ[k] for e, x, m in zip(Eu, gu, mats, strict=True)]
+            ga = g(a, k + 1)
+            b = [e + x @ m.Q2PT + m.FQ[k + 1] for e, x, m in zip(Eu, ga, mats, strict=True)]
+            gb = g(b, k + 1)
+            c = [
+                x @ m.E2T + (2.0 * y - u) @ m.Q2PT + m.FQc[j]
+                for x, y, u, m in zip(a, gb, gu, mats, strict=True)
+            ]
+            gc = g(c, k + 2)
+            zs = [
+                z @ m.ET + np.hstack([u, x + y, w]) @ m.FPT + m.Fstep[j]
+                for z, u, x, y, w, m in zip(zs, gu, ga, gb, gc, mats, strict=True)
+            ]
+        run.point(zs, lv, j + 1, [m.yr0[k + 2] for m in mats])
+        tick(1)
+
+
+def integrate(
+    batch: ClosedLoopBatch,
+    sched: Schedule,
+    x0: FloatArray,
+    *,
+    store: Sequence[str] = ("q", "qd", "y_r"),
+    divergence_bound: float = 1e3,
+    tick: Callable[[int], None] | None = None,
+) -> ChunkOutput:
+    """Integrate every family of ``batch`` along ``sched`` from ``[q; qd] = x0``.
+
+    ``tick(k)`` is called after each step (progress). Samples after a row's divergence time are
+    NaN; the rows come back in the order of the batch's input vertices.
+    """
+    t0 = time.perf_counter()
+    rec = _Recorder(batch, sched, store, divergence_bound)
+    run = _Run(batch, sched, np.asarray(x0, dtype=float), rec)
+    step_cb = tick if tick is not None else (lambda k: None)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if sched.method == "etdab":
+            _adams(run, step_cb)
+        else:
+            _runge_kutta(run, step_cb)
+    signals, div = rec.result(sched)
+    return ChunkOutput(
+        signals=signals,
+        diverged_at=div,
+        integrate_s=time.perf_counter() - t0,
+        pinocchio_s=batch.pin_time,
+        evaluations=batch.evaluations,
+    )

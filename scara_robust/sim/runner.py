@@ -1,0 +1,578 @@
+"""The grid runner: validate, choose the step, check it, run the chunks, assemble the results.
+
+:func:`simulate_families` simulates several families (computed torque alone and with each
+compensator) on the same vertices in one batch, so that they share every Pinocchio call;
+:func:`simulate_grid` is the one-family form. Chunks of vertices can run on an executor
+(:mod:`scara_robust.parallel`) with results bit-identical to the in-process run, and can be
+streamed to a sink instead of being kept in memory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import control
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+from tqdm import tqdm
+
+from ..errors import DivergenceError, ParameterError, SimulationError
+from ..lti.linearize import closed_loop_jacobians
+from ..model.ctc import TrackingGains
+from ..model.robot import Robot
+from ..model.structure import FAMILIES, Compensator, coerce_compensator
+from ..model.uncertainty import UncertaintyBox
+from ..parallel import ParallelSettings, chunk_slices, limit_blas_threads, open_executor, run_chunks
+from ..parallel import _workers as executor_workers
+from .batch import ROW_BLOCK, BatchSpec, ClosedLoopBatch, fingerprint, vertex_frictions
+from .exponential import linear_part
+from .integrator import ChunkOutput, integrate
+from .reference import Reference, sample_reference
+from .results import FamilyResults, SimulationResult
+from .schedule import Schedule, build_schedule, startup_level_count
+from .settings import SimulationSettings, split_keywords
+
+__all__ = [
+    "ChunkSink",
+    "compensators",
+    "estimate_memory",
+    "simulate_families",
+    "simulate_grid",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: RK4's stability interval on the negative real axis, |h lambda| < 2.785.
+_RK4_STABILITY = 2.785
+
+#: ``sink(vertices, signals, diverged_at, nominal)`` receives each chunk in vertex order when
+#: streaming (the arrays are not kept): ``vertices`` the slice of the ``params`` rows,
+#: ``signals[family][signal]`` ``(v, T, n)``, ``diverged_at[family]`` ``(v,)`` [s] and
+#: ``nominal[family]`` ``(T, n)``, the nominal parameter vector's ``q`` (the same every call).
+ChunkSink = Callable[
+    [slice, dict[str, dict[str, FloatArray]], dict[str, FloatArray], dict[str, FloatArray]], None
+]
+
+#: Vertices per chunk when streaming in this process without a chunk size.
+STREAM_CHUNK = 512
+
+AnyK = control.StateSpace | control.TransferFunction | None
+
+
+def compensators(n: int, controllers: Mapping[str, AnyK]) -> tuple[Compensator, ...]:
+    """Split each ``{family: K}`` (``None`` for ``"without"``) into a :class:`Compensator`."""
+    out = []
+    for name, K in controllers.items():
+        try:
+            out.append(coerce_compensator(K, n, name if name in FAMILIES else None))
+        except ParameterError as exc:
+            raise SimulationError(str(exc)) from exc
+    return tuple(out)
+
+
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """Validated inputs and what the step choice needs."""
+
+    robot: Robot
+    box: UncertaintyBox
+    names: tuple[str, ...]
+    comps: tuple[Compensator, ...]
+    gains: TrackingGains
+    P: FloatArray  # (V, P) as given
+    x0: FloatArray
+    P_run: FloatArray  # the nominal vector, then P
+    modulus: FloatArray
+    real: FloatArray
+    omega: float
+    rho: float
+
+
+def _validate(
+    robot: Robot, box: UncertaintyBox, params: ArrayLike, sim: SimulationSettings
+) -> tuple[FloatArray, FloatArray]:
+    n = robot.n
+    robot.check_box(box)
+    P = np.atleast_2d(np.asarray(params, dtype=float))
+    if P.ndim != 2 or P.shape[1] != len(box) or P.shape[0] == 0:
+        raise SimulationError(
+            f"params must have shape (V, {len(box)}) with V >= 1 for parameters {box.names}, "
+            f"got {np.shape(params)}."
+        )
+    for p in P:
+        box.validate_vector(p)
+    x0 = np.zeros(2 * n) if sim.x0 is None else np.asarray(sim.x0, dtype=float)
+    if x0.shape != (2 * n,):
+        raise SimulationError(
+            f"initial state x0 has {x0.size} entries; it must be [q(0); qd(0)] with 2 n = "
+            f"{2 * n} entries for this robot."
+        )
+    return P, x0
+
+
+def _robot_loop_poles(
+    robot: Robot, box: UncertaintyBox, params: FloatArray, gains: TrackingGains
+) -> tuple[FloatArray, FloatArray]:
+    """Per vertex: largest pole modulus [rad/s] and largest real part [1/s] of the linearized
+    robot loop (``y_r -> q``, true plant + nominal computed torque) at ``q = 0``.
+
+    The Jacobians are computed once per distinct payload mass; a vertex's friction enters
+    ``A22`` as ``-M_i^-1 (F_i - F_ref)``.
+    """
+    n = robot.n
+    nominal = robot.plant(box)
+    mass_idx = box.mass_index
+    masses = params[:, mass_idx] if mass_idx is not None else np.zeros(len(params))
+    q0 = np.zeros(n)
+    modulus = np.empty(len(params))
+    real = np.empty(len(params))
+    fr_all = vertex_frictions(robot, box, params)
+    for m in np.unique(masses):
+        idx = np.flatnonzero(masses == m)
+        ref = robot.plant(box, params[idx[0]])
+        A, _ = closed_loop_jacobians(ref, nominal.model, nominal.friction, gains, q0)
+        Minv = np.array(pin.computeMinverse(ref.model, ref.model.createData(), q0))
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        Ab = np.repeat(A[None], len(idx), axis=0)
+        Ab[:, n:, n:] -= Minv[None] * (fr_all[idx] - ref.friction[None, :])[:, None, :]
+        poles = np.linalg.eigvals(Ab)
+        modulus[idx] = np.abs(poles).max(axis=1)
+        real[idx] = poles.real.max(axis=1)
+    return modulus, real
+
+
+def _plan(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: ArrayLike,
+    controllers: Mapping[str, AnyK],
+    gains: TrackingGains | None,
+    sim: SimulationSettings,
+) -> _Plan:
+    P, x0 = _validate(robot, box, params, sim)
+    comps = compensators(robot.n, controllers)
+    g = TrackingGains.coerce(gains, robot.n)
+    P_run = np.vstack([box.nominal[None, :], P])  # row 0: the nominal vector
+    modulus, real = _robot_loop_poles(robot, box, P_run, g)
+    omega = float(modulus.max())
+    ref = sim.reference
+    if ref is None or hasattr(ref, "omega"):
+        omega = max(omega, abs(float(getattr(ref, "omega", 1.0))))
+    rho = max(
+        float(np.abs(np.linalg.eigvals(linear_part(c, g.lambda0, g.lambda1)[0])).max())
+        for c in comps
+    )
+    return _Plan(
+        robot,
+        box,
+        tuple(c.structure for c in comps),
+        comps,
+        g,
+        P,
+        x0,
+        P_run,
+        modulus,
+        real,
+        omega,
+        rho,
+    )
+
+
+def estimate_memory(vertices: int, samples: int, n: int, families: int, signals: int) -> int:
+    """Bytes of the result arrays: ``families x signals x V x T x n`` float64, twice (a chunk is
+    copied once when its rows are put back in order), plus the row padding."""
+    rows = vertices + ROW_BLOCK
+    return 2 * 8 * families * signals * rows * samples * n
+
+
+def _check_memory(plan: _Plan, sched: Schedule, sim: SimulationSettings, rows: int) -> None:
+    need = estimate_memory(rows, sched.n_out, plan.robot.n, len(plan.comps), len(sim.store))
+    if need > sim.memory_limit:
+        per = need / max(1, rows)
+        raise SimulationError(
+            f"the simulation would hold about {need / 2**30:.3g} GiB of trajectories in memory "
+            f"({rows} vertices x {len(plan.comps)} families x {sched.n_out} samples, "
+            f"{per / 2**10:.0f} KiB per vertex), above the limit of "
+            f"{sim.memory_limit / 2**30:.3g} GiB. Stream the results to disk (chunked), store "
+            "fewer signals, or raise memory_limit (--memory-limit)."
+        )
+
+
+def _schedule(plan: _Plan, sim: SimulationSettings, dt: float | None, span: float | None = None):
+    integ = sim.integrator
+    max_dt = integ.max_dt
+    if integ.method == "rk4" and integ.dt is None:
+        max_dt = min(max_dt, 0.5 * _RK4_STABILITY / max(plan.rho, 1e-12))
+    dt_max = dt if dt is not None else min(max_dt, integ.step_factor / max(plan.omega, 1e-12))
+    levels = 0
+    if integ.method == "etdab":
+        levels = startup_level_count(dt_max, plan.rho, integ)
+        if integ.startup_levels is None and integ.settle_time > 0:
+            levels = max(levels, 2)
+    horizon = sim.horizon
+    if span is not None and span < horizon:  # the step check's shorter run, same step grid
+        n_out = max(1, math.ceil(horizon / sim.output_dt - 1e-9))
+        out_dt = horizon / n_out
+        horizon = max(1, math.ceil(span / out_dt - 1e-9)) * out_dt
+        return build_schedule(horizon, out_dt, dt_max, levels, integ, sim.reference, plan.robot.n)
+    return build_schedule(
+        horizon, sim.output_dt, dt_max, levels, integ, sim.reference, plan.robot.n
+    )
+
+
+def _spec(plan: _Plan, par: ParallelSettings) -> BatchSpec:
+    robot = plan.robot
+    if par.distributed:
+        robot = dataclasses.replace(robot, visual_model=None)
+    return BatchSpec(
+        robot=robot,
+        box=plan.box,
+        comps=plan.comps,
+        gains=plan.gains,
+        num_threads=par.threads_per_task(),
+        fingerprint=fingerprint(plan.robot),
+    )
+
+
+def _run_chunk(
+    spec: BatchSpec,
+    sched: Schedule,
+    params: FloatArray,
+    x0: FloatArray,
+    sim: SimulationSettings,
+    blas_threads: int | None,
+    pad: bool = True,
+    progress: bool = False,
+) -> ChunkOutput:
+    """Integrate one chunk of vertices for every family (top level: executors pickle it)."""
+    with limit_blas_threads(blas_threads):
+        batch = ClosedLoopBatch(spec, params, pad=pad)
+        bar = None
+        if progress:
+            total = sum(lv.end - lv.start for lv in sched.levels)
+            names = "+".join(c.structure for c in spec.comps)
+            bar = tqdm(total=total, desc=f"simulate {names}", unit="step", leave=False)
+        try:
+            return integrate(
+                batch,
+                sched,
+                x0,
+                store=sim.store,
+                divergence_bound=sim.divergence_bound,
+                tick=None if bar is None else bar.update,
+            )
+        finally:
+            if bar is not None:
+                bar.close()
+
+
+def _pilot_vertices(plan: _Plan) -> list[int]:
+    """Vertices for the step check: fastest and least damped robot loop, two extreme corners."""
+    box, P = plan.box, plan.P_run
+    width = np.where(box.high > box.low, box.high - box.low, 1.0)
+    dev = ((P - box.nominal) / width).sum(axis=1)
+    cand = [
+        int(np.argmax(plan.modulus)),
+        int(np.argmax(plan.real)),
+        int(np.argmin(dev)),
+        int(np.argmax(dev)),
+    ]
+    return sorted(set(cand))
+
+
+def step_difference(coarse: ChunkOutput, fine: ChunkOutput) -> float:
+    """Largest ``|q_coarse - q_fine|`` [rad or m] over families, vertices, time and joints.
+
+    Vertices that diverged in both runs are left out; a vertex that diverged in only one of
+    them makes the difference infinite (the coarse step is not trustworthy there). With no
+    comparable vertex at all the difference is infinite too.
+    """
+    worst = -math.inf
+    for qc, qf, dc, df in zip(
+        (s["q"] for s in coarse.signals),
+        (s["q"] for s in fine.signals),
+        coarse.diverged_at,
+        fine.diverged_at,
+        strict=True,
+    ):
+        one = np.isfinite(dc) ^ np.isfinite(df)
+        if one.any():
+            return math.inf
+        keep = ~(np.isfinite(dc) & np.isfinite(df))
+        if keep.any():
+            worst = max(worst, float(np.max(np.abs(qc[keep] - qf[keep]))))
+    return worst if worst > -math.inf else math.inf
+
+
+def _checked_schedule(
+    plan: _Plan, sim: SimulationSettings, spec: BatchSpec, par: ParallelSettings
+) -> tuple[Schedule, float, float]:
+    """The schedule after the step check, its error estimate [rad or m] and the check's time."""
+    integ = sim.integrator
+    sched = _schedule(plan, sim, integ.dt)
+    if integ.dt is not None or integ.method != "etdab" or integ.step_tolerance is None:
+        return sched, math.nan, 0.0
+    t0 = time.perf_counter()
+    pilot = plan.P_run[_pilot_vertices(plan)]
+    span = sim.horizon if integ.step_check_horizon is None else integ.step_check_horizon
+    check = _schedule(plan, sim, sched.dt, span)
+    coarse = _run_chunk(spec, check, pilot, plan.x0, sim, par.blas_threads, pad=False)
+    estimate = math.inf
+    for k in range(integ.max_halvings + 1):
+        finer = check.halved(sim.reference, plan.robot.n)
+        fine = _run_chunk(spec, finer, pilot, plan.x0, sim, par.blas_threads, pad=False)
+        estimate = step_difference(coarse, fine)
+        if estimate <= integ.step_tolerance or k == integ.max_halvings:
+            break
+        sched, check, coarse = sched.halved(sim.reference, plan.robot.n), finer, fine
+    return sched, estimate, time.perf_counter() - t0
+
+
+def _slices(V: int, par: ParallelSettings, executor: Any, streaming: bool) -> list[slice]:
+    """Chunks of the ``V`` rows: one in process, ``chunk_size`` or one per worker otherwise."""
+    if executor is None:
+        if par.chunk_size is None and not streaming:
+            return [slice(0, V)]
+        return chunk_slices(V, par.chunk_size or STREAM_CHUNK)
+    return chunk_slices(V, par.chunk_size, executor_workers(executor))
+
+
+@dataclass
+class _Collected:
+    """What the chunks gave: their outputs (unless streamed), the nominal rows, time sums."""
+
+    outs: list[ChunkOutput]
+    nominal: dict[str, FloatArray]
+    integrate_s: float = 0.0
+    pinocchio_s: float = 0.0
+    evaluations: int = 0
+
+
+def _run(
+    plan: _Plan,
+    sched: Schedule,
+    spec: BatchSpec,
+    sim: SimulationSettings,
+    par: ParallelSettings,
+    sink: ChunkSink | None,
+) -> _Collected:
+    """Every chunk of ``plan.P_run``, in this process or on the executor, in row order."""
+    got = _Collected([], {})
+    with open_executor(par) as executor:
+        slices = _slices(plan.P_run.shape[0], par, executor, sink is not None)
+        rows = max(s.stop - s.start for s in slices) if sink is not None else len(plan.P_run)
+        _check_memory(plan, sched, sim, rows)
+        single = executor is None and len(slices) == 1
+        show = sim.progress and single
+        tasks = [
+            (spec, sched, plan.P_run[s], plan.x0, sim, par.blas_threads, True, show) for s in slices
+        ]
+        bar = None
+        if sim.progress and not single:
+            bar = tqdm(total=len(slices), desc="simulate", unit="chunk", leave=False)
+
+        def take(i: int, out: ChunkOutput) -> None:
+            if i == 0:  # row 0 is the nominal vector
+                got.nominal.update(
+                    (nm, sig["q"][0]) for nm, sig in zip(plan.names, out.signals, strict=True)
+                )
+            got.integrate_s += out.integrate_s
+            got.pinocchio_s += out.pinocchio_s
+            got.evaluations = out.evaluations
+            if sink is not None:
+                _send(sink, plan, slices[i], out, got.nominal)
+            else:
+                got.outs.append(out)
+            if bar is not None:
+                bar.update()
+
+        try:
+            run_chunks(executor, _run_chunk, tasks, on_result=take)
+        finally:
+            if bar is not None:
+                bar.close()
+    return got
+
+
+def _send(
+    sink: ChunkSink, plan: _Plan, rows: slice, out: ChunkOutput, nominal: dict[str, FloatArray]
+) -> None:
+    """Give one chunk to the sink, without the nominal row 0 (``params`` row = row - 1)."""
+    skip = 1 if rows.start == 0 else 0
+    if rows.stop - rows.start <= skip:
+        return
+    signals = {
+        nm: {k: a[skip:] for k, a in sig.items()}
+        for nm, sig in zip(plan.names, out.signals, strict=True)
+    }
+    div = {nm: d[skip:] for nm, d in zip(plan.names, out.diverged_at, strict=True)}
+    sink(slice(rows.start + skip - 1, rows.stop - 1), signals, div, nominal)
+
+
+def _concat(got: _Collected, f: int, key: str, shape: tuple[int, int, int]) -> FloatArray:
+    """Family ``f``'s ``key`` over the chunks, without the nominal row 0 (empty if not kept)."""
+    V, T, n = shape
+    if not got.outs:
+        return np.empty((0, T, n))
+    if key not in got.outs[0].signals[f]:
+        return np.empty((V, 0, n))
+    return np.concatenate([o.signals[f][key] for o in got.outs])[1:]
+
+
+def _assemble(
+    plan: _Plan,
+    sched: Schedule,
+    got: _Collected,
+    timings: dict[str, float],
+    step_estimate: float,
+    reference: Reference | None,
+) -> FamilyResults:
+    """One :class:`SimulationResult` per family (rows of ``params`` only)."""
+    robot, box, P = plan.robot, plan.box, plan.P
+    V = P.shape[0]
+    mass_idx = box.mass_index
+    if mass_idx is not None:
+        payload_mass = P[:, mass_idx].copy()
+    else:
+        payload_mass = np.full(V, robot.payload.mass_nominal if robot.payload else math.nan)
+    r = sample_reference(reference, robot.n, sched.t_out)
+    results = {}
+    T, n = sched.n_out, robot.n
+    for f, name in enumerate(plan.names):
+        sig = {k: _concat(got, f, k, (V, T, n)) for k in ("q", "qd", "y_r")}
+        div = np.concatenate([o.diverged_at[f] for o in got.outs])[1:] if got.outs else np.empty(0)
+        results[name] = SimulationResult(
+            t=sched.t_out,
+            q=sig["q"],
+            qd=sig["qd"],
+            y_r=sig["y_r"],
+            r=r,
+            params=P.copy(),
+            param_names=box.names,
+            payload_mass=payload_mass,
+            diverged=np.isfinite(div),
+            diverged_at=div,
+            structure=plan.comps[f].structure,
+            method=sched.method,  # type: ignore[arg-type]
+            dt=sched.dt,
+            n_steps=sched.n_steps,
+            n_evaluations=sched.n_evaluations,
+            joint_names=robot.joint_names,
+            joint_types=tuple(j.type for j in robot.joints),
+            urdf=str(robot.urdf_path),
+            timings=timings,
+            step_error_estimate=step_estimate,
+            q_nominal=got.nominal.get(name),
+        )
+    return FamilyResults(results, timings)
+
+
+def simulate_families(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: ArrayLike,
+    controllers: Mapping[str, AnyK],
+    *,
+    gains: TrackingGains | None = None,
+    settings: SimulationSettings | None = None,
+    parallel: ParallelSettings | None = None,
+    sink: ChunkSink | None = None,
+) -> FamilyResults:
+    """Simulate the nonlinear closed loop of every family at every parameter vector, batched.
+
+    The families share every Pinocchio call and one step schedule (chosen for the fastest of
+    them and verified by the step check).
+
+    Parameters
+    ----------
+    robot, box
+        The arm and the uncertainty box that names the parameters.
+    params
+        ``(V, P)`` parameter vectors (e.g. ``box.grid(3)``).
+    controllers
+        ``{family: K}``: ``"without": None`` for computed torque alone, and per structure a
+        continuous-time compensator with output ``y_r`` and input ``[r; q]`` (two-dof) or ``r``
+        (prefilter). Compensators start at zero state.
+    gains
+        Tracking gains of ``v = lambda0 (y_r - q) - lambda1 qd`` (default
+        :meth:`TrackingGains.uniform`).
+    settings
+        :class:`SimulationSettings` (horizon, sampling, initial state, reference, integrator).
+    parallel
+        :class:`~scara_robust.parallel.ParallelSettings` (executor or scheduler, chunk size).
+    sink
+        Stream the chunks to this callable (see :data:`ChunkSink`) instead of keeping them:
+        the results then hold no trajectories (``q`` of ``V = 0`` rows) but every other field.
+
+    Returns
+    -------
+    FamilyResults
+        ``{family: SimulationResult}`` plus the shared timings.
+
+    Raises
+    ------
+    SimulationError
+        Bad sizes (initial state, parameters, compensator), bad settings, non-finite reference,
+        or a memory estimate above ``settings.memory_limit``.
+    DivergenceError
+        Every vertex of a family diverged.
+    """
+    t_start = time.perf_counter()
+    sim = settings or SimulationSettings()
+    par = parallel or ParallelSettings()
+    if not controllers:
+        raise SimulationError("controllers is empty; pass at least {'without': None}.")
+    plan = _plan(robot, box, params, controllers, gains, sim)
+    spec = _spec(plan, par)
+    sched, estimate, t_check = _checked_schedule(plan, sim, spec, par)
+    t_setup = time.perf_counter()
+    got = _run(plan, sched, spec, sim, par, sink)
+    timings = {
+        "setup_s": t_setup - t_start,
+        "step_check_s": t_check,
+        "integrate_s": got.integrate_s,
+        "pinocchio_s": got.pinocchio_s,
+        "total_s": time.perf_counter() - t_start,
+    }
+    out = _assemble(plan, sched, got, timings, estimate, sim.reference)
+    for name, res in out.items():
+        if res.n_vertices and res.diverged.all():
+            raise DivergenceError(
+                f"every one of the {res.n_vertices} vertices diverged ({name}, first at "
+                f"t = {np.nanmin(res.diverged_at):.4g} s); check the gains, the compensator's "
+                "stability and the divergence_bound."
+            )
+    return out
+
+
+def simulate_grid(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: ArrayLike,
+    *,
+    K: AnyK = None,
+    structure: str | None = None,
+    gains: TrackingGains | None = None,
+    settings: SimulationSettings | None = None,
+    parallel: ParallelSettings | None = None,
+    **options: Any,
+) -> SimulationResult:
+    """Simulate one family (computed torque alone, or with the compensator ``K``).
+
+    ``structure`` (``"without"``, ``"prefilter"``, ``"two-dof"``) is inferred from ``K`` when
+    omitted. ``options`` are fields of :class:`SimulationSettings`,
+    :class:`IntegratorSettings` or :class:`~scara_robust.parallel.ParallelSettings` given
+    loosely (``horizon=5.0``, ``dt=0.01``, ``x0=...``, ``executor=pool``, ``chunk_size=3``);
+    see :func:`simulate_families` for the rest.
+    """
+    sim, par = split_keywords(options, settings, parallel)
+    name = structure or compensators(robot.n, {"?": K})[0].structure
+    return simulate_families(
+        robot, box, params, {name: K}, gains=gains, settings=sim, parallel=par
+    )[name]
