@@ -70,9 +70,11 @@ class ParallelSettings:
         Items (e.g. vertices) per task; default: the items split evenly over the workers
         (in-process: one chunk).
     num_threads
-        OpenMP threads of Pinocchio's batch calls inside one task (default 1: OpenMP's barriers
-        stall when another process holds a core, measured 27x slower with 2 threads on a loaded
-        2-core machine; use processes to scale out).
+        OpenMP threads of Pinocchio's batch calls inside one task. Default ``None``: in this
+        process 1 or 2 (the machine's cores, at most 2), whichever the run measures faster,
+        re-checked as it goes (OpenMP's barriers stall when another process holds a core:
+        measured 27x slower with 2 threads on a loaded 2-core machine, 1.6x faster on an idle
+        one); 1 in worker processes, which already use the cores.
     blas_threads
         BLAS threads inside a task (default 1; ``None`` leaves BLAS alone). Results do not
         depend on it.
@@ -101,9 +103,11 @@ class ParallelSettings:
         """Whether work leaves this process."""
         return self.executor is not None or self.scheduler is not None
 
-    def threads_per_task(self) -> int:
-        """OpenMP threads each task uses (see ``num_threads``)."""
-        return 1 if self.num_threads is None else self.num_threads
+    def threads_per_task(self) -> int | None:
+        """OpenMP threads each task uses (``None``: chosen by measurement; see ``num_threads``)."""
+        if self.num_threads is not None:
+            return self.num_threads
+        return 1 if self.distributed else None
 
 
 def _check_scheduler(address: str) -> None:
@@ -206,7 +210,7 @@ def run_chunks(
     out: list[Any] = []
     if executor is None:
         for i, args in enumerate(tasks):
-            res = fn(*args)
+            res: Any = fn(*args)
             if on_result is not None:
                 on_result(i, res)
                 res = None

@@ -10,6 +10,7 @@ operations on whole arrays. No Python loop runs over vertices.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -58,12 +59,78 @@ class BatchSpec:
     box: UncertaintyBox
     comps: tuple[Compensator, ...]
     gains: TrackingGains
-    num_threads: int
+    num_threads: int | None  # None: chosen by measurement (1 or 2)
     fingerprint: FloatArray
+
+
+class _ThreadChoice:
+    """Pinocchio's OpenMP thread count, chosen by measurement and re-checked now and then.
+
+    OpenMP's barriers stall when another process holds a core (measured: 27x slower with 2
+    threads on a loaded 2-core machine, 1.6x faster on an idle one). After ``warmup`` calls the
+    candidates are timed alternately for ``probe`` calls each and the faster (median) is kept;
+    the probe is repeated after ``period`` calls, twice as late each time it changes nothing.
+    Batches of fewer than ``min_columns`` columns always use one thread. Results do not depend
+    on the choice (every column is computed alone).
+    """
+
+    def __init__(
+        self,
+        requested: int | None,
+        columns: int,
+        *,
+        min_columns: int = 128,
+        warmup: int = 8,
+        probe: int = 4,
+        period: int = 256,
+    ) -> None:
+        cores = os.cpu_count() or 1
+        if requested is not None:
+            self.candidates: tuple[int, ...] = (requested,)
+        elif columns < min_columns or cores < 2:
+            self.candidates = (1,)
+        else:
+            self.candidates = (1, 2)
+        self.best = self.candidates[0]
+        self.probe, self.period = probe, period
+        self.next_probe = warmup
+        self.calls = 0
+        self.samples: dict[int, list[float]] = {c: [] for c in self.candidates}
+
+    @property
+    def max_threads(self) -> int:
+        return max(self.candidates)
+
+    def _phase(self) -> int:
+        return self.calls - self.next_probe
+
+    def pick(self) -> int:
+        k = self._phase()
+        if len(self.candidates) > 1 and 0 <= k < self.probe * len(self.candidates):
+            return self.candidates[k % len(self.candidates)]
+        return self.best
+
+    def record(self, threads: int, seconds: float) -> None:
+        k = self._phase()
+        self.calls += 1
+        n_probe = self.probe * len(self.candidates)
+        if len(self.candidates) == 1 or not 0 <= k < n_probe:
+            return
+        self.samples[threads].append(seconds)
+        if k == n_probe - 1:
+            best = min(self.candidates, key=lambda c: float(np.median(self.samples[c])))
+            self.period = self.period * 2 if best == self.best else self.period
+            self.best = best
+            self.next_probe = self.calls + self.period
+            for v in self.samples.values():
+                v.clear()
 
 
 class ClosedLoopBatch:
     """The closed loops of ``params`` for every compensator of ``spec``; owns its Pinocchio data.
+
+    Columns of the Pinocchio arrays are mass-major: for each payload mass, the vertices of that
+    mass for every family in turn, so that one ``abaInParallel`` per mass serves all families.
 
     Parameters
     ----------
@@ -72,7 +139,7 @@ class ClosedLoopBatch:
     params
         ``(V, P)`` parameter vectors of the vertices (the same for every family).
     pad
-        Pad each family block to a multiple of :data:`ROW_BLOCK` rows.
+        Pad to a multiple of :data:`ROW_BLOCK` rows.
     """
 
     def __init__(self, spec: BatchSpec, params: FloatArray, pad: bool = True) -> None:
@@ -95,14 +162,16 @@ class ClosedLoopBatch:
         self.comps = spec.comps
         self.gains = spec.gains
         F = len(spec.comps)
-        self.rows = [slice(f * V, (f + 1) * V) for f in range(F)]
+        self.threads = _ThreadChoice(spec.num_threads, F * V)
         nominal = robot.plant(box)
-        th = spec.num_threads
-        self.num_threads = th
-        self.ctc = BatchedComputedTorque(nominal.model, nominal.friction, spec.gains, th)
-        self.groups = self._mass_groups(robot, box, masses[self.order], th, F)
+        self.ctc = BatchedComputedTorque(
+            nominal.model, nominal.friction, spec.gains, self.threads.max_threads
+        )
+        self.cols, self.groups = self._layout(robot, box, masses[self.order], F)
         fr = vertex_frictions(robot, box, self.params)  # (V, n)
-        self.friction_T = np.asfortranarray(np.tile(fr.T, (1, F)))  # (n, F V) true friction
+        self.friction_T = np.zeros((n, F * V), order="F")
+        for c in self.cols:
+            self.friction_T[:, c] = fr.T
         self.CzT = [np.ascontiguousarray(output_matrix(c).T) for c in spec.comps]
         shape = (n, F * V)
         self.qT, self.qdT, self.vT, self.tauT, self.qddT = (
@@ -111,19 +180,24 @@ class ClosedLoopBatch:
         self.pin_time = 0.0
         self.evaluations = 0
 
-    def _mass_groups(
-        self, robot: Robot, box: UncertaintyBox, sorted_masses: FloatArray, th: int, F: int
-    ) -> list[tuple[int, int, pin.ModelPool]]:
-        """``(first column, end column, pool)`` per (family, payload mass) block."""
+    def _layout(
+        self, robot: Robot, box: UncertaintyBox, sorted_masses: FloatArray, F: int
+    ) -> tuple[list[NDArray[np.intp]], list[tuple[int, int, pin.ModelPool]]]:
+        """Columns of each family's rows, and ``(first, end, pool)`` per payload mass."""
         V = sorted_masses.size
-        blocks: list[tuple[int, int, pin.ModelPool]] = []
+        th = self.threads.max_threads
+        cols = [np.empty(V, dtype=np.intp) for _ in range(F)]
+        groups: list[tuple[int, int, pin.ModelPool]] = []
         start = 0
         for i in range(1, V + 1):
             if i == V or sorted_masses[i] != sorted_masses[start]:
+                width = i - start
+                for f in range(F):
+                    cols[f][start:i] = F * start + f * width + np.arange(width)
                 pool = pin.ModelPool(robot.plant(box, self.params[start]).model, th)
-                blocks.append((start, i, pool))
+                groups.append((F * start, F * i, pool))
                 start = i
-        return [(a + f * V, b + f * V, pool) for f in range(F) for a, b, pool in blocks]
+        return cols, groups
 
     @property
     def sizes(self) -> list[int]:
@@ -143,15 +217,16 @@ class ClosedLoopBatch:
         n = self.n
         vs = []
         for f, z in enumerate(zs):
-            rows = self.rows[f]
+            cols = self.cols[f]
             q = z[:, :n]
             qd = z[:, n : 2 * n]
             v = outer_loop(self.gains, q, qd, self.output_yr(f, z, yr0s[f]))
-            self.qT[:, rows] = q.T
-            self.qdT[:, rows] = qd.T
-            self.vT[:, rows] = v.T
+            self.qT[:, cols] = q.T
+            self.qdT[:, cols] = qd.T
+            self.vT[:, cols] = v.T
             vs.append(v)
-        th = self.num_threads
+        th = self.threads.pick()
+        self.ctc.num_threads = th
         t0 = time.perf_counter()
         tau = self.ctc.torque_for(self.qT, self.qdT, self.vT, self.tauT)
         tau -= self.friction_T * self.qdT
@@ -159,9 +234,11 @@ class ClosedLoopBatch:
             pin.abaInParallel(
                 th, pool, self.qT[:, a:b], self.qdT[:, a:b], tau[:, a:b], self.qddT[:, a:b]
             )
-        self.pin_time += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        self.threads.record(th, dt)
+        self.pin_time += dt
         self.evaluations += 1
-        return [self.qddT[:, self.rows[f]].T - v for f, v in enumerate(vs)]
+        return [self.qddT[:, self.cols[f]].T - v for f, v in enumerate(vs)]
 
     def unsort(self) -> NDArray[np.intp]:
         """Row index of each input vertex (undo the mass sort and the padding)."""

@@ -117,7 +117,9 @@ class _AdamsLevel:
         R = lv.R
         S = (R.shape[0] - 1) // 3
         Wr = quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])
-        self.F = sum(R[i : i + 3 * S : 3] @ Wr[i][:, n:].T for i in range(4))
+        self.F: FloatArray = R[0 : 3 * S : 3] @ Wr[0][:, n:].T
+        for i in range(1, 4):
+            self.F += R[i : i + 3 * S : 3] @ Wr[i][:, n:].T
         self.ET = np.ascontiguousarray(phis[0].T)
         self.W = _stack(quadrature_weights(phis, h, [-i for i in range(p)]), n)
         self.W_start = [

@@ -14,7 +14,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeAlias
 
 import control
 import numpy as np
@@ -62,7 +62,7 @@ ChunkSink = Callable[
 #: Vertices per chunk when streaming in this process without a chunk size.
 STREAM_CHUNK = 512
 
-AnyK = control.StateSpace | control.TransferFunction | None
+AnyK: TypeAlias = control.StateSpace | control.TransferFunction | None
 
 
 def compensators(n: int, controllers: Mapping[str, AnyK]) -> tuple[Compensator, ...]:
@@ -227,11 +227,8 @@ def _schedule(plan: _Plan, sim: SimulationSettings, dt: float | None, span: floa
 
 
 def _spec(plan: _Plan, par: ParallelSettings) -> BatchSpec:
-    robot = plan.robot
-    if par.distributed:
-        robot = dataclasses.replace(robot, visual_model=None)
     return BatchSpec(
-        robot=robot,
+        robot=dataclasses.replace(plan.robot, visual_model=None),  # what workers need
         box=plan.box,
         comps=plan.comps,
         gains=plan.gains,
@@ -335,12 +332,12 @@ def _checked_schedule(
 
 
 def _slices(V: int, par: ParallelSettings, executor: Any, streaming: bool) -> list[slice]:
-    """Chunks of the ``V`` rows: one in process, ``chunk_size`` or one per worker otherwise."""
-    if executor is None:
-        if par.chunk_size is None and not streaming:
-            return [slice(0, V)]
-        return chunk_slices(V, par.chunk_size or STREAM_CHUNK)
-    return chunk_slices(V, par.chunk_size, executor_workers(executor))
+    """Chunks of the ``V`` rows: ``chunk_size``, one per worker, or one in this process."""
+    if par.chunk_size is not None:
+        return chunk_slices(V, par.chunk_size)
+    if executor is not None:
+        return chunk_slices(V, None, executor_workers(executor))
+    return chunk_slices(V, STREAM_CHUNK if streaming else None)
 
 
 @dataclass
@@ -351,7 +348,13 @@ class _Collected:
     nominal: dict[str, FloatArray]
     integrate_s: float = 0.0
     pinocchio_s: float = 0.0
-    evaluations: int = 0
+
+    def take(self, plan: _Plan, out: ChunkOutput, first: bool) -> None:
+        if first:  # row 0 is the nominal vector
+            for nm, sig in zip(plan.names, out.signals, strict=True):
+                self.nominal[nm] = sig["q"][0]
+        self.integrate_s += out.integrate_s
+        self.pinocchio_s += out.pinocchio_s
 
 
 def _run(
@@ -364,27 +367,31 @@ def _run(
 ) -> _Collected:
     """Every chunk of ``plan.P_run``, in this process or on the executor, in row order."""
     got = _Collected([], {})
+    V = plan.P_run.shape[0]
     with open_executor(par) as executor:
-        slices = _slices(plan.P_run.shape[0], par, executor, sink is not None)
-        rows = max(s.stop - s.start for s in slices) if sink is not None else len(plan.P_run)
+        slices = _slices(V, par, executor, sink is not None)
+        rows = max(s.stop - s.start for s in slices) if sink is not None else V
         _check_memory(plan, sched, sim, rows)
         single = executor is None and len(slices) == 1
-        show = sim.progress and single
         tasks = [
-            (spec, sched, plan.P_run[s], plan.x0, sim, par.blas_threads, True, show) for s in slices
+            (
+                spec,
+                sched,
+                plan.P_run[s],
+                plan.x0,
+                sim,
+                par.blas_threads,
+                True,
+                sim.progress and single,
+            )
+            for s in slices
         ]
         bar = None
         if sim.progress and not single:
             bar = tqdm(total=len(slices), desc="simulate", unit="chunk", leave=False)
 
         def take(i: int, out: ChunkOutput) -> None:
-            if i == 0:  # row 0 is the nominal vector
-                got.nominal.update(
-                    (nm, sig["q"][0]) for nm, sig in zip(plan.names, out.signals, strict=True)
-                )
-            got.integrate_s += out.integrate_s
-            got.pinocchio_s += out.pinocchio_s
-            got.evaluations = out.evaluations
+            got.take(plan, out, i == 0)
             if sink is not None:
                 _send(sink, plan, slices[i], out, got.nominal)
             else:
