@@ -46,7 +46,11 @@ class ChunkOutput:
 
 
 class _Recorder:
-    """Output samples and divergence of every family (rows in batch order)."""
+    """Output samples and divergence of every family (rows in batch order).
+
+    Samples are kept time-major (``(T, V, n)``: each record is one contiguous copy) and turned
+    into ``(V, T, n)`` once at the end.
+    """
 
     def __init__(
         self, batch: ClosedLoopBatch, sched: Schedule, store: Sequence[str], bound: float
@@ -54,47 +58,53 @@ class _Recorder:
         n, V, T = batch.n, batch.V, sched.n_out
         self.batch, self.n, self.bound = batch, n, bound
         self.store = tuple(store)
-        self.out = [{k: np.empty((V, T, n)) for k in self.store} for _ in batch.comps]
+        self.out = [{k: np.empty((T, V, n)) for k in self.store} for _ in batch.comps]
         self.div_at = [np.full(V, np.nan) for _ in batch.comps]
         self.alive = [np.ones(V, dtype=bool) for _ in batch.comps]
+        self.dead = [~a for a in self.alive]
 
     def check(self, zs: list[FloatArray], t: float, z0s: list[FloatArray]) -> list[NDArray[Any]]:
-        """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``."""
-        dead = []
+        """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``.
+
+        A whole-array test first (one reduction each for ``|q|, |qd|`` and the compensator
+        states); rows are only looked at when it fails.
+        """
         n2 = 2 * self.n
         for f, z in enumerate(zs):
+            if np.abs(z[:, :n2]).max() <= self.bound and np.isfinite(z[:, n2:].sum()):
+                continue
             ok = np.abs(z[:, :n2]).max(axis=1) <= self.bound
-            if z.shape[1] > n2:
-                ok &= np.isfinite(z[:, n2:].sum(axis=1))
+            ok &= np.isfinite(z[:, n2:].sum(axis=1))
             bad = ~ok
-            if bad.any():
-                new = bad & self.alive[f]
-                self.div_at[f][new] = t
-                self.alive[f] &= ~new
-                z[bad] = z0s[f]
-            dead.append(~self.alive[f])
-        return dead
+            new = bad & self.alive[f]
+            self.div_at[f][new] = t
+            self.alive[f] &= ~new
+            self.dead[f] = ~self.alive[f]
+            z[bad] = z0s[f]
+        return self.dead
 
     def record(self, zs: list[FloatArray], k: int, yr0s: list[FloatArray]) -> None:
         n = self.n
         for f, z in enumerate(zs):
             o = self.out[f]
-            o["q"][:, k] = z[:, :n]
+            o["q"][k] = z[:, :n]
             if "qd" in o:
-                o["qd"][:, k] = z[:, n : 2 * n]
+                o["qd"][k] = z[:, n : 2 * n]
             if "y_r" in o:
-                o["y_r"][:, k] = self.batch.output_yr(f, z, yr0s[f])
+                o["y_r"][k] = self.batch.output_yr(f, z, yr0s[f])
 
     def result(self, sched: Schedule) -> tuple[tuple[dict[str, FloatArray], ...], tuple[Any, ...]]:
         inv = self.batch.unsort()
         t = sched.t_out
         sig = []
         for f, o in enumerate(self.out):
-            after = t[None, :] > self.div_at[f][:, None]  # NaN compares False: alive rows
+            div = self.div_at[f][inv]
+            after = t[None, :] >= div[:, None]  # NaN compares False: rows that did not diverge
             d = {}
             for k, arr in o.items():
-                arr[after] = np.nan
-                d[k] = arr[inv]
+                out = np.ascontiguousarray(arr[:, inv].transpose(1, 0, 2))
+                out[after] = np.nan
+                d[k] = out
             sig.append(d)
         return tuple(sig), tuple(d[inv] for d in self.div_at)
 
@@ -128,8 +138,22 @@ class _AdamsLevel:
         self.yr0 = R[::3] @ D_r.T  # D_r r at the level's points
         self.start = lv.start
 
-    def step(self, z: FloatArray, i: int, hist: FloatArray) -> FloatArray:
-        out: FloatArray = z @ self.ET + hist @ self.W + self.F[i - self.start]
+    def ring(self, p: int) -> list[FloatArray]:
+        """``M[r]``: ``[z | g slots] @ M[i % p]`` is one step from point ``i``.
+
+        The history of ``g`` lives in ``p`` slots beside the state, ``g`` at point ``j`` in slot
+        ``j % p``; ``M[r]`` routes each slot to its Adams weight, so a step is one product.
+        """
+        N = self.ET.shape[0]
+        n = self.W.shape[0] // p
+        out = []
+        for r in range(p):
+            M = np.zeros((N + p * n, N))
+            M[:N] = self.ET
+            for k in range(p):
+                slot = (r - k) % p
+                M[N + slot * n : N + (slot + 1) * n] = self.W[k * n : (k + 1) * n]
+            out.append(M)
         return out
 
 
@@ -161,7 +185,8 @@ class _Run:
 
 def _zero_dead(gs: list[FloatArray], dead: list[NDArray[np.bool_]]) -> list[FloatArray]:
     for g, d in zip(gs, dead, strict=True):
-        g[d] = 0.0
+        if d.any():
+            g[d] = 0.0
     return gs
 
 
@@ -196,7 +221,7 @@ def _collocation(
 def _adams(run: _Run, tick: Callable[[int], None]) -> None:
     """The exponential Adams method along every level of the schedule."""
     batch, sched = run.batch, run.sched
-    p = sched.order
+    p, n = sched.order, batch.n
     zs = [np.tile(z0, (batch.V, 1)) for z0 in run.z0s]
     hist: deque[list[FloatArray]] = deque()
     for li, lv in enumerate(sched.levels):
@@ -210,18 +235,38 @@ def _adams(run: _Run, tick: Callable[[int], None]) -> None:
             first = p - 1
         else:  # every other point of the finer level: its step doubled
             hist = deque(list(hist)[::-2][:p][::-1], maxlen=2 * p - 1)
+        rings = [a.ring(p) for a in mats]
+        X = []  # per family [z | g slots], g at point j in slot j % p
+        for f, z in enumerate(zs):
+            N = z.shape[1]
+            Xf = np.empty((batch.V, N + p * n))
+            Xf[:, :N] = z
+            for k in range(p):
+                slot = (first - k) % p
+                Xf[:, N + slot * n : N + (slot + 1) * n] = hist[-1 - k][f]
+            X.append(Xf)
+        sizes = [z.shape[1] for z in zs]
         final = lv is sched.levels[-1]
         for i in range(first, lv.end):
-            H = [np.hstack([hist[-1 - k][f] for k in range(p)]) for f in range(len(zs))]
-            zs = [a.step(z, i, Hf) for a, z, Hf in zip(mats, zs, H, strict=True)]
+            r = i % p
+            for f, Xf in enumerate(X):
+                Xf[:, : sizes[f]] = Xf @ rings[f][r] + mats[f].F[i - lv.start]
+            zs = [Xf[:, :N] for Xf, N in zip(X, sizes, strict=True)]
             yr0s = [a.yr0[i + 1 - lv.start] for a in mats]
             dead = run.point(zs, lv, i + 1, yr0s)
             if any(d.any() for d in dead):
                 for g in hist:
                     _zero_dead(g, dead)
+                for Xf, N, d in zip(X, sizes, dead, strict=True):
+                    Xf[d, N:] = 0.0
             if not (final and i + 1 == lv.end):
-                hist.append(_zero_dead(batch.g(zs, yr0s), dead))
+                g = _zero_dead(batch.g(zs, yr0s), dead)
+                hist.append(g)
+                slot = (i + 1) % p
+                for Xf, N, gf in zip(X, sizes, g, strict=True):
+                    Xf[:, N + slot * n : N + (slot + 1) * n] = gf
             tick(1)
+        zs = [np.ascontiguousarray(z) for z in zs]
 
 
 class _RungeKutta:

@@ -65,7 +65,7 @@ class IntegratorSettings:
         estimate of the error) exceeds this, every step is halved.
     step_check_horizon
         Length [s] of the step check's runs (``None``: the whole horizon). The error is made in
-        the start-up transient, which the default 5 s contains.
+        the start-up transient, which the default 3 s (settle time + 1 s) contains.
     max_halvings
         At most this many halvings in the step check.
     order
@@ -91,7 +91,7 @@ class IntegratorSettings:
     step_factor: float = 0.14
     max_dt: float = 0.02
     step_tolerance: float | None = 3e-7
-    step_check_horizon: float | None = 5.0
+    step_check_horizon: float | None = 3.0
     max_halvings: int = 6
     order: int = 6
     startup_iterations: int = 12
