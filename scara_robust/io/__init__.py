@@ -22,8 +22,12 @@ from .files import (
 )
 from .schema import load_schema, validate
 from .trajectories import (
+    TrajectoryFile,
+    TrajectoryFormat,
+    TrajectoryWriter,
     family_key,
     load_trajectories,
+    open_trajectories,
     save_trajectories,
     write_npz_atomic,
 )
@@ -34,6 +38,9 @@ __all__ = [
     "ControllerSpec",
     "Design",
     "RobotSpec",
+    "TrajectoryFile",
+    "TrajectoryFormat",
+    "TrajectoryWriter",
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
@@ -41,6 +48,7 @@ __all__ = [
     "load_design",
     "load_schema",
     "load_trajectories",
+    "open_trajectories",
     "read_json_object",
     "save_design",
     "save_json",
