@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from scara_robust.errors import ParameterError
-from scara_robust.model.ctc import ComputedTorque, TrackingGains
+from scara_robust.model.ctc import BatchedComputedTorque, ComputedTorque, TrackingGains, outer_loop
 
 
 def test_default_gains_are_the_papers(sr60):
@@ -61,3 +61,59 @@ def test_bad_gains():
         TrackingGains(np.array([4.0, 1.0]), np.array([3.2]))
     with pytest.raises(ParameterError, match="finite"):
         TrackingGains(np.array([np.nan]), np.array([3.2]))
+
+
+def _independent_torque(model, friction, gains, q, qd, yr):
+    """tau = M(q) v + h(q, qd) + F qd from CRBA and nonLinearEffects (not RNEA)."""
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    h = pin.nonLinearEffects(model, data, q, qd)
+    v = gains.lambda0 * (yr - q) - gains.lambda1 * qd
+    return M @ v + h + friction * qd
+
+
+def test_scalar_and_batched_torque_match_the_mass_matrix_form(sr60):
+    gains = TrackingGains(np.array([4.0, 9.0, 2.0, 16.0]), np.array([3.2, 4.0, 1.5, 6.0]))
+    model, F = sr60.nominal_model, sr60.friction_nominal
+    ctc = ComputedTorque(model, F, gains)
+    batched = BatchedComputedTorque(model, F, gains)
+    rng = np.random.default_rng(1)
+    q, qd, yr = (rng.normal(size=(4, 37)) for _ in range(3))
+    tau_b = batched.torque(np.asfortranarray(q), np.asfortranarray(qd), np.asfortranarray(yr))
+    for k in range(q.shape[1]):
+        ref = _independent_torque(model, F, gains, q[:, k], qd[:, k], yr[:, k])
+        np.testing.assert_allclose(ctc.torque(q[:, k], qd[:, k], yr[:, k]), ref, atol=1e-9)
+        np.testing.assert_allclose(tau_b[:, k], ref, atol=1e-9)
+
+
+def test_outer_loop_sign_and_gains():
+    gains = TrackingGains(np.array([4.0, 2.0]), np.array([3.0, 1.0]))
+    v = outer_loop(gains, np.array([1.0, 0.0]), np.array([0.0, 2.0]), np.array([0.0, 1.0]))
+    np.testing.assert_allclose(v, [4.0 * -1.0, 2.0 * 1.0 - 1.0 * 2.0])
+
+
+@pytest.mark.parametrize("at_rest", [True, False])
+def test_jacobians_match_central_differences_of_the_mass_matrix_form(sr60, at_rest):
+    gains = TrackingGains(np.array([4.0, 9.0, 2.0, 16.0]), np.array([3.2, 4.0, 1.5, 6.0]))
+    model, F = sr60.nominal_model, sr60.friction_nominal
+    ctc = ComputedTorque(model, F, gains)
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=4)
+    qd = np.zeros(4) if at_rest else rng.normal(size=4)
+    yr = q if at_rest else rng.normal(size=4)
+    jac = ctc.jacobians(q, qd, yr)
+    np.testing.assert_allclose(jac.tau, _independent_torque(model, F, gains, q, qd, yr), atol=1e-9)
+    h = 1e-6
+    for name, arg in (("dq", 0), ("dqd", 1), ("dyr", 2)):
+        fd = np.zeros((4, 4))
+        for k in range(4):
+            plus = [np.array(x, dtype=float) for x in (q, qd, yr)]
+            minus = [np.array(x, dtype=float) for x in (q, qd, yr)]
+            plus[arg][k] += h
+            minus[arg][k] -= h
+            fd[:, k] = (
+                _independent_torque(model, F, gains, *plus)
+                - _independent_torque(model, F, gains, *minus)
+            ) / (2 * h)
+        np.testing.assert_allclose(getattr(jac, name), fd, atol=2e-6, err_msg=name)
