@@ -372,3 +372,166 @@ def test_per_joint_amplitudes_and_transfer_function_compensator(sr60, box):
     np.testing.assert_allclose(res.r, np.outer(np.sin(res.t), ref.amplitude), atol=1e-15)
     q_ref, _ = simulate_reference(sr60, box, box.nominal[None], res.t, K=K, reference=ref)
     assert np.abs(res.q - q_ref).max() < 1e-6
+
+
+# ----------------------------------------------------------------------------------------------
+# families together, the step check, streaming, memory, Dask with a compensator
+# ----------------------------------------------------------------------------------------------
+
+
+def _families(**kw):
+    return {s: _K(s, **kw) for s in STRUCTURES}
+
+
+def test_families_in_one_batch_match_solve_ivp_each(sr60, box, three_vertices):
+    fams = simulate.simulate_families(
+        sr60,
+        box,
+        three_vertices[1:],
+        _families(fast_pole=50.0),
+        settings=simulate.SimulationSettings(horizon=6.0, x0=tuple(paper.SIM_X0)),
+    )
+    assert list(fams) == list(STRUCTURES)
+    for s, res in fams.items():
+        assert res.structure == s
+        q_ref, _ = simulate_reference(sr60, box, three_vertices[1:], res.t, K=_K(s, fast_pole=50.0))
+        assert np.abs(res.q - q_ref).max() < 1e-6, s
+        # the nominal vector's own response, the reference of the uncertainty-only figures
+        q_nom, _ = simulate_reference(sr60, box, box.nominal[None], res.t, K=_K(s, fast_pole=50.0))
+        assert np.abs(res.q_nominal - q_nom[0]).max() < 1e-6
+
+
+def _chunk(q, div):
+    from scara_robust.sim.integrator import ChunkOutput
+
+    return ChunkOutput(({"q": q},), (np.asarray(div, dtype=float),), 0.0, 0.0, 0)
+
+
+def test_step_difference_counts_a_divergence_in_one_run_only():
+    q = np.zeros((3, 5, 2))
+    fine = q.copy()
+    fine[2] += 1e-3
+    nan = np.nan
+    assert simulate.step_difference(_chunk(q, [nan] * 3), _chunk(fine, [nan] * 3)) == 1e-3
+    # vertex 2 diverged in both runs: left out
+    assert simulate.step_difference(_chunk(q, [nan, nan, 1.0]), _chunk(fine, [nan, nan, 2.0])) == 0
+    # vertex 1 diverged in one run only: the coarse step cannot be trusted
+    assert simulate.step_difference(_chunk(q, [nan, 1.0, nan]), _chunk(q, [nan] * 3)) == np.inf
+    assert simulate.step_difference(_chunk(q, [nan] * 3), _chunk(q, [nan, 1.0, nan])) == np.inf
+    # nothing comparable at all
+    assert simulate.step_difference(_chunk(q, [1.0] * 3), _chunk(q, [2.0] * 3)) == np.inf
+
+
+def test_step_check_halves_when_one_run_diverges(sr60, box, monkeypatch):
+    # the step check's reaction to "diverged in one run only" (inf): halve, then accept
+    from scara_robust.sim import runner
+
+    answers = iter([np.inf, 1e-9])
+    monkeypatch.setattr(runner, "step_difference", lambda coarse, fine: next(answers))
+    res = simulate_grid(sr60, box, box.nominal[None], horizon=2.0)
+    base = simulate_grid(sr60, box, box.nominal[None], horizon=2.0, step_tolerance=None)
+    assert res.dt == base.dt / 2 and res.step_error_estimate == 1e-9
+    assert res.n_evaluations > 1.7 * base.n_evaluations
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_evaluation_count_is_the_schedules(sr60, box, three_vertices, structure):
+    from scara_robust.sim import runner
+
+    res = simulate_grid(sr60, box, three_vertices, K=_K(structure), horizon=3.0)
+    plan = runner._plan(sr60, box, three_vertices, {structure: _K(structure)}, None,
+                        simulate.SimulationSettings(horizon=3.0))  # fmt: skip
+    sched = runner._schedule(plan, simulate.SimulationSettings(horizon=3.0), res.dt)
+    assert res.n_evaluations == sched.n_evaluations  # counted calls == the formula
+
+
+def test_memory_estimate_refuses_before_allocating(sr60, box):
+    with pytest.raises(SimulationError, match=r"GiB of trajectories.*KiB per vertex.*limit"):
+        simulate_grid(sr60, box, box.grid(2), horizon=20.0, memory_limit=1_000_000)
+    need = simulate.estimate_memory(3125, 1001, 4, 3, 3)
+    assert need == 2 * 8 * 3 * 3 * (3125 + 16) * 1001 * 4  # the documented formula
+
+
+def test_streamed_chunks_equal_the_in_memory_run_and_its_metrics(sr60, box):
+    P = box.grid(2)[::3]
+    settings = simulate.SimulationSettings(horizon=2.0, x0=tuple(paper.SIM_X0))
+    K = _families()
+    whole = simulate.simulate_families(sr60, box, P, K, settings=settings)
+    got: dict[str, list] = {s: [] for s in STRUCTURES}
+    accs = {}
+
+    def sink(rows, signals, diverged_at, nominal):
+        for s in STRUCTURES:
+            got[s].append((rows, signals[s]["q"]))
+            if s not in accs:
+                _, ym = simulate.reference_model_response(whole[s].t, 4)
+                accs[s] = simulate.MetricsAccumulator(ym, nominal[s])
+            accs[s].add(rows.start, signals[s]["q"], diverged_at[s])
+
+    par = simulate.ParallelSettings(chunk_size=4) if hasattr(simulate, "ParallelSettings") else None
+    from scara_robust.parallel import ParallelSettings
+
+    streamed = simulate.simulate_families(
+        sr60,
+        box,
+        P,
+        K,
+        settings=settings,
+        parallel=par or ParallelSettings(chunk_size=4),
+        sink=sink,
+    )
+    _, ym = simulate.reference_model_response(whole["without"].t, 4)
+    for s in STRUCTURES:
+        assert streamed[s].q.shape[0] == 0  # nothing kept
+        rows = np.concatenate([np.arange(r.start, r.stop) for r, _ in got[s]])
+        assert rows.tolist() == list(range(len(P)))
+        q = np.concatenate([q for _, q in got[s]])
+        assert np.array_equal(q, whole[s].q)
+        m_stream = accs[s].result(s, sr60.joint_names, tuple(j.type for j in sr60.joints))
+        assert m_stream == simulate.tracking_metrics(whole[s], ym)
+
+
+def test_uncertainty_only_metrics_on_known_trajectories(sr60, box):
+    res = simulate_grid(sr60, box, box.grid(2)[:3], horizon=1.0)
+    _, ym = simulate.reference_model_response(res.t, 4)
+    nominal = ym + 0.05
+    offsets = np.array([0.1, -0.3, 0.2])
+    q = nominal[None] + offsets[:, None, None] * np.array([1.0, 2.0, 3.0, 4.0])
+    fake = dataclasses.replace(res, q=q, q_nominal=nominal)
+    m = simulate.tracking_metrics(fake, ym)
+    for j, jm in enumerate(m.per_joint):
+        assert jm.worst_rms_to_nominal == pytest.approx(0.3 * (j + 1))
+        assert jm.max_error_to_nominal == pytest.approx(0.3 * (j + 1))
+        assert jm.max_spread == pytest.approx(0.5 * (j + 1))
+    doc = simulate.simulation_summary({"without": m})
+    assert doc["without"]["per_joint"][0]["worst_rms_to_nominal"] == pytest.approx(0.3)
+
+
+def test_dask_cluster_with_a_compensator_gives_every_array_bit_for_bit(sr60, box):
+    pytest.importorskip("dask.distributed", reason="dask[distributed] is an optional extra")
+    from scara_robust.parallel import ParallelSettings
+
+    P = box.grid(2)[::3]
+    settings = simulate.SimulationSettings(horizon=2.0, x0=tuple(paper.SIM_X0))
+    K = _families()
+    single = simulate.simulate_families(sr60, box, P, K, settings=settings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        split = simulate.simulate_families(
+            sr60,
+            box,
+            P,
+            K,
+            settings=settings,
+            parallel=ParallelSettings(scheduler="local:2", chunk_size=3),
+        )
+    for s in STRUCTURES:
+        a, b = single[s], split[s]
+        for field in dataclasses.fields(a):
+            x, y = getattr(a, field.name), getattr(b, field.name)
+            if field.name == "timings":
+                continue
+            if isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), field.name
+            else:
+                assert x == y or (x != x and y != y), field.name

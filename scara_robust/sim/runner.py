@@ -191,13 +191,20 @@ def estimate_memory(vertices: int, samples: int, n: int, families: int, signals:
     return 2 * 8 * families * signals * rows * samples * n
 
 
-def _check_memory(plan: _Plan, sched: Schedule, sim: SimulationSettings, rows: int) -> None:
-    need = estimate_memory(rows, sched.n_out, plan.robot.n, len(plan.comps), len(sim.store))
+def _check_memory(
+    plan: _Plan, sim: SimulationSettings, par: ParallelSettings, streaming: bool
+) -> None:
+    """Refuse, before anything is allocated, results above ``sim.memory_limit``."""
+    rows = plan.P_run.shape[0]
+    if streaming:
+        rows = min(rows, par.chunk_size or STREAM_CHUNK)
+    T = max(1, math.ceil(sim.horizon / sim.output_dt - 1e-9)) + 1
+    need = estimate_memory(rows, T, plan.robot.n, len(plan.comps), len(sim.store))
     if need > sim.memory_limit:
         per = need / max(1, rows)
         raise SimulationError(
             f"the simulation would hold about {need / 2**30:.3g} GiB of trajectories in memory "
-            f"({rows} vertices x {len(plan.comps)} families x {sched.n_out} samples, "
+            f"({rows} vertices x {len(plan.comps)} families x {T} samples, "
             f"{per / 2**10:.0f} KiB per vertex), above the limit of "
             f"{sim.memory_limit / 2**30:.3g} GiB. Stream the results to disk (chunked), store "
             "fewer signals, or raise memory_limit (--memory-limit)."
@@ -348,6 +355,7 @@ class _Collected:
     nominal: dict[str, FloatArray]
     integrate_s: float = 0.0
     pinocchio_s: float = 0.0
+    evaluations: int = 0
 
     def take(self, plan: _Plan, out: ChunkOutput, first: bool) -> None:
         if first:  # row 0 is the nominal vector
@@ -355,6 +363,7 @@ class _Collected:
                 self.nominal[nm] = sig["q"][0]
         self.integrate_s += out.integrate_s
         self.pinocchio_s += out.pinocchio_s
+        self.evaluations = out.evaluations  # the same in every chunk
 
 
 def _run(
@@ -370,8 +379,6 @@ def _run(
     V = plan.P_run.shape[0]
     with open_executor(par) as executor:
         slices = _slices(V, par, executor, sink is not None)
-        rows = max(s.stop - s.start for s in slices) if sink is not None else V
-        _check_memory(plan, sched, sim, rows)
         single = executor is None and len(slices) == 1
         tasks = [
             (
@@ -469,7 +476,7 @@ def _assemble(
             method=sched.method,  # type: ignore[arg-type]
             dt=sched.dt,
             n_steps=sched.n_steps,
-            n_evaluations=sched.n_evaluations,
+            n_evaluations=got.evaluations or sched.n_evaluations,
             joint_names=robot.joint_names,
             joint_types=tuple(j.type for j in robot.joints),
             urdf=str(robot.urdf_path),
@@ -536,6 +543,7 @@ def simulate_families(
     if not controllers:
         raise SimulationError("controllers is empty; pass at least {'without': None}.")
     plan = _plan(robot, box, params, controllers, gains, sim)
+    _check_memory(plan, sim, par, sink is not None)
     spec = _spec(plan, par)
     sched, estimate, t_check = _checked_schedule(plan, sim, spec, par)
     t_setup = time.perf_counter()
