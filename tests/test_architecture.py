@@ -23,6 +23,7 @@ LAYERS: dict[str, int] = {
     "errors": 0,
     "_version": 0,
     "_lazy": 0,
+    "parallel": 0,
     "model": 1,
     "lti": 2,
     "cover": 3,
@@ -36,8 +37,8 @@ LAYERS: dict[str, int] = {
 }
 #: Top-level modules outside the layers: the package entry points and the deprecated aliases.
 ENTRY_POINTS = {"__init__", "__main__", "_compat"}
-#: Top-level modules every layer may import.
-BASE_MODULES = {"errors", "_version", "_lazy"}
+#: Top-level modules every layer may import (among themselves they import ``errors`` only).
+BASE_MODULES = {"errors", "_version", "_lazy", "parallel"}
 
 OPTIONAL_IMPORTS = {
     "meshcat",
@@ -57,7 +58,6 @@ MAX_PUBLIC_PARAMS = 8
 LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
     "scara_robust.lti.linearize.linearize_family": "to split into named steps (issue 12)",
     "scara_robust.model.robot.load_robot": "to split into named steps (issue 12)",
-    "scara_robust.sim.core.simulate_grid": "to split into named steps (issue 12)",
     "scara_robust.synthesis.core.synthesize": "to split into named steps (issue 12)",
     "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",
 }
@@ -65,9 +65,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
     "scara_robust.lti.linearize.residual_bound": "to take a settings object (issue 12)",
     "scara_robust.lti.linearize.linearize_family": "to take a settings object (issue 12)",
     "scara_robust.model.robot.load_robot": "to take a settings object (issue 12)",
-    "scara_robust.sim.core.simulate_grid": "to take a settings object (issue 12)",
-    "scara_robust.sim.core.simulate_reference": "to take a settings object (issue 12)",
-    "scara_robust.sim.core.check_accuracy": "to take a settings object (issue 12)",
     "scara_robust.synthesis.core.synthesize": "to take a settings object (issue 12)",
     "scara_robust.synthesis.hinf.hinfsyn": "to take a settings object (issue 12)",
 }
@@ -75,7 +72,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
 LOCAL_IMPORTS_ALLOWED: set[str] = {
     "scara_robust.model.uncertainty:json",
     "scara_robust.model.uncertainty:tomllib",
-    "scara_robust.sim.core:tqdm.auto",
     "scara_robust.synthesis.core:scipy.linalg",
 }
 
@@ -185,7 +181,10 @@ def test_imports_go_down_the_layers():
                 continue
             if dep in ENTRY_POINTS:
                 bad.append(f"{dotted}:{node.lineno} imports {target} (an entry point)")
-            elif dep != own and LAYERS[dep] >= LAYERS[own]:  # type: ignore[index]
+            elif own in BASE_MODULES and dep in BASE_MODULES:
+                if dep != own and dep != "errors":  # base modules build on errors only
+                    bad.append(f"{dotted}:{node.lineno} ({own}) imports {target} ({dep})")
+            elif dep != own and dep not in BASE_MODULES and LAYERS[dep] >= LAYERS[own]:  # type: ignore[index]
                 bad.append(f"{dotted}:{node.lineno} ({own}) imports {target} ({dep})")
     assert not bad, "imports against the layers:\n" + "\n".join(bad)
 
