@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import functools
+import json
 import multiprocessing
 import warnings
 
@@ -535,3 +536,66 @@ def test_dask_cluster_with_a_compensator_gives_every_array_bit_for_bit(sr60, box
                 assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), field.name
             else:
                 assert x == y or (x != x and y != y), field.name
+
+
+def test_cli_simulate_on_a_local_cluster_is_bit_identical(tmp_path):
+    # the same design simulated in one process and on a LocalCluster of 2 workers through the
+    # command line: every array of the full-rate trajectories.npz equal bit for bit
+    pytest.importorskip("dask.distributed", reason="dask[distributed] is an optional extra")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+
+    def cli(*args: str) -> None:
+        proc = subprocess.run(
+            [sys.executable, "-m", "scara_robust", *args],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+
+    design = tmp_path / "design.json"
+    cli(
+        "design",
+        str(examples / "compact_scara.urdf"),
+        "--payload",
+        str(examples / "compact_payload.json"),
+        "--box",
+        str(examples / "compact_box.toml"),
+        "--levels",
+        "2",
+        "--validation",
+        "20",
+        "--quiet",
+        "--out",
+        str(design),
+    )
+    common = ("--quiet", "--full-rate", "--levels", "2")
+    cli("simulate", str(design), "--out", str(tmp_path / "one"), *common)
+    cli(
+        "simulate",
+        str(design),
+        "--out",
+        str(tmp_path / "dask"),
+        "--scheduler",
+        "local:2",
+        "--chunk-size",
+        "5",
+        *common,
+    )
+    a = load_trajectories(tmp_path / "one" / "trajectories.npz")
+    b = load_trajectories(tmp_path / "dask" / "trajectories.npz")
+    assert set(a) == set(b) and {"q_with_two_dof", "q_with_prefilter", "q_without"} <= set(a)
+    for key in a:
+        assert a[key].dtype == b[key].dtype, key
+        if a[key].dtype.kind == "f":
+            assert np.array_equal(a[key], b[key], equal_nan=True), key
+        else:
+            assert np.array_equal(a[key], b[key]), key
+    assert a["q_without"].dtype == np.float64 and a["t"].size == 1001
+    one = json.loads((tmp_path / "one" / "simulation.json").read_text())
+    two = json.loads((tmp_path / "dask" / "simulation.json").read_text())
+    assert one == two

@@ -110,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--levels", type=int, help="grid levels (default: the design's)")
     p.add_argument("--json", action="store_true", help="print the simulation summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_simulation_options(p)
     p.set_defaults(handler=_handler("simulate"))
 
     p = sub.add_parser("animate", help="write a self-contained HTML animation of trajectories")
@@ -129,6 +130,32 @@ def build_parser() -> argparse.ArgumentParser:
     _add_urdf_options(p, payload=False)
     p.set_defaults(handler=_handler("animate"))
     return parser
+
+
+def _add_simulation_options(p: argparse.ArgumentParser) -> None:
+    """Where the simulation runs, how ``trajectories.npz`` stores it, its memory limit."""
+    _add_parallel_options(p)
+    p.add_argument(
+        "--full-rate",
+        action="store_true",
+        help="store every sample in float64 in trajectories.npz (default: float32, every 2nd)",
+    )
+    p.add_argument(
+        "--memory-limit",
+        type=float,
+        metavar="GIB",
+        help="largest trajectories held in memory [GiB] (default 4)",
+    )
+
+
+def _add_parallel_options(p: argparse.ArgumentParser) -> None:
+    """``--scheduler`` and ``--chunk-size`` (:class:`scara_robust.parallel.ParallelSettings`)."""
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the chunks on a Dask scheduler (tcp://host:8786) or on 'local:N' workers",
+    )
+    p.add_argument("--chunk-size", type=int, metavar="N", help="vertices per chunk")
 
 
 def main(argv: Sequence[str] | None = None, *, supervised: bool = False) -> int:

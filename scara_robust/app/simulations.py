@@ -19,11 +19,12 @@ from numpy.typing import NDArray
 from ..cases import sr60 as paper
 from ..io.design import SUMMARY_SCHEMA, load_design
 from ..io.files import save_json
-from ..io.trajectories import save_trajectories
+from ..io.trajectories import TrajectoryFormat, save_trajectories
 from ..lti import linearize
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import UncertaintyBox
+from ..parallel import ParallelSettings
 from ..realtime.controller import robot_from_design
 from ..render.joint_plot import plot_joint_family
 from ..sim import core as simulate
@@ -106,24 +107,24 @@ def _simulate_all(
     x0: Sequence[float] = paper.SIM_X0,
     executor: Any = None,
     progress: bool = False,
+    parallel: ParallelSettings | None = None,
+    memory_limit: int | None = None,
 ) -> dict[str, Any]:
-    """Simulate ``params`` without compensator and with each of ``controllers`` (by structure)."""
-    runs: list[tuple[str, Any]] = [("without", None), *controllers.items()]
-    return {
-        name: simulate.simulate_grid(
-            robot,
-            box,
-            params,
-            K=K,
-            structure=None if K is None else name,  # type: ignore[arg-type]
-            gains=gains,
-            x0=x0,
-            horizon=horizon,
-            executor=executor,
-            progress=progress,
+    """Simulate ``params`` without compensator and with each of ``controllers`` (by structure),
+    all families in one batch (:func:`~scara_robust.sim.runner.simulate_families`)."""
+    settings = simulate.SimulationSettings(
+        horizon=horizon,
+        x0=tuple(x0),
+        progress=progress,
+        memory_limit=memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
+    )
+    par = parallel or ParallelSettings(executor=executor)
+    families: dict[str, Any] = {"without": None, **controllers}
+    return dict(
+        simulate.simulate_families(
+            robot, box, params, families, gains=gains, settings=settings, parallel=par
         )
-        for name, K in runs
-    }
+    )
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,7 @@ def write_simulation_files(
     y_model: NDArray[np.float64],
     *,
     figure_suffix: str = "",
+    fmt: TrajectoryFormat | None = None,
 ) -> SimulationFileTimings:
     """Write ``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into
     ``stage``.
@@ -163,6 +165,10 @@ def write_simulation_files(
         ``(T, n)`` reference and reference-model response.
     figure_suffix
         Appended to the figure titles; ``{}`` is replaced by the paper's figure number.
+    fmt
+        How ``trajectories.npz`` stores the trajectories (default the compact
+        :class:`~scara_robust.io.trajectories.TrajectoryFormat`; the figures use the full-rate
+        results either way).
     """
     t0 = time.perf_counter()
     save_trajectories(
@@ -171,6 +177,7 @@ def write_simulation_files(
         with_={k: v for k, v in sims.items() if k != "without"},
         r=r,
         y_model=y_model,
+        fmt=fmt or TrajectoryFormat(),
     )
     t1 = time.perf_counter()
     plot_joint_family(
@@ -196,12 +203,18 @@ def simulate_design(
     *,
     levels: int | Sequence[int] | None = None,
     progress: bool = True,
+    parallel: ParallelSettings | None = None,
+    fmt: TrajectoryFormat | None = None,
+    memory_limit: int | None = None,
 ) -> dict[str, Any]:
     """Simulate every grid vertex of a saved design without and with each stored compensator.
 
     Writes ``trajectories.npz``, ``joints_without.png``, ``joints_with.png`` and
     ``simulation.json`` into ``out_dir`` (atomically, all or nothing) and returns the simulation
-    summary with a plain-text ``table``.
+    summary with a plain-text ``table``. ``parallel`` says where the chunks run (a Dask
+    scheduler, ``local:N``, a chunk size); ``fmt`` how ``trajectories.npz`` stores them;
+    ``memory_limit`` [bytes] the largest trajectories held in memory (default
+    :data:`~scara_robust.sim.settings.DEFAULT_MEMORY_LIMIT`).
     """
     path = Path(design_path)
     d = load_design(path)
@@ -212,14 +225,23 @@ def simulate_design(
     grid_levels = d.levels if levels is None else levels
     P = d.box.grid(grid_levels)
     controllers = {s: c.statespace() for s, c in d.controllers.items()}
-    sims = _simulate_all(robot, d.box, P, gains, controllers, progress=progress)
+    sims = _simulate_all(
+        robot,
+        d.box,
+        P,
+        gains,
+        controllers,
+        progress=progress,
+        parallel=parallel,
+        memory_limit=memory_limit,
+    )
     M = d.tf("M") if "M" in d.weights else None
     r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     doc = simulate.simulation_summary(metrics)
     doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
     with staged_output(out_dir) as stage:
-        write_simulation_files(stage, sims, r, y_model)
+        write_simulation_files(stage, sims, r, y_model, fmt=fmt)
         save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
     doc["table"] = simulate.format_table(metrics)
     return doc
