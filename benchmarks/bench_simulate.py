@@ -1,246 +1,233 @@
-"""Benchmark of the batched grid simulation (printed, never asserted).
+"""Benchmark of the simulation stage (printed, never asserted); every baseline from the same run.
 
-Measured in the same run, for the three families of the paper's experiment (243 vertices:
-without compensator, with the prefilter, with the two-dof compensator):
+The stage of ``scara-robust reproduce``: 243 vertices x 3 families (without, prefilter, two-dof
+H-infinity compensators of a design file, or of a fresh SR 60 design), 20 s. Printed:
 
-* ``batched``: :func:`scara_robust.simulate.simulate_grid` (wall clock);
-* ``floor``: the raw cost of the same number of batched Pinocchio evaluations (one
-  ``rneaInParallel`` on the nominal model plus one ``abaInParallel`` per payload mass, per
-  evaluation, on the same arrays and thread count), i.e. what the integrator cannot go below;
-* ``naive``: one ``scipy.integrate.solve_ivp`` per vertex with a Python right-hand side
-  (:func:`scara_robust.simulate.simulate_reference`) at *matched accuracy*: the loosest ``rtol``
-  of ``1e-6 .. 1e-11`` whose deviation from a tight reference (``rtol = 1e-12``) at the check
-  vertices is no larger than the batched run's. It is timed vertex by vertex on
-  ``--naive-vertices`` vertices and its median scaled to the family (per-vertex solves are
-  independent).
+* ``stage``: :func:`scara_robust.sim.simulate_families`, wall clock (best of ``--repeat``),
+  beside its **floor**: the same number of batched RNEA + ABA calls on the same columns with no
+  integrator (best thread count), i.e. what the stage cannot go below;
+* ``naive``: one ``solve_ivp`` per vertex with a Python right-hand side
+  (:func:`scara_robust.sim.simulate_reference`) at matched accuracy (the loosest ``rtol`` of
+  ``1e-6 .. 1e-11`` whose deviation from a tight reference is no larger than the stage's), timed
+  on ``--naive-vertices`` vertices per family and scaled to 243;
+* accuracy: the deviation from ``solve_ivp`` at ``rtol = 1e-10`` on the worst vertices of every
+  family, and the relative change of every summary metric against a run with every step
+  divided by four;
+* ``trajectories.npz``: the compact file against the full-rate float64 one;
+* growth: 3,125 vertices (5 levels) on ``examples/compact_scara.urdf``, design and simulation
+  wall clock and the memory per vertex.
 
-The batched run and the floor are the best of two runs. The batched time includes everything
-(set-up and the step check).
-
-Then the time per vertex at 32, 243 and 3125 vertices (2, 3 and 5 grid levels).
-
-Compensators: the simple stabilizing test compensators of
-:func:`scara_robust.simulate.example_compensator` (a 500 rad/s roll-off makes them stiff), or
-the H-infinity compensators of a design file with ``--design results/design.json``.
-
-Run: ``python benchmarks/bench_simulate.py [--quick] [--design FILE] [--threads 1]``.
+Run: ``python benchmarks/bench_simulate.py [--design results/design.json] [--quick]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
-import platform
+import resource
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from scara_robust.app.pipeline import run_design
 from scara_robust.cases import sr60 as paper
+from scara_robust.io.design import load_design
+from scara_robust.io.trajectories import TrajectoryFormat, save_trajectories
 from scara_robust.model.ctc import TrackingGains
-from scara_robust.sim import core as simulate
+from scara_robust.model.robot import Payload, load_robot
+from scara_robust.model.uncertainty import load_box_file
+from scara_robust.sim import (
+    IntegratorSettings,
+    SimulationSettings,
+    reference_model_response,
+    simulate_families,
+    simulate_reference,
+    tracking_metrics,
+)
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
-def _controllers(design: str | None) -> tuple[dict[str, Any], TrackingGains | None, str]:
-    if design is None:
-        return (
-            {s: simulate.example_compensator(s, 4) for s in ("prefilter", "two-dof")},
-            None,
-            "example_compensator (test compensators, 500 rad/s roll-off)",
-        )
-    from scara_robust.io.design import load_design
-
-    d = load_design(design)
-    gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
-    return {s: c.statespace() for s, c in d.controllers.items()}, gains, f"H-infinity from {design}"
+def controllers(design: str | None) -> tuple[dict[str, Any], TrackingGains | None, str]:
+    """The families' compensators: from a design file, or a fresh SR 60 design."""
+    if design is not None:
+        d = load_design(design)
+        gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
+        return {s: c.statespace() for s, c in d.controllers.items()}, gains, design
+    res = run_design(paper.sr60_robot(), paper.table1_box())
+    return {s: r.K for s, r in res.synthesis.items()}, res.gains, "fresh SR 60 design"
 
 
-def floor_time(robot: Any, box: Any, params: np.ndarray, n_evals: int, threads: int) -> float:
-    """Seconds for ``n_evals`` batched RNEA + ABA evaluations of every vertex (no integrator)."""
-    n = robot.n
-    V = params.shape[0]
+def floor(robot: Any, box: Any, params: np.ndarray, families: int, evals: int) -> float:
+    """Seconds for ``evals`` batched RNEA + ABA calls on ``families`` x V columns (best of 1, 2
+    threads), the Pinocchio work of the stage without any integrator."""
+    V = params.shape[0] * families
     m_idx = box.mass_index
-    masses = params[:, m_idx]
-    order = np.argsort(masses, kind="stable")
-    sm = masses[order]
-    nominal = robot.plant(box)
-    pool_nom = pin.ModelPool(nominal.model, threads)
-    groups = []
-    start = 0
-    for i in range(1, V + 1):
-        if i == V or sm[i] != sm[start]:
-            groups.append(
-                (start, i, pin.ModelPool(robot.plant(box, params[order][start]).model, threads))
-            )
-            start = i
+    order = np.argsort(np.tile(params[:, m_idx], families), kind="stable")
+    masses = np.tile(params[:, m_idx], families)[order]
     rng = np.random.default_rng(0)
-    q = np.asfortranarray(rng.normal(size=(n, V)))
-    qd = np.asfortranarray(rng.normal(size=(n, V)))
-    v = np.asfortranarray(rng.normal(size=(n, V)))
-    tau = np.zeros((n, V), order="F")
-    qdd = np.zeros((n, V), order="F")
-    t0 = time.perf_counter()
-    for _ in range(n_evals):
-        pin.rneaInParallel(threads, pool_nom, q, qd, v, tau)
-        for a, b, pool in groups:
-            pin.abaInParallel(threads, pool, q[:, a:b], qd[:, a:b], tau[:, a:b], qdd[:, a:b])
-    return time.perf_counter() - t0
-
-
-def loop_floor_per_eval(robot: Any, box: Any, reps: int = 20000) -> float:
-    """Seconds per single-vertex ``pin.rnea`` + ``pin.aba`` pair called from a Python loop."""
-    nominal = robot.plant(box)
-    plant = robot.plant(box, box.low)
-    dn, dt = nominal.model.createData(), plant.model.createData()
-    q, qd, v = np.full(4, 0.1), np.full(4, 0.2), np.full(4, 0.3)
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        tau = pin.rnea(nominal.model, dn, q, qd, v)
-        pin.aba(plant.model, dt, q, qd, tau)
-    return (time.perf_counter() - t0) / reps
-
-
-def matched_naive(
-    robot: Any,
-    box: Any,
-    params: np.ndarray,
-    K: Any,
-    gains: Any,
-    batched: simulate.SimulationResult,
-    check: list[int],
-    n_naive: int,
-    horizon: float,
-) -> dict[str, Any]:
-    """Accuracy of the batched run and the naive per-vertex solve_ivp at matched accuracy."""
-    t = batched.t
-    Pc = params[check]
-    q_tight, _ = simulate.simulate_reference(
-        robot, box, Pc, t, K=K, gains=gains, rtol=1e-12, atol=1e-14
-    )
-    err_batched = float(np.abs(batched.q[check] - q_tight).max())
-    chosen = None
-    for rtol in (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11):
-        q, _ = simulate.simulate_reference(
-            robot, box, Pc, t, K=K, gains=gains, rtol=rtol, atol=rtol * 1e-2
-        )
-        err = float(np.abs(q - q_tight).max())
-        if err <= err_batched:
-            chosen = (rtol, err)
-            break
-    if chosen is None:
-        chosen = (1e-11, err)
-    rtol = chosen[0]
-    idx = np.linspace(0, len(params) - 1, n_naive).round().astype(int)
-    times, nfev = [], []
-    for i in idx:  # timed one by one; the median resists the load of a shared machine
+    q, qd, v = (np.asfortranarray(rng.normal(size=(robot.n, V))) for _ in range(3))
+    tau, qdd = np.zeros((robot.n, V), order="F"), np.zeros((robot.n, V), order="F")
+    best = np.inf
+    for th in (1, 2):
+        nominal = pin.ModelPool(robot.plant(box).model, th)
+        groups, start = [], 0
+        for i in range(1, V + 1):
+            if i == V or masses[i] != masses[start]:
+                p = params[np.flatnonzero(params[:, m_idx] == masses[start])[0]]
+                groups.append((start, i, pin.ModelPool(robot.plant(box, p).model, th)))
+                start = i
         t0 = time.perf_counter()
-        _, nf = simulate.simulate_reference(
-            robot, box, params[i : i + 1], t, K=K, gains=gains, rtol=rtol, atol=rtol * 1e-2
+        for _ in range(evals):
+            pin.rneaInParallel(th, nominal, q, qd, v, tau)
+            for a, b, pool in groups:
+                pin.abaInParallel(th, pool, q[:, a:b], qd[:, a:b], tau[:, a:b], qdd[:, a:b])
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def naive_matched(robot, box, P, K, gains, t, q_stage, vertices, n_naive) -> dict[str, float]:
+    """solve_ivp per vertex at the loosest rtol as accurate as the stage, timed and scaled."""
+    tight, _ = simulate_reference(
+        robot, box, P[vertices], t, K=K, gains=gains, x0=paper.SIM_X0, rtol=1e-12, atol=1e-14
+    )
+    err_stage = float(np.abs(q_stage[vertices] - tight).max())
+    rtol, err = 1e-11, np.nan
+    for r in (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11):
+        q, _ = simulate_reference(
+            robot, box, P[vertices], t, K=K, gains=gains, x0=paper.SIM_X0, rtol=r, atol=r * 1e-2
         )
+        err = float(np.abs(q - tight).max())
+        if err <= err_stage:
+            rtol = r
+            break
+    times = []
+    for i in np.linspace(0, len(P) - 1, n_naive).round().astype(int):
+        t0 = time.perf_counter()
+        simulate_reference(
+            robot, box, P[i : i + 1], t, K=K, gains=gains, x0=paper.SIM_X0, rtol=rtol,
+            atol=rtol * 1e-2,
+        )  # fmt: skip
         times.append(time.perf_counter() - t0)
-        nfev.append(int(nf[0]))
-    per_vertex = float(np.median(times))
-    return {
-        "err_batched": err_batched,
-        "naive_rtol": rtol,
-        "err_naive": chosen[1],
-        "naive_s_per_vertex": per_vertex,
-        "naive_nfev_mean": float(np.mean(nfev)),
-    }
+    return {"rtol": rtol, "err_naive": err, "err_stage": err_stage,
+            "total": float(np.median(times)) * len(P)}  # fmt: skip
+
+
+def stage(robot, box, P, Ks, gains, repeat, integrator=None) -> tuple[Any, float]:
+    settings = SimulationSettings(
+        x0=tuple(paper.SIM_X0), integrator=integrator or IntegratorSettings()
+    )
+    best, res = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = simulate_families(robot, box, P, Ks, gains=gains, settings=settings)
+        best = min(best, time.perf_counter() - t0)
+    return res, best
+
+
+def report_stage(args, robot, box, P, Ks, gains) -> Any:
+    res, wall = stage(robot, box, P, Ks, gains, args.repeat)
+    first = next(iter(res.values()))
+    fl = floor(robot, box, P, len(Ks), first.n_evaluations)
+    print(
+        f"stage  {len(P)} vertices x {len(Ks)} families, {first.n_evaluations} evaluations/vertex "
+        f"(main step {first.dt * 1e3:.3g} ms, step-check estimate {first.step_error_estimate:.2e})"
+    )
+    print(
+        f"  wall {wall:.2f} s   Pinocchio floor {fl:.2f} s   ratio to floor {wall / fl:.2f}x   "
+        f"(target <= 1.5 s, <= 1.3x floor)   step check {first.timings['step_check_s']:.2f} s"
+    )
+    _, ym = reference_model_response(first.t, robot.n)
+    for name, r in res.items():
+        worst = sorted({m.worst_vertex for m in tracking_metrics(r, ym).per_joint})
+        nv = naive_matched(robot, box, P, Ks[name], gains, r.t, r.q, worst, args.naive_vertices)
+        # the stage's share for this family: its columns of the batch
+        share = wall / len(Ks)
+        print(
+            f"  {name:<10} naive solve_ivp {nv['total']:7.1f} s (rtol {nv['rtol']:.0e})  "
+            f"speed-up {nv['total'] / share:6.1f}x (target >= 30x)  worst vertices {worst}: "
+            f"max |q - solve_ivp| {nv['err_stage']:.2e} (target <= 1e-6)"
+        )
+    return res
+
+
+def report_metrics(robot, box, P, Ks, gains, res) -> None:
+    fine_int = IntegratorSettings(dt=next(iter(res.values())).dt / 4, step_tolerance=None)
+    fine, _ = stage(robot, box, P, Ks, gains, 1, fine_int)
+    _, ym = reference_model_response(fine["without"].t, robot.n)
+    worst = 0.0
+    for name in res:
+        a, b = tracking_metrics(res[name], ym), tracking_metrics(fine[name], ym)
+        for ja, jb in zip(a.per_joint, b.per_joint, strict=True):
+            for key in ("worst_rms_error", "max_spread", "final_offset", "worst_rms_to_nominal"):
+                x, y = getattr(ja, key), getattr(jb, key)
+                worst = max(worst, abs(x - y) / max(abs(y), 1e-300))
+    print(f"summary metrics vs every step / 4: largest relative change {worst:.2e} (target < 1e-6)")
+
+
+def report_file(res) -> None:
+    fams = dict(res)
+    r, ym = reference_model_response(fams["without"].t, 4)
+    sizes = {}
+    for label, fmt in (
+        ("compact", TrajectoryFormat()),
+        ("full rate", TrajectoryFormat.full_rate()),
+    ):
+        path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_traj_{os.getpid()}.npz"
+        t0 = time.perf_counter()
+        save_trajectories(path, without=fams["without"], with_={k: v for k, v in fams.items()
+                          if k != "without"}, r=r, y_model=ym, fmt=fmt)  # fmt: skip
+        sizes[label] = (path.stat().st_size / 1e6, time.perf_counter() - t0)
+        path.unlink()
+    (c, tc), (f, tf) = sizes["compact"], sizes["full rate"]
+    print(f"trajectories.npz  compact {c:.1f} MB ({tc:.2f} s)  full-rate float64 {f:.1f} MB "
+          f"({tf:.2f} s)  (target <= 12 MB)")  # fmt: skip
+
+
+def report_growth(levels: int) -> None:
+    payload = Payload.from_dict(json.loads((EXAMPLES / "compact_payload.json").read_text()))
+    robot = load_robot(EXAMPLES / "compact_scara.urdf", payload=payload, load_visuals=False)
+    box = load_box_file(EXAMPLES / "compact_box.toml", robot.joint_names)
+    t0 = time.perf_counter()
+    design = run_design(robot, box, levels=levels)
+    t_design = time.perf_counter() - t0
+    P = box.grid(levels)
+    Ks = {"without": None, **{s: r.K for s, r in design.synthesis.items()}}
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    simulate_families(robot, box, P, Ks, gains=design.gains)
+    t_sim = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(
+        f"growth  {len(P)} vertices (compact_scara, {levels} levels): design {t_design:.1f} s + "
+        f"simulate {t_sim:.1f} s = {t_design + t_sim:.1f} s (target <= 60 s); peak RSS growth "
+        f"{(rss - rss0) / 1024:.0f} MB = {(rss - rss0) / len(P):.0f} KiB per vertex"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--design", help="design.json whose H-infinity compensators to use")
-    ap.add_argument("--threads", type=int, default=1, help="Pinocchio threads (default 1)")
-    ap.add_argument("--naive-vertices", type=int, default=4)
-    ap.add_argument("--quick", action="store_true", help="short horizon, skip 3125 vertices")
+    ap.add_argument("--naive-vertices", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=2, help="stage runs (best is printed)")
+    ap.add_argument("--quick", action="store_true", help="skip the metric check and growth")
     args = ap.parse_args()
-
+    print(f"scara-robust simulation benchmark ({os.cpu_count()} CPUs, load "
+          f"{os.getloadavg()[0]:.2f})")  # fmt: skip
     robot, box = paper.sr60_robot(), paper.table1_box()
-    controllers, gains, source = _controllers(args.design)
-    horizon = 5.0 if args.quick else paper.SIM_HORIZON_S
-    print(
-        f"scara-robust simulate benchmark  ({platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, threads {args.threads})"
-    )
-    print(
-        f"compensators: {source}; horizon {horizon} s; loop floor "
-        f"{loop_floor_per_eval(robot, box) * 1e6:.2f} us per rnea+aba pair from Python\n"
-    )
-
+    Kc, gains, source = controllers(args.design)
+    print(f"compensators: {source}")
     P = box.grid(3)
-    check = [0, 242]  # two opposite corners (the nominal vertex is trivial for the batched run)
-    families: list[tuple[str, Any]] = [("without", None), *controllers.items()]
-    rows = []
-    for name, K in families:
-        walls = []
-        for _ in range(2):  # best of two: the machine may be shared
-            t0 = time.perf_counter()
-            res = simulate.simulate_grid(
-                robot, box, P, K=K, gains=gains, horizon=horizon, num_threads=args.threads
-            )
-            walls.append(time.perf_counter() - t0)
-        wall = min(walls)
-        floor = min(floor_time(robot, box, P, res.n_evaluations, args.threads) for _ in range(2))
-        nv = matched_naive(robot, box, P, K, gains, res, check, args.naive_vertices, horizon)
-        naive_total = nv["naive_s_per_vertex"] * len(P)
-        rows.append((name, res, wall, floor, nv, naive_total))
-        print(
-            f"[{name}] batched {wall:.2f} s ({res.n_evaluations} evaluations/vertex, dt "
-            f"{res.dt * 1e3:.3g} ms, pinocchio {res.timings['pinocchio_s']:.2f} s), floor "
-            f"{floor:.2f} s, naive {naive_total:.1f} s (rtol {nv['naive_rtol']:.0e}, "
-            f"{nv['naive_nfev_mean']:.0f} evaluations/vertex); max error vs rtol-1e-12 "
-            f"reference: batched {nv['err_batched']:.2e}, naive {nv['err_naive']:.2e}"
-        )
-
-    print(
-        "\n243 vertices   batched[s]  floor[s]  naive[s]  vs naive  vs floor  evals/vertex "
-        "(naive)  error batched  error naive"
-    )
-    for name, res, wall, floor, nv, naive_total in rows:
-        print(
-            f"{name:<12} {wall:11.2f} {floor:9.2f} {naive_total:9.1f} {naive_total / wall:8.1f}x "
-            f"{wall / floor:8.2f}x {res.n_evaluations:7d} ({nv['naive_nfev_mean']:7.0f}) "
-            f"{nv['err_batched']:14.2e} {nv['err_naive']:12.2e}"
-        )
-
-    print("\nscaling        vertices  wall[s]  per vertex[ms]  evals/vertex")
-    for levels in (2, 3) if args.quick else (2, 3, 5):
-        Pl = box.grid(levels)
-        for name, K in (families[0], families[-1]):
-            t0 = time.perf_counter()
-            res = simulate.simulate_grid(
-                robot, box, Pl, K=K, gains=gains, horizon=horizon, num_threads=args.threads
-            )
-            wall = time.perf_counter() - t0
-            print(
-                f"{name:<14} {len(Pl):8d} {wall:8.2f} {wall / len(Pl) * 1e3:15.3f} "
-                f"{res.n_evaluations:13d}"
-            )
+    Ks = {"without": None, **Kc}
+    res = report_stage(args, robot, box, P, Ks, gains)
+    report_file(res)
     if not args.quick:
-        import concurrent.futures
-        import multiprocessing
-
-        Pl = box.grid(5)
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:
-            t0 = time.perf_counter()
-            res = simulate.simulate_grid(
-                robot,
-                box,
-                Pl,
-                gains=gains,
-                horizon=horizon,
-                executor=pool,
-                chunk_size=len(Pl) // 2 + 1,
-            )
-            wall = time.perf_counter() - t0
-        print(
-            f"{'without, 2 procs':<14} {len(Pl):8d} {wall:8.2f} {wall / len(Pl) * 1e3:15.3f} "
-            f"{res.n_evaluations:13d}"
-        )
+        report_metrics(robot, box, P, Ks, gains, res)
+        report_growth(5)
 
 
 if __name__ == "__main__":

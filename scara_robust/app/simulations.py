@@ -117,6 +117,7 @@ def _simulate_all(
         x0=tuple(x0),
         progress=progress,
         memory_limit=memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
+        store=("q",),  # what the files, figures and metrics use
     )
     par = parallel or ParallelSettings(executor=executor)
     families: dict[str, Any] = {"without": None, **controllers}

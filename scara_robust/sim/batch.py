@@ -70,7 +70,9 @@ class _ThreadChoice:
     threads on a loaded 2-core machine, 1.6x faster on an idle one). After ``warmup`` calls the
     candidates are timed alternately for ``probe`` calls each and the faster (median) is kept;
     the probe is repeated after ``period`` calls, twice as late each time it changes nothing.
-    Batches of fewer than ``min_columns`` columns always use one thread. Results do not depend
+    A multi-threaded call 2.5 times slower than the one-thread median falls back to one thread
+    and pushes the next probe four times further. Batches of fewer than ``min_columns``
+    columns always use one thread. Results do not depend
     on the choice (every column is computed alone).
     """
 
@@ -92,6 +94,7 @@ class _ThreadChoice:
         else:
             self.candidates = (1, 2)
         self.best = self.candidates[0]
+        self.single = float("inf")  # median seconds of a one-thread call at the last probe
         self.probe, self.period = probe, period
         self.next_probe = warmup
         self.calls = 0
@@ -114,11 +117,20 @@ class _ThreadChoice:
         k = self._phase()
         self.calls += 1
         n_probe = self.probe * len(self.candidates)
-        if len(self.candidates) == 1 or not 0 <= k < n_probe:
+        if len(self.candidates) == 1:
+            return
+        if not 0 <= k < n_probe:
+            # watchdog: a multi-threaded call far slower than one thread was means another
+            # process took a core: back to one thread, and probe again much later
+            if threads > 1 and seconds > 2.5 * self.single:
+                self.best, self.period = 1, self.period * 4
+                self.next_probe = self.calls + self.period
             return
         self.samples[threads].append(seconds)
         if k == n_probe - 1:
-            best = min(self.candidates, key=lambda c: float(np.median(self.samples[c])))
+            medians = {c: float(np.median(self.samples[c])) for c in self.candidates}
+            self.single = medians[1]
+            best = min(self.candidates, key=medians.__getitem__)
             self.period = self.period * 2 if best == self.best else self.period
             self.best = best
             self.next_probe = self.calls + self.period

@@ -103,7 +103,8 @@ class _Recorder:
             d = {}
             for k, arr in o.items():
                 out = np.ascontiguousarray(arr[:, inv].transpose(1, 0, 2))
-                out[after] = np.nan
+                if np.isfinite(div).any():
+                    out[after] = np.nan
                 d[k] = out
             sig.append(d)
         return tuple(sig), tuple(d[inv] for d in self.div_at)

@@ -436,6 +436,8 @@ def _concat(got: _Collected, f: int, key: str, shape: tuple[int, int, int]) -> F
         return np.empty((0, T, n))
     if key not in got.outs[0].signals[f]:
         return np.empty((V, 0, n))
+    if len(got.outs) == 1:
+        return got.outs[0].signals[f][key][1:]
     return np.concatenate([o.signals[f][key] for o in got.outs])[1:]
 
 
