@@ -109,12 +109,23 @@ def naive_matched(robot, box, P, K, gains, t, q_stage, vertices, n_naive) -> dic
     for i in np.linspace(0, len(P) - 1, n_naive).round().astype(int):
         t0 = time.perf_counter()
         simulate_reference(
-            robot, box, P[i : i + 1], t, K=K, gains=gains, x0=paper.SIM_X0, rtol=rtol,
+            robot,
+            box,
+            P[i : i + 1],
+            t,
+            K=K,
+            gains=gains,
+            x0=paper.SIM_X0,
+            rtol=rtol,
             atol=rtol * 1e-2,
-        )  # fmt: skip
+        )
         times.append(time.perf_counter() - t0)
-    return {"rtol": rtol, "err_naive": err, "err_stage": err_stage,
-            "total": float(np.median(times)) * len(P)}  # fmt: skip
+    return {
+        "rtol": rtol,
+        "err_naive": err,
+        "err_stage": err_stage,
+        "total": float(np.median(times)) * len(P),
+    }
 
 
 def stage(robot, box, P, Ks, gains, repeat, integrator=None) -> tuple[Any, float]:
@@ -179,13 +190,21 @@ def report_file(res) -> None:
     ):
         path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_traj_{os.getpid()}.npz"
         t0 = time.perf_counter()
-        save_trajectories(path, without=fams["without"], with_={k: v for k, v in fams.items()
-                          if k != "without"}, r=r, y_model=ym, fmt=fmt)  # fmt: skip
+        save_trajectories(
+            path,
+            without=fams["without"],
+            with_={k: v for k, v in fams.items() if k != "without"},
+            r=r,
+            y_model=ym,
+            fmt=fmt,
+        )
         sizes[label] = (path.stat().st_size / 1e6, time.perf_counter() - t0)
         path.unlink()
     (c, tc), (f, tf) = sizes["compact"], sizes["full rate"]
-    print(f"trajectories.npz  compact {c:.1f} MB ({tc:.2f} s)  full-rate float64 {f:.1f} MB "
-          f"({tf:.2f} s)  (target <= 12 MB)")  # fmt: skip
+    print(
+        f"trajectories.npz  compact {c:.1f} MB ({tc:.2f} s)  full-rate float64 {f:.1f} MB "
+        f"({tf:.2f} s)  (target <= 12 MB)"
+    )
 
 
 def report_growth(levels: int) -> None:
@@ -216,8 +235,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=2, help="stage runs (best is printed)")
     ap.add_argument("--quick", action="store_true", help="skip the metric check and growth")
     args = ap.parse_args()
-    print(f"scara-robust simulation benchmark ({os.cpu_count()} CPUs, load "
-          f"{os.getloadavg()[0]:.2f})")  # fmt: skip
+    print(
+        f"scara-robust simulation benchmark ({os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f})"
+    )
     robot, box = paper.sr60_robot(), paper.table1_box()
     Kc, gains, source = controllers(args.design)
     print(f"compensators: {source}")

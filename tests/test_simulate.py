@@ -440,8 +440,14 @@ def test_evaluation_count_is_the_schedules(sr60, box, three_vertices, structure)
     from scara_robust.sim import runner
 
     res = simulate_grid(sr60, box, three_vertices, K=_K(structure), horizon=3.0)
-    plan = runner._plan(sr60, box, three_vertices, {structure: _K(structure)}, None,
-                        simulate.SimulationSettings(horizon=3.0))  # fmt: skip
+    plan = runner._plan(
+        sr60,
+        box,
+        three_vertices,
+        {structure: _K(structure)},
+        None,
+        simulate.SimulationSettings(horizon=3.0),
+    )
     sched = runner._schedule(plan, simulate.SimulationSettings(horizon=3.0), res.dt)
     assert res.n_evaluations == sched.n_evaluations  # counted calls == the formula
 
@@ -538,27 +544,24 @@ def test_dask_cluster_with_a_compensator_gives_every_array_bit_for_bit(sr60, box
                 assert x == y or (x != x and y != y), field.name
 
 
-def test_cli_simulate_on_a_local_cluster_is_bit_identical(tmp_path):
-    # the same design simulated in one process and on a LocalCluster of 2 workers through the
-    # command line: every array of the full-rate trajectories.npz equal bit for bit
-    pytest.importorskip("dask.distributed", reason="dask[distributed] is an optional extra")
+def _cli(*args: str) -> None:
     import subprocess
     import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "scara_robust", *args], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def compact_design(tmp_path_factory):
+    """A 2-level design of the compact example arm, made by the command line."""
     from pathlib import Path
 
     examples = Path(__file__).resolve().parents[1] / "examples"
-
-    def cli(*args: str) -> None:
-        proc = subprocess.run(
-            [sys.executable, "-m", "scara_robust", *args],
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert proc.returncode == 0, proc.stderr
-
-    design = tmp_path / "design.json"
-    cli(
+    design = tmp_path_factory.mktemp("compact") / "design.json"
+    _cli(
         "design",
         str(examples / "compact_scara.urdf"),
         "--payload",
@@ -573,11 +576,18 @@ def test_cli_simulate_on_a_local_cluster_is_bit_identical(tmp_path):
         "--out",
         str(design),
     )
+    return design
+
+
+def test_cli_simulate_on_a_local_cluster_is_bit_identical(tmp_path, compact_design):
+    # the same design simulated in one process and on a LocalCluster of 2 workers through the
+    # command line: every array of the full-rate trajectories.npz equal bit for bit
+    pytest.importorskip("dask.distributed", reason="dask[distributed] is an optional extra")
     common = ("--quiet", "--full-rate", "--levels", "2")
-    cli("simulate", str(design), "--out", str(tmp_path / "one"), *common)
-    cli(
+    _cli("simulate", str(compact_design), "--out", str(tmp_path / "one"), *common)
+    _cli(
         "simulate",
-        str(design),
+        str(compact_design),
         "--out",
         str(tmp_path / "dask"),
         "--scheduler",
@@ -599,3 +609,33 @@ def test_cli_simulate_on_a_local_cluster_is_bit_identical(tmp_path):
     one = json.loads((tmp_path / "one" / "simulation.json").read_text())
     two = json.loads((tmp_path / "dask" / "simulation.json").read_text())
     assert one == two
+
+
+def test_streamed_design_simulation_gives_the_in_memory_files(
+    tmp_path, compact_design, monkeypatch
+):
+    from scara_robust.app import simulations
+    from scara_robust.io.trajectories import TrajectoryFormat
+    from scara_robust.parallel import ParallelSettings
+
+    fmt = TrajectoryFormat.full_rate()
+    whole = simulations.simulate_design(compact_design, tmp_path / "whole", progress=False, fmt=fmt)
+    monkeypatch.setattr(simulations, "STREAM_VERTICES", 0)
+    monkeypatch.setattr(simulations, "FIGURE_VERTICES", 8)
+    streamed = simulations.simulate_design(
+        compact_design,
+        tmp_path / "streamed",
+        progress=False,
+        fmt=fmt,
+        parallel=ParallelSettings(chunk_size=7),
+    )
+    assert streamed["table"] == whole["table"]
+    a = load_trajectories(tmp_path / "whole" / "trajectories.npz")
+    b = load_trajectories(tmp_path / "streamed" / "trajectories.npz")
+    for key in ("q_without", "q_with_prefilter", "q_with_two_dof", "t", "r", "y_model"):
+        assert np.array_equal(a[key], b[key]), key
+    for name in ("joints_without.png", "joints_with.png", "simulation.json"):
+        assert (tmp_path / "streamed" / name).stat().st_size > 1000
+    doc_a = json.loads((tmp_path / "whole" / "simulation.json").read_text())
+    doc_b = json.loads((tmp_path / "streamed" / "simulation.json").read_text())
+    assert doc_a == doc_b  # the metrics from the stream are the in-memory ones

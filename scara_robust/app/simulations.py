@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -19,7 +20,12 @@ from numpy.typing import NDArray
 from ..cases import sr60 as paper
 from ..io.design import SUMMARY_SCHEMA, load_design
 from ..io.files import save_json
-from ..io.trajectories import TrajectoryFormat, save_trajectories
+from ..io.trajectories import (
+    TrajectoryFormat,
+    TrajectoryStream,
+    TrajectoryWriter,
+    save_trajectories,
+)
 from ..lti import linearize
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
@@ -39,6 +45,13 @@ __all__ = [
     "write_simulation_files",
 ]
 
+
+#: Grids larger than this are streamed: each chunk of vertices goes to ``trajectories.npz``
+#: and into the metrics, then is dropped (memory bounded by the chunk size); the figures show
+#: an evenly spaced subset of at most :data:`FIGURE_VERTICES` vertices.
+STREAM_VERTICES = 4096
+#: Vertices drawn in the figures of a streamed grid.
+FIGURE_VERTICES = 729
 
 #: The files :func:`simulate_design` writes.
 SIMULATION_FILES = ("trajectories.npz", "joints_without.png", "joints_with.png", "simulation.json")
@@ -226,6 +239,11 @@ def simulate_design(
     grid_levels = d.levels if levels is None else levels
     P = d.box.grid(grid_levels)
     controllers = {s: c.statespace() for s, c in d.controllers.items()}
+    M = d.tf("M") if "M" in d.weights else None
+    if len(P) > STREAM_VERTICES:
+        return _simulate_streamed(
+            robot, d.box, P, gains, controllers, out_dir, M, (progress, parallel, fmt, memory_limit)
+        )
     sims = _simulate_all(
         robot,
         d.box,
@@ -236,7 +254,6 @@ def simulate_design(
         parallel=parallel,
         memory_limit=memory_limit,
     )
-    M = d.tf("M") if "M" in d.weights else None
     r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     doc = simulate.simulation_summary(metrics)
@@ -246,3 +263,85 @@ def simulate_design(
         save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
     doc["table"] = simulate.format_table(metrics)
     return doc
+
+
+def _simulate_streamed(
+    robot: Robot,
+    box: UncertaintyBox,
+    P: NDArray[np.float64],
+    gains: TrackingGains,
+    controllers: Mapping[str, Any],
+    out_dir: str | Path,
+    M: Any,
+    options: tuple[bool, ParallelSettings | None, TrajectoryFormat | None, int | None],
+) -> dict[str, Any]:
+    """:func:`simulate_design` for a large grid: chunks streamed to the file and the metrics."""
+    progress, parallel, fmt, memory_limit = options
+    settings = simulate.SimulationSettings(
+        x0=tuple(paper.SIM_X0),
+        progress=progress,
+        memory_limit=memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
+        store=("q",),
+    )
+    t = simulate.output_times(settings.horizon, settings.output_dt)
+    r, y_model = simulate.reference_model_response(t, robot.n, M=M)
+    families: dict[str, Any] = {"without": None, **controllers}
+    header = {
+        "t": t,
+        "params": P,
+        "param_names": np.array(box.names, dtype=str),
+        "r": r,
+        "y_model": y_model,
+        "payload_mass": simulate.payload_masses(robot, box, P),
+        "urdf": np.array(str(robot.urdf_path)),
+        "joint_names": np.array(robot.joint_names, dtype=str),
+        "joint_types": np.array([j.type for j in robot.joints], dtype=str),
+    }
+    with staged_output(out_dir) as stage:
+        with TrajectoryWriter(stage / "trajectories.npz", header, list(families), fmt) as w:
+            stream = TrajectoryStream(w, y_model, keep_every=-(-len(P) // FIGURE_VERTICES))
+            res = simulate.simulate_families(
+                robot,
+                box,
+                P,
+                families,
+                gains=gains,
+                settings=settings,
+                parallel=parallel or ParallelSettings(),
+                sink=stream,
+            )
+        types = tuple(j.type for j in robot.joints)
+        metrics = stream.metrics(robot.joint_names, types)
+        rows, kept = stream.subset()
+        figures = {
+            f: dataclasses.replace(
+                res[f],
+                q=kept[f],
+                params=P[rows],
+                payload_mass=header["payload_mass"][rows],
+                diverged=np.isnan(kept[f]).any(axis=(1, 2)),
+                diverged_at=np.full(rows.size, np.nan),
+            )
+            for f in families
+        }
+        _draw(stage, figures, y_model, f" ({rows.size} of {len(P)} vertices)")
+        doc = simulate.simulation_summary(metrics)
+        doc["diverged"] = {k: m.diverged for k, m in metrics.items()}
+        save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
+    doc["table"] = simulate.format_table(metrics)
+    return doc
+
+
+def _draw(stage: Path, sims: Mapping[str, Any], y_model: NDArray[np.float64], note: str) -> None:
+    """The figures 3 and 4 of ``sims`` into ``stage``."""
+    plot_joint_family(
+        sims["without"], y_model, stage / "joints_without.png", title=f"without compensator{note}"
+    )
+    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
+    if with_key is not None:
+        plot_joint_family(
+            sims[with_key],
+            y_model,
+            stage / "joints_with.png",
+            title=f"with the {with_key} compensator{note}",
+        )

@@ -55,6 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DesignFileError, SimulationError
 from ..model.structure import family_key
+from ..sim.metrics import MetricsAccumulator, TrackingMetrics
 from .files import atomic_write
 
 if TYPE_CHECKING:
@@ -64,6 +65,7 @@ __all__ = [
     "REQUIRED",
     "TrajectoryFile",
     "TrajectoryFormat",
+    "TrajectoryStream",
     "TrajectoryWriter",
     "family_key",
     "load_trajectories",
@@ -532,3 +534,58 @@ def load_trajectories(path: str | Path) -> dict[str, NDArray[Any]]:
     """
     with open_trajectories(path) as f:
         return {k: f[k] for k in f}
+
+
+class TrajectoryStream:
+    """A simulation sink: each chunk to a :class:`TrajectoryWriter`, into the metrics, and a
+    subset of the vertices kept for the figures; no chunk is kept otherwise.
+
+    Parameters
+    ----------
+    writer
+        The open writer (inside its ``with`` block).
+    y_model
+        ``(T, n)`` full-rate reference-model output (the metrics' reference).
+    keep_every
+        Keep every ``keep_every``-th vertex's ``q`` for the figures.
+    """
+
+    def __init__(self, writer: TrajectoryWriter, y_model: ArrayLike, keep_every: int = 1) -> None:
+        self.writer = writer
+        self.y_model = np.asarray(y_model, dtype=float)
+        self.keep_every = max(1, int(keep_every))
+        self.accumulators: dict[str, MetricsAccumulator] = {}
+        self.kept: dict[str, list[NDArray[Any]]] = {}
+        self.kept_rows: list[NDArray[np.intp]] = []
+
+    def __call__(
+        self,
+        rows: slice,
+        signals: Mapping[str, Mapping[str, NDArray[Any]]],
+        diverged_at: Mapping[str, NDArray[Any]],
+        nominal: Mapping[str, NDArray[Any]],
+    ) -> None:
+        q = {f: s["q"] for f, s in signals.items()}
+        self.writer.write(rows.start, q, diverged_at)
+        idx = np.arange(rows.start, rows.stop)
+        pick = idx % self.keep_every == 0
+        self.kept_rows.append(idx[pick])
+        for f, qf in q.items():
+            if f not in self.accumulators:
+                self.accumulators[f] = MetricsAccumulator(self.y_model, nominal.get(f))
+            self.accumulators[f].add(rows.start, qf, diverged_at[f])
+            self.kept.setdefault(f, []).append(np.array(qf[pick]))
+
+    def metrics(
+        self, joint_names: tuple[str, ...], joint_types: tuple[str, ...]
+    ) -> dict[str, TrackingMetrics]:
+        """The figures of every family over every vertex streamed."""
+        return {
+            f: acc.result(f, joint_names, joint_types)  # type: ignore[arg-type]
+            for f, acc in self.accumulators.items()
+        }
+
+    def subset(self) -> tuple[NDArray[np.intp], dict[str, NDArray[Any]]]:
+        """The kept vertex indices and their ``q`` per family (for figures)."""
+        rows = np.concatenate(self.kept_rows) if self.kept_rows else np.empty(0, dtype=np.intp)
+        return rows, {f: np.concatenate(v) for f, v in self.kept.items()}

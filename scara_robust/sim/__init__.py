@@ -31,7 +31,15 @@ from .reference import (
     sample_reference,
 )
 from .results import AccuracyReport, FamilyResults, SimulationResult
-from .runner import ChunkSink, estimate_memory, simulate_families, simulate_grid, step_difference
+from .runner import (
+    ChunkSink,
+    estimate_memory,
+    payload_masses,
+    simulate_families,
+    simulate_grid,
+    step_difference,
+)
+from .schedule import output_times
 from .settings import DEFAULT_MEMORY_LIMIT, IntegratorSettings, SimulationSettings
 from .tables import format_summary_table, format_table
 
@@ -60,6 +68,8 @@ __all__ = [
     "example_compensator",
     "format_summary_table",
     "format_table",
+    "output_times",
+    "payload_masses",
     "reduction",
     "reference_model_response",
     "sample_reference",

@@ -42,6 +42,7 @@ __all__ = [
     "ChunkSink",
     "compensators",
     "estimate_memory",
+    "payload_masses",
     "simulate_families",
     "simulate_grid",
 ]
@@ -429,6 +430,15 @@ def _send(
     sink(slice(rows.start + skip - 1, rows.stop - 1), signals, div, nominal)
 
 
+def payload_masses(robot: Robot, box: UncertaintyBox, params: FloatArray) -> FloatArray:
+    """``(V,)`` payload mass [kg] of each parameter vector (the robot's own if not uncertain)."""
+    P = np.atleast_2d(np.asarray(params, dtype=float))
+    if box.mass_index is not None:
+        out: FloatArray = P[:, box.mass_index].copy()
+        return out
+    return np.full(P.shape[0], robot.payload.mass_nominal if robot.payload else math.nan)
+
+
 def _concat(got: _Collected, f: int, key: str, shape: tuple[int, int, int]) -> FloatArray:
     """Family ``f``'s ``key`` over the chunks, without the nominal row 0 (empty if not kept)."""
     V, T, n = shape
@@ -452,11 +462,7 @@ def _assemble(
     """One :class:`SimulationResult` per family (rows of ``params`` only)."""
     robot, box, P = plan.robot, plan.box, plan.P
     V = P.shape[0]
-    mass_idx = box.mass_index
-    if mass_idx is not None:
-        payload_mass = P[:, mass_idx].copy()
-    else:
-        payload_mass = np.full(V, robot.payload.mass_nominal if robot.payload else math.nan)
+    payload_mass = payload_masses(robot, box, P)
     r = sample_reference(reference, robot.n, sched.t_out)
     results = {}
     T, n = sched.n_out, robot.n

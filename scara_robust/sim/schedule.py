@@ -20,7 +20,14 @@ from ..errors import SimulationError
 from .reference import Reference, sample_reference
 from .settings import IntegratorSettings
 
-__all__ = ["Level", "Schedule", "build_schedule", "count_evaluations", "startup_level_count"]
+__all__ = [
+    "Level",
+    "Schedule",
+    "build_schedule",
+    "count_evaluations",
+    "output_times",
+    "startup_level_count",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -118,6 +125,13 @@ def startup_level_count(dt: float, rho: float, settings: IntegratorSettings) -> 
         return int(settings.startup_levels)
     ratio = dt * rho / settings.startup_resolution
     return max(0, math.ceil(math.log2(ratio))) if ratio > 1 else 0
+
+
+def output_times(horizon: float, output_dt: float) -> FloatArray:
+    """The output times [s]: ``output_dt`` rounded so that it divides ``horizon``."""
+    n_out = max(1, math.ceil(horizon / output_dt - 1e-9))
+    out: FloatArray = np.arange(n_out + 1, dtype=float) * (horizon / n_out)
+    return out
 
 
 def build_schedule(
