@@ -41,6 +41,7 @@ __all__ = [
     "limit_blas_threads",
     "open_executor",
     "run_chunks",
+    "worker_count",
 ]
 
 T = TypeVar("T")
@@ -134,7 +135,7 @@ def chunk_slices(count: int, size: int | None, workers: int = 1) -> list[slice]:
     return [slice(i, min(count, i + step)) for i in range(0, count, step)]
 
 
-def _workers(executor: Any) -> int:
+def worker_count(executor: Any) -> int:
     """Number of workers of an executor (best effort; 1 if unknown)."""
     for attr in ("_max_workers",):
         if isinstance(getattr(executor, attr, None), int):

@@ -56,7 +56,6 @@ MAX_PUBLIC_PARAMS = 8
 
 #: Functions still over a limit, each with its reason. Keep this list short.
 LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
-    "scara_robust.lti.linearize.linearize_family": "to split into named steps (issue 12)",
     "scara_robust.model.robot.load_robot": "to split into named steps (issue 12)",
     "scara_robust.synthesis.core.synthesize": "to split into named steps (issue 12)",
     "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",

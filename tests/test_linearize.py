@@ -87,3 +87,22 @@ def test_residual_bound(sr60, box):
         sr60, box, corners, n_samples=50, q_amplitude=0.1, qd_amplitude=0.1
     )
     assert np.all(small[[0, 1, 3]] < bound[[0, 1, 3]])
+
+
+def test_distributed_linearization_is_bit_identical(sr60):
+    pytest.importorskip("dask.distributed", reason="dask[distributed] is an optional extra")
+    import warnings
+
+    from scara_robust.parallel import ParallelSettings
+
+    box = paper.table1_box()
+    P = box.grid(2)
+    here = linearize.linearize_family(sr60, box, params=P)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        there = linearize.linearize_distributed(
+            sr60, box, P, ParallelSettings(scheduler="local:2", chunk_size=5)
+        )
+    for key in ("params", "q0", "A", "B", "max_real_pole", "accel_offset"):
+        assert np.array_equal(getattr(here, key), getattr(there, key)), key
+    assert len(there.systems) == len(here.systems) == len(P)

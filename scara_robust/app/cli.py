@@ -99,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_parallel_options(p)
     _add_urdf_options(p)
     p.set_defaults(handler=_handler("design"))
 

@@ -31,6 +31,7 @@ from ..lti.tf import tf_coeffs
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import UncertaintyBox
+from ..parallel import ParallelSettings
 from ..synthesis import core as syn
 
 __all__ = [
@@ -117,6 +118,9 @@ class DesignSettings:
         factors are reported.
     worst_case_starts
         Local worst-case searches over the continuous box, started at the worst vertices.
+    parallel
+        Where the linearization's chunks run (:class:`~scara_robust.parallel.ParallelSettings`:
+        a Dask scheduler or ``local:N``); default in this process. Bit-identical either way.
     """
 
     levels: int | tuple[int, ...] = 3
@@ -133,6 +137,7 @@ class DesignSettings:
     emphasis_growth: float = 2.0
     emphasis_steps: int = 8
     worst_case_starts: int = 3
+    parallel: ParallelSettings | None = None
 
     def __post_init__(self) -> None:
         levels = self.levels
@@ -496,6 +501,20 @@ def _linearize_step(
     robot: Robot, box: UncertaintyBox, gains: TrackingGains, settings: DesignSettings
 ) -> _Linearized:
     """Closed-loop linearization at every grid vertex and at the random interior samples."""
+    par = settings.parallel
+    if par is not None and par.distributed:
+        ops = settings.operating_points
+        grid = box.grid(settings.levels)
+        fam = linearize.linearize_distributed(
+            robot, box, grid, par, gains=gains, operating_points=ops
+        )
+        val = None
+        if settings.n_validation > 0:
+            samples = box.sample(settings.n_validation, seed=settings.seed)
+            val = linearize.linearize_distributed(
+                robot, box, samples, par, gains=gains, operating_points=ops
+            )
+        return _Linearized(fam, val)
     family = linearize.linearize_family(
         robot,
         box,

@@ -26,6 +26,7 @@ Building the SR 60 family of the paper:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -40,12 +41,14 @@ from ..errors import ParameterError, UnstableVertexError
 from ..model.ctc import BatchedComputedTorque, ComputedTorque, TrackingGains
 from ..model.robot import Plant, Robot
 from ..model.uncertainty import UncertaintyBox
+from ..parallel import ParallelSettings, chunk_slices, open_executor, run_chunks, worker_count
 
 __all__ = [
     "Family",
     "closed_loop_jacobians",
     "closed_loop_offset",
     "g0",
+    "linearize_distributed",
     "linearize_family",
     "linearize_vertex",
     "residual_bound",
@@ -394,19 +397,7 @@ def linearize_family(
     poles = np.linalg.eigvals(A_all)
     max_re = poles.real.max(axis=1)
     if check_stability:
-        bad = np.flatnonzero(max_re >= -stability_margin)
-        if bad.size:
-            i = int(bad[np.argmax(max_re[bad])])
-            named = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(box.names, ps[i], strict=True))
-            worst = poles[i][np.argsort(-poles[i].real)][:3]
-            raise UnstableVertexError(
-                f"computed torque alone is unstable at {bad.size} of {len(ps)} vertices; the worst is "
-                f"vertex {i} ({named}, q0={q0s[i].tolist()}) with poles "
-                f"{', '.join(f'{z:.4g}' for z in worst)}. A cover with stable uncertainty cannot "
-                "contain it: shrink the box, raise the tracking gains, or fix the model's inertia.",
-                vertex=ps[i],
-                poles=poles[i],
-            )
+        _raise_if_unstable(box, np.array(ps), np.array(q0s), A_all, max_re, stability_margin)
     systems = tuple(to_statespace(A, B) for A, B in zip(A_all, B_all, strict=True))
     t_end = time.perf_counter()
     return Family(
@@ -421,3 +412,94 @@ def linearize_family(
         accel_offset=np.array(offs),
         timings={"linearize_s": t_lin - t_start, "statespace_s": t_end - t_lin},
     )
+
+
+def _raise_if_unstable(
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    q0: NDArray[np.float64],
+    A: NDArray[np.float64],
+    max_re: NDArray[np.float64],
+    margin: float,
+) -> None:
+    """:class:`UnstableVertexError` naming the worst member whose poles are not below ``-margin``."""
+    bad = np.flatnonzero(max_re >= -margin)
+    if not bad.size:
+        return
+    i = int(bad[np.argmax(max_re[bad])])
+    poles = np.linalg.eigvals(A[i])
+    named = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(box.names, params[i], strict=True))
+    worst = poles[np.argsort(-poles.real)][:3]
+    raise UnstableVertexError(
+        f"computed torque alone is unstable at {bad.size} of {len(params)} vertices; the worst is "
+        f"vertex {i} ({named}, q0={q0[i].tolist()}) with poles "
+        f"{', '.join(f'{z:.4g}' for z in worst)}. A cover with stable uncertainty cannot "
+        "contain it: shrink the box, raise the tracking gains, or fix the model's inertia.",
+        vertex=params[i],
+        poles=poles,
+    )
+
+
+def _linearize_chunk(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    gains: TrackingGains,
+    operating_points: Sequence[Sequence[float]] | None,
+    method: Method,
+) -> Family:
+    """One chunk of :func:`linearize_distributed` (module level: executors pickle it)."""
+    return linearize_family(
+        robot,
+        box,
+        params=params,
+        gains=gains,
+        operating_points=operating_points,
+        method=method,
+        check_stability=False,
+    )
+
+
+def linearize_distributed(
+    robot: Robot,
+    box: UncertaintyBox,
+    params: NDArray[np.float64],
+    parallel: ParallelSettings,
+    *,
+    gains: TrackingGains | None = None,
+    operating_points: Sequence[Sequence[float]] | None = None,
+    method: Method = "analytic",
+    stability_margin: float | None = 0.0,
+) -> Family:
+    """:func:`linearize_family` of ``params`` in chunks on the executor of ``parallel``.
+
+    Every member is linearized alone, so the family is bit-identical to the in-process one;
+    ``stability_margin=None`` skips the stability check.
+    """
+    t_start = time.perf_counter()
+    P = np.atleast_2d(np.asarray(params, dtype=float))
+    g = TrackingGains.coerce(gains, robot.n)
+    send = dataclasses.replace(robot, visual_model=None)
+    with open_executor(parallel) as executor:
+        workers = 1 if executor is None else worker_count(executor)
+        tasks = [
+            (send, box, P[s], g, operating_points, method)
+            for s in chunk_slices(len(P), parallel.chunk_size, workers)
+        ]
+        parts = run_chunks(executor, _linearize_chunk, tasks)
+    # members are vertex-major within a chunk, as in the in-process family
+    fam = Family(
+        params=np.concatenate([f.params for f in parts]),
+        param_names=box.names,
+        q0=np.concatenate([f.q0 for f in parts]),
+        A=np.concatenate([f.A for f in parts]),
+        B=np.concatenate([f.B for f in parts]),
+        systems=tuple(s for f in parts for s in f.systems),
+        G0=g0(g),
+        max_real_pole=np.concatenate([f.max_real_pole for f in parts]),
+        accel_offset=np.concatenate([f.accel_offset for f in parts]),
+        timings={"linearize_s": time.perf_counter() - t_start, "statespace_s": 0.0},
+    )
+    if stability_margin is not None:
+        _raise_if_unstable(box, fam.params, fam.q0, fam.A, fam.max_real_pole, stability_margin)
+    return fam

@@ -28,8 +28,14 @@ from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.structure import FAMILIES, Compensator, coerce_compensator
 from ..model.uncertainty import UncertaintyBox
-from ..parallel import ParallelSettings, chunk_slices, limit_blas_threads, open_executor, run_chunks
-from ..parallel import _workers as executor_workers
+from ..parallel import (
+    ParallelSettings,
+    chunk_slices,
+    limit_blas_threads,
+    open_executor,
+    run_chunks,
+    worker_count,
+)
 from .batch import ROW_BLOCK, BatchSpec, ClosedLoopBatch, fingerprint, vertex_frictions
 from .exponential import linear_part
 from .integrator import ChunkOutput, integrate
@@ -344,7 +350,7 @@ def _slices(V: int, par: ParallelSettings, executor: Any, streaming: bool) -> li
     if par.chunk_size is not None:
         return chunk_slices(V, par.chunk_size)
     if executor is not None:
-        return chunk_slices(V, None, executor_workers(executor))
+        return chunk_slices(V, None, worker_count(executor))
     return chunk_slices(V, STREAM_CHUNK if streaming else None)
 
 

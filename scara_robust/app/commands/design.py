@@ -12,6 +12,7 @@ from ...io.design import save_design
 from ...io.files import save_json
 from ...model.ctc import TrackingGains
 from ...model.uncertainty import load_box_file
+from ...parallel import ParallelSettings
 from ..cli import PROG
 from ..pipeline import DesignSettings, default_box, run_design
 from ..staging import check_outputs, staged_output
@@ -40,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
         structures=tuple(structures(args.structure)),
         gains=gains,
         n_validation=args.validation,
+        parallel=ParallelSettings(scheduler=args.scheduler, chunk_size=args.chunk_size),
     )
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
