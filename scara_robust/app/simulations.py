@@ -194,20 +194,7 @@ def write_simulation_files(
         fmt=fmt or TrajectoryFormat(),
     )
     t1 = time.perf_counter()
-    plot_joint_family(
-        sims["without"],
-        y_model,
-        stage / "joints_without.png",
-        title=f"without compensator{figure_suffix.format(3)}",
-    )
-    with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
-    if with_key is not None:
-        plot_joint_family(
-            sims[with_key],
-            y_model,
-            stage / "joints_with.png",
-            title=f"with the {with_key} compensator{figure_suffix.format(4)}",
-        )
+    _draw(stage, sims, y_model, figure_suffix)
     return SimulationFileTimings(trajectories=t1 - t0, figures=time.perf_counter() - t1)
 
 
@@ -333,9 +320,12 @@ def _simulate_streamed(
 
 
 def _draw(stage: Path, sims: Mapping[str, Any], y_model: NDArray[np.float64], note: str) -> None:
-    """The figures 3 and 4 of ``sims`` into ``stage``."""
+    """The figures 3 and 4 of ``sims`` into ``stage``; ``{}`` in ``note`` is the figure number."""
     plot_joint_family(
-        sims["without"], y_model, stage / "joints_without.png", title=f"without compensator{note}"
+        sims["without"],
+        y_model,
+        stage / "joints_without.png",
+        title=f"without compensator{note.format(3)}",
     )
     with_key = "two-dof" if "two-dof" in sims else next((k for k in sims if k != "without"), None)
     if with_key is not None:
@@ -343,5 +333,5 @@ def _draw(stage: Path, sims: Mapping[str, Any], y_model: NDArray[np.float64], no
             sims[with_key],
             y_model,
             stage / "joints_with.png",
-            title=f"with the {with_key} compensator{note}",
+            title=f"with the {with_key} compensator{note.format(4)}",
         )
