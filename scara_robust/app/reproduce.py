@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import sim as simulate
 from ..cases import sr60 as paper
 from ..io.design import save_design
 from ..io.files import save_json
 from ..render import animate, cover_plot
-from ..sim import core as simulate
 from .pipeline import STRUCTURES, DesignResult, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import sim as simulate
 from ..cases import sr60 as paper
 from ..io.design import SUMMARY_SCHEMA, load_design
 from ..io.files import save_json
@@ -33,7 +34,6 @@ from ..model.uncertainty import UncertaintyBox
 from ..parallel import ParallelSettings
 from ..realtime.controller import robot_from_design
 from ..render.joint_plot import plot_joint_family
-from ..sim import core as simulate
 from .pipeline import DesignResult
 from .staging import check_outputs, staged_output
 

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import sim as simulate
 from .._version import __version__
 from ..io.design import SUMMARY_SCHEMA
 from ..lti.tf import tf_coeffs
-from ..sim import core as simulate
 from .pipeline import DesignResult, Verification
 
 __all__ = [
