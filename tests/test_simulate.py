@@ -331,6 +331,17 @@ def test_process_pool_gives_identical_results(sr60, box):
     assert np.array_equal(single.diverged_at, split.diverged_at, equal_nan=True)
 
 
+def test_a_reference_that_does_not_pickle_works_with_a_process_pool(sr60, box):
+    P = box.grid(2)[::8]
+    ref = lambda t: 0.5 * np.sin(2.0 * t)  # noqa: E731 - a closure, as users write them
+    single = simulate_grid(sr60, box, P, horizon=1.0, reference=ref)
+    ctx = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:
+        split = simulate_grid(sr60, box, P, horizon=1.0, reference=ref, executor=pool)
+    assert np.array_equal(single.q, split.q)
+    np.testing.assert_allclose(single.r[:, 0], 0.5 * np.sin(2.0 * single.t), atol=1e-15)
+
+
 def test_dask_cluster_gives_identical_results(sr60, box):
     distributed = pytest.importorskip(
         "dask.distributed",
@@ -419,8 +430,8 @@ def test_step_difference_counts_a_divergence_in_one_run_only():
     # vertex 1 diverged in one run only: the coarse step cannot be trusted
     assert simulate.step_difference(_chunk(q, [nan, 1.0, nan]), _chunk(q, [nan] * 3)) == np.inf
     assert simulate.step_difference(_chunk(q, [nan] * 3), _chunk(q, [nan, 1.0, nan])) == np.inf
-    # nothing comparable at all
-    assert simulate.step_difference(_chunk(q, [1.0] * 3), _chunk(q, [2.0] * 3)) == np.inf
+    # every vertex diverged in both: nothing a finer step would change
+    assert simulate.step_difference(_chunk(q, [1.0] * 3), _chunk(q, [2.0] * 3)) == 0.0
 
 
 def test_step_check_halves_when_one_run_diverges(sr60, box, monkeypatch):

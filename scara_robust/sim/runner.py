@@ -261,7 +261,10 @@ def _run_chunk(
     pad: bool = True,
     progress: bool = False,
 ) -> ChunkOutput:
-    """Integrate one chunk of vertices for every family (top level: executors pickle it)."""
+    """Integrate one chunk of vertices for every family (top level: executors pickle it).
+
+    The reference is already sampled into ``sched``: ``sim`` may travel without it.
+    """
     with limit_blas_threads(blas_threads):
         batch = ClosedLoopBatch(spec, params, pad=pad)
         bar = None
@@ -301,8 +304,9 @@ def step_difference(coarse: ChunkOutput, fine: ChunkOutput) -> float:
     """Largest ``|q_coarse - q_fine|`` [rad or m] over families, vertices, time and joints.
 
     Vertices that diverged in both runs are left out; a vertex that diverged in only one of
-    them makes the difference infinite (the coarse step is not trustworthy there). With no
-    comparable vertex at all the difference is infinite too.
+    them makes the difference infinite (the coarse step is not trustworthy there). When every
+    vertex diverged in both runs there is nothing a finer step would change: 0 (the divergence
+    is reported by the run itself).
     """
     worst = -math.inf
     for qc, qf, dc, df in zip(
@@ -318,7 +322,7 @@ def step_difference(coarse: ChunkOutput, fine: ChunkOutput) -> float:
         keep = ~(np.isfinite(dc) & np.isfinite(df))
         if keep.any():
             worst = max(worst, float(np.max(np.abs(qc[keep] - qf[keep]))))
-    return worst if worst > -math.inf else math.inf
+    return worst if worst > -math.inf else 0.0
 
 
 def _checked_schedule(
@@ -387,13 +391,14 @@ def _run(
     with open_executor(par) as executor:
         slices = _slices(V, par, executor, sink is not None)
         single = executor is None and len(slices) == 1
+        shipped = dataclasses.replace(sim, reference=None)  # sampled into sched already
         tasks = [
             (
                 spec,
                 sched,
                 plan.P_run[s],
                 plan.x0,
-                sim,
+                shipped,
                 par.blas_threads,
                 True,
                 sim.progress and single,
