@@ -5,8 +5,6 @@ Everything here is re-exported from :mod:`scara_robust.sim`; import it from ther
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import control
 
 from ..errors import ParameterError, SimulationError
@@ -28,6 +26,3 @@ def coerce_compensator(  # type: ignore[no-redef]
         return _coerce(K, n, structure)
     except ParameterError as exc:
         raise SimulationError(str(exc)) from exc
-
-
-_ = Sequence
