@@ -444,6 +444,11 @@ class TrajectoryFile(Mapping[str, NDArray[Any]]):
                 ) from exc
         return self._cache[key]
 
+    @property
+    def npz(self) -> Any:
+        """The open ``numpy`` ``NpzFile`` (``allow_pickle=False``) behind this mapping."""
+        return self._npz
+
     def __iter__(self) -> Iterator[str]:
         return iter(self.shapes)
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DesignFileError
+from ..io.trajectories import open_trajectories
 
 __all__ = ["LazyNpz", "urdf_of"]
 
@@ -25,18 +26,9 @@ class LazyNpz(Mapping[str, NDArray[Any]]):
     """Arrays of an open ``.npz``, read on first access (the unused ones are never read)."""
 
     def __init__(self, npz_path: Path) -> None:
-        if not npz_path.is_file():
-            raise DesignFileError(f"trajectories file not found: '{npz_path}'.")
         self._path = npz_path
-        try:
-            self._npz = np.load(npz_path, allow_pickle=False)
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-            raise DesignFileError(
-                f"cannot read '{npz_path}' as a .npz file ({exc or type(exc).__name__}); is it a "
-                "trajectories.npz written by 'simulate' or 'reproduce', complete and unchanged?"
-            ) from exc
-        if not hasattr(self._npz, "files"):
-            raise DesignFileError(f"'{npz_path}' is a single .npy array, not a .npz of arrays.")
+        # the one reader checks the container, the required arrays and their shapes
+        self._npz = open_trajectories(npz_path).npz
         self._cache: dict[str, NDArray[Any]] = {}
 
     def _memmap(self, key: str) -> NDArray[Any] | None:
