@@ -166,7 +166,7 @@ def open_executor(settings: ParallelSettings) -> Iterator[Executor | None]:
         yield settings.executor
         return
     try:
-        import distributed
+        from dask import distributed
     except ImportError as exc:
         raise ParameterError(
             f"scheduler '{settings.scheduler}' needs Dask: pip install 'dask[distributed]'."
