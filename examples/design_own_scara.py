@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
 
     settings = scara_robust.DesignSettings(levels=args.levels, n_validation=100)
     design = scara_robust.run_design(robot, box, settings)
+    for note in design.notes:  # every default the run chose (case, gains, M)
+        print(f"note {note}")
     for check in design.verifications:
         print(("ok   " if check.passed else "FAIL ") + check.detail)
     path = scara_robust.save_design(design.to_design(out), out / "design.json")

@@ -55,10 +55,14 @@ class ParameterError(ScaraRobustError, ValueError):
 class UnstableVertexError(ScaraRobustError, ArithmeticError):
     """Computed torque alone is unstable at some vertex of the uncertainty grid."""
 
-    def __init__(self, message: str, vertex: object = None, poles: object = None) -> None:
+    def __init__(
+        self, message: str, vertex: object = None, poles: object = None, joint: str | None = None
+    ) -> None:
         super().__init__(message)
         self.vertex = vertex
         self.poles = poles
+        #: Name of the joint the unstable mode lives in, when known.
+        self.joint = joint
 
 
 class CoverError(ScaraRobustError, ValueError):

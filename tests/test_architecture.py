@@ -56,21 +56,15 @@ MAX_PUBLIC_PARAMS = 8
 
 #: Functions still over a limit, each with its reason. Keep this list short.
 LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
-    "scara_robust.model.robot.load_robot": "to split into named steps (issue 12)",
     "scara_robust.synthesis.core.synthesize": "to split into named steps (issue 12)",
     "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",
 }
 MANY_PARAMS_ALLOWED: dict[str, str] = {
-    "scara_robust.lti.linearize.residual_bound": "to take a settings object (issue 12)",
-    "scara_robust.lti.linearize.linearize_family": "to take a settings object (issue 12)",
-    "scara_robust.model.robot.load_robot": "to take a settings object (issue 12)",
     "scara_robust.synthesis.core.synthesize": "to take a settings object (issue 12)",
     "scara_robust.synthesis.hinf.hinfsyn": "to take a settings object (issue 12)",
 }
 #: Function-level imports still to move (to be emptied).
 LOCAL_IMPORTS_ALLOWED: set[str] = {
-    "scara_robust.model.uncertainty:json",
-    "scara_robust.model.uncertainty:tomllib",
     "scara_robust.synthesis.core:scipy.linalg",
 }
 

@@ -106,3 +106,59 @@ def test_distributed_linearization_is_bit_identical(sr60):
     for key in ("params", "q0", "A", "B", "max_real_pole", "accel_offset"):
         assert np.array_equal(getattr(here, key), getattr(there, key)), key
     assert len(there.systems) == len(here.systems) == len(P)
+
+
+def test_operating_point_members_equal_single_point_linearizations(sr60, box):
+    # a linearization that ignored its operating point would give the q = 0 plant everywhere
+    ops = [[0.0, -np.pi / 2, 0.0, 0.0], [0.4, 1.0, 0.05, -0.7]]
+    P = box.grid(2)[[0, 13, 31]]
+    fam = linearize.linearize_family(sr60, box, params=P, operating_points=ops)
+    assert len(fam) == 6
+    for i, (p, q0) in enumerate(zip(fam.params, fam.q0, strict=True)):
+        single = linearize.linearize_vertex(sr60, box, p, q0=q0)
+        np.testing.assert_allclose(fam.A[i], single.A, atol=1e-12)
+        np.testing.assert_allclose(fam.B[i], single.B, atol=1e-12)
+    # and the operating point matters: the elbow at -pi/2 couples joints 1 and 2 differently
+    at_zero = linearize.linearize_vertex(sr60, box, P[0])
+    assert np.abs(fam.A[0] - at_zero.A).max() > 1e-3
+
+
+def test_unstable_vertex_names_the_joint_and_the_gains_that_fix_it(sr60):
+    from scara_robust.lti import gains as G
+
+    wild = UncertaintyBox.from_rows([("Fv4", 3.0, 0.0, 3.0, "friction", 3)])
+    with pytest.raises(UnstableVertexError, match="joint 'joint4'") as info:
+        linearize.linearize_family(sr60, wild, levels=3)
+    assert info.value.joint == "joint4"
+    with pytest.raises(
+        UnstableVertexError, match=r"Smallest gains that fix it: bandwidth raised on joint4"
+    ) as info:
+        G.linearize_stable_family(sr60, wild)
+    choice = G.stabilizing_gains(sr60, wild)
+    assert choice.scale[:3] == (1.0, 1.0, 1.0) and choice.scale[3] > 1
+    # the gains it gives work, with margin; a 10 % smaller bandwidth on joint 4 does not
+    fam = linearize.linearize_family(sr60, wild, levels=3, gains=choice.gains)
+    assert fam.max_real_pole.max() < -choice.margin
+    # the closed form: over-compensated friction 3 N m s/rad on D44 needs lambda1 > 3 / D44
+    smaller = TrackingGains(
+        choice.gains.lambda0 * [1, 1, 1, 0.81], choice.gains.lambda1 * [1, 1, 1, 0.9]
+    )
+    fam = linearize.linearize_family(sr60, wild, levels=3, gains=smaller, check_stability=False)
+    assert fam.max_real_pole.max() >= -choice.margin
+
+
+@pytest.mark.parametrize(("l0", "l1"), [(1e12, 3.2), (4.0, 1e9)])
+def test_gains_beyond_any_sample_rate_are_refused(sr60, box, l0, l1):
+    from scara_robust.lti import gains as G
+
+    with pytest.raises(ParameterError, match="valid range is 0 < lambda0 <= 1e\\+08"):
+        G.check_gains(TrackingGains.uniform(4, l0, l1))
+
+
+def test_family_size_is_refused_before_work(sr60, box):
+    with pytest.raises(ParameterError, match="more than the limit"):
+        linearize.linearize_family(sr60, box, levels=1000)
+    with pytest.raises(ParameterError, match="more than the limit of 100"):
+        linearize.linearize_family(
+            sr60, box, levels=3, max_vertices=100, operating_points=[[0, 0, 0, 0]]
+        )

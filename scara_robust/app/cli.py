@@ -34,20 +34,77 @@ def _add_urdf_options(p: argparse.ArgumentParser, payload: bool = True) -> None:
             "--payload",
             metavar="FILE",
             help="payload as JSON (parent_joint, placement 4x4, mass_nominal, com, "
-            "inertia_per_kg 3x3); default: the paper's on the SR 60, 1 kg on the last joint",
+            "inertia_per_kg 3x3); default: the case's (the paper's on the SR 60), else 10%% of "
+            "the arm's mass on the last joint",
+        )
+        p.add_argument(
+            "--case",
+            metavar="NAME",
+            help="named setting to use (sr60-ismcr2018); default: recognised from the URDF's "
+            "content, else defaults derived from the arm",
+        )
+        p.add_argument(
+            "--axis-tolerance-deg",
+            type=float,
+            default=0.5,
+            metavar="DEG",
+            help="axes within this angle count as parallel in the SCARA verdict (default 0.5)",
+        )
+        p.add_argument(
+            "--allow-xacro",
+            action="store_true",
+            help="expand .xacro input with the xacro package (it evaluates expressions)",
         )
     p.add_argument("--lock", metavar="NAME[,NAME]", help="joints to fix at zero (gripper fingers)")
     p.add_argument(
         "--package",
         action="append",
         metavar="NAME=DIR",
-        help="folder of a package:// mesh package (repeatable)",
+        help="folder of a package:// mesh package (repeatable); default: found as ROS does",
     )
     p.add_argument(
         "--allow-outside-paths",
         action="store_true",
         help="allow mesh paths outside the URDF folder and the package folders",
     )
+
+
+def _add_gain_options(p: argparse.ArgumentParser) -> None:
+    """Tracking gains (one value or one per joint, or ``auto``) and the grid-size limit."""
+    p.add_argument(
+        "--lambda0", metavar="L[,L...]", help="position gain(s) of the tracking law [1/s^2]"
+    )
+    p.add_argument(
+        "--lambda1", metavar="L[,L...]", help="velocity gain(s) of the tracking law [1/s]"
+    )
+    p.add_argument(
+        "--gains",
+        choices=["auto"],
+        help="auto: the smallest per-joint gains that keep computed torque stable at every vertex",
+    )
+    p.add_argument(
+        "--max-vertices",
+        type=int,
+        default=20000,
+        help="refuse grids with more vertices than this (default 20000)",
+    )
+
+
+def _add_setting_options(p: argparse.ArgumentParser) -> None:
+    """What ``simulate`` may change of the design's case: reference, initial state, horizon."""
+    p.add_argument(
+        "--reference",
+        metavar="FILE",
+        help="joint reference as CSV (t, then one column per joint) or NPZ (t, q_ref); "
+        "default: the design's case (sin t for the paper's)",
+    )
+    p.add_argument(
+        "--x0", metavar="Q,..,QD,..", help="initial state [q; qd], 2n comma-separated values"
+    )
+    p.add_argument("--horizon", type=float, help="simulated time [s] (default: the case's, 20 s)")
+
+
+_URDF_HELP = "URDF file, URDF text, example-robot-data:NAME, or .xacro (with --allow-xacro)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("info", help="inspect a URDF: joints, axes, masses, SCARA verdict")
-    p.add_argument("urdf", help="path of the URDF file")
+    p.add_argument("urdf", help=_URDF_HELP)
     p.add_argument("--json", action="store_true", help="print the machine-readable document")
     _add_urdf_options(p)
     p.set_defaults(handler=_handler("info"))
@@ -79,19 +136,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_handler("reproduce"))
 
     p = sub.add_parser("design", help="cover the uncertainty and synthesize K for your own URDF")
-    p.add_argument("urdf", help="path of the URDF file")
+    p.add_argument("urdf", help=_URDF_HELP)
     p.add_argument("--out", required=True, help="design file to write (design.json)")
     p.add_argument(
         "--box",
-        help="uncertainty box as JSON or TOML (default: Table 1 for the SR 60, else the same "
-        "proportions around the URDF's nominal values)",
+        help="uncertainty box as JSON or TOML (default: the case's, Table 1 for the SR 60, "
+        "else derived from the URDF; info shows it)",
     )
     p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
     p.add_argument(
         "--structure", choices=["two-dof", "prefilter", "both"], default="both", help=structure_help
     )
-    p.add_argument("--lambda0", type=float, help="position gain of the tracking law [1/s^2]")
-    p.add_argument("--lambda1", type=float, help="velocity gain of the tracking law [1/s]")
+    _add_gain_options(p)
     p.add_argument(
         "--validation", type=int, default=200, help="random interior samples for the checks"
     )
@@ -109,9 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("design", help="design.json written by 'design' or 'reproduce'")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--levels", type=int, help="grid levels (default: the design's)")
+    _add_setting_options(p)
     p.add_argument("--json", action="store_true", help="print the simulation summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_simulation_options(p)
+    _add_urdf_options(p, payload=False)
     p.set_defaults(handler=_handler("simulate"))
 
     p = sub.add_parser("animate", help="write a self-contained HTML animation of trajectories")

@@ -13,7 +13,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import control
 import numpy as np
@@ -23,16 +23,18 @@ from tqdm.auto import tqdm
 from .. import _lazy
 from .. import cover as cover_mod
 from .._version import __version__
-from ..cases import sr60 as paper
+from ..cases import Case, resolve_case
 from ..errors import ParameterError
 from ..io.design import ControllerSpec, Design, RobotSpec
+from ..lti import gains as gains_mod
 from ..lti import linearize
 from ..lti.tf import tf_coeffs
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
-from ..model.uncertainty import UncertaintyBox
+from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings
 from ..synthesis import core as syn
+from .setting import resolve_setting
 
 __all__ = [
     "STRUCTURES",
@@ -80,9 +82,20 @@ class DesignSettings:
     structures
         Compensator structures to synthesize (``"prefilter"``, ``"two-dof"``).
     gains
-        Tracking gains (default the paper's ``lambda0 = 4`` [1/s^2], ``lambda1 = 3.2`` [1/s]).
+        Tracking gains (default the case's: the paper's ``lambda0 = 4`` [1/s^2],
+        ``lambda1 = 3.2`` [1/s]); ``"auto"`` raises the bandwidth of the joints that need it
+        until computed torque is stable with margin at every vertex
+        (:func:`~scara_robust.lti.gains.stabilizing_gains`).
     weights
-        ``M``, ``We``, ``Wu`` (default the paper's).
+        ``M``, ``We``, ``Wu`` (default the case's; ``M`` follows the gains, ``M = G0``).
+    case
+        Name of the case that supplies the defaults (``"sr60-ismcr2018"``); default: the case
+        recognised from the URDF's content, else the defaults derived from the arm
+        (:mod:`scara_robust.cases`).
+    force
+        Design even if the robot is not a SCARA.
+    max_vertices
+        Refuse, before any work, a grid with more vertices than this.
     operating_points
         Configurations to linearize at [rad or m per joint] (default ``q = 0``).
     n_validation
@@ -125,8 +138,11 @@ class DesignSettings:
 
     levels: int | tuple[int, ...] = 3
     structures: tuple[str, ...] = STRUCTURES
-    gains: TrackingGains | None = None
+    gains: TrackingGains | Literal["auto"] | None = None
     weights: syn.PerformanceWeights | None = None
+    case: str | None = None
+    force: bool = False
+    max_vertices: int = MAX_GRID_VERTICES
     operating_points: tuple[tuple[float, ...], ...] | None = None
     n_validation: int = 200
     seed: int = 0
@@ -159,6 +175,10 @@ class DesignSettings:
             object.__setattr__(self, "operating_points", ops)
         for name in ("n_validation", "worst_case_starts", "emphasis_steps"):
             object.__setattr__(self, name, _count(name, getattr(self, name), 0))
+        if isinstance(self.gains, str) and self.gains != "auto":
+            raise ParameterError(
+                f"gains must be TrackingGains, 'auto' or None, got {self.gains!r}."
+            )
         if self.disturbance not in (None, "residual", "offset"):
             raise ParameterError(
                 f"unknown disturbance model '{self.disturbance}'; use 'residual', 'offset' or None."
@@ -215,6 +235,10 @@ class DesignResult:
         disturbance channel (1: full size, 0: the paper's problem).
     timings
         Seconds per stage.
+    case
+        The case that supplied the defaults (:mod:`scara_robust.cases`).
+    notes
+        One sentence per default the run chose (case, box, gains, ``M``).
     """
 
     robot: Robot
@@ -236,6 +260,8 @@ class DesignResult:
     uncertainty_emphasis: Mapping[str, float] = field(default_factory=dict)
     disturbance_scale: Mapping[str, float] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
+    case: Case | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -302,8 +328,26 @@ class DesignResult:
             extra={
                 "cover": {"kind": self.cover.kind, "order": self.cover.order},
                 "disturbance": {"model": self.disturbance, "bound": bound},
+                "case": None if self.case is None else self.case.name,
+                "notes": list(self.notes),
+                **({} if self.case is None else {"simulation": _simulation_record(self.case)}),
             },
         )
+
+
+def _simulation_record(case: Case) -> dict[str, Any]:
+    """The case's simulation setting as stored in ``design.json`` (``simulate`` reads it)."""
+    ref = case.reference
+    return {
+        "reference": {
+            "kind": "offset_sine",
+            "offset": list(ref.offset),
+            "amplitude": list(ref.amplitude),
+            "omega": ref.omega,
+        },
+        "x0": list(case.x0),
+        "horizon": case.horizon_s,
+    }
 
 
 def _controller_spec(structure: str, res: syn.SynthesisResult) -> ControllerSpec:
@@ -327,18 +371,10 @@ def _controller_spec(structure: str, res: syn.SynthesisResult) -> ControllerSpec
 
 
 def default_box(robot: Robot) -> UncertaintyBox:
-    """The paper's Table 1 for the bundled SR 60; otherwise the same proportions around the
-    robot's own nominal values (payload mass ×[2/3, 4/3], each friction ×[0.4, 1.6]).
-    """
-    if paper.is_sr60_urdf(robot.urdf_path):
-        return paper.table1_box()
-    rows: list[tuple[str, float, float, float, str, int | None]] = []
-    if robot.payload is not None:
-        m = robot.payload.mass_nominal
-        rows.append(("m_payload", m, m * 2 / 3, m * 4 / 3, "mass", None))
-    for k, f in enumerate(robot.friction_nominal):
-        rows.append((f"Fv{k + 1}", float(f), 0.4 * float(f), 1.6 * float(f), "friction", k))
-    return UncertaintyBox.from_rows(rows)
+    """The box :func:`run_design` uses without one: the case's (Table 1 for the SR 60,
+    recognised by its content), else the defaults derived from the arm
+    (:func:`~scara_robust.model.defaults.default_box`)."""
+    return resolve_case(robot).box
 
 
 class _StageClock:
@@ -431,10 +467,16 @@ def run_design(
         Every stage's result; ``result.passed`` tells whether every verification passed.
     """
     settings = _with_overrides(settings, overrides)
-    box = default_box(robot) if box is None else box
-    robot.check_box(box)
-    gains = TrackingGains.coerce(settings.gains, robot.n)
-    weights = paper.paper_weights(robot.n) if settings.weights is None else settings.weights
+    setting = resolve_setting(
+        robot,
+        box,
+        case=settings.case,
+        gains=settings.gains,
+        weights=settings.weights,
+        force=settings.force,
+        family=_family_settings(settings, None),
+    )
+    robot, box, gains, weights = setting.robot, setting.box, setting.gains, setting.weights
     names = ["linearize", "cover", *[f"synthesis:{s}" for s in settings.structures], "robustness"]
     clock = _StageClock(names, progress, "design")
     try:
@@ -474,6 +516,8 @@ def run_design(
         uncertainty_emphasis=syn_step.emphasis,
         disturbance_scale=syn_step.disturbance_scale,
         timings=clock.timings,
+        case=setting.case,
+        notes=setting.notes,
     )
 
 
@@ -497,6 +541,17 @@ def _with_overrides(
     return replace(base, **overrides) if overrides else base
 
 
+def _family_settings(
+    settings: DesignSettings, gains: TrackingGains | None
+) -> linearize.FamilySettings:
+    return linearize.FamilySettings(
+        levels=settings.levels,
+        gains=gains,
+        operating_points=settings.operating_points,
+        max_vertices=settings.max_vertices,
+    )
+
+
 def _linearize_step(
     robot: Robot, box: UncertaintyBox, gains: TrackingGains, settings: DesignSettings
 ) -> _Linearized:
@@ -504,7 +559,7 @@ def _linearize_step(
     par = settings.parallel
     if par is not None and par.distributed:
         ops = settings.operating_points
-        grid = box.grid(settings.levels)
+        grid = box.grid(settings.levels, max_vertices=settings.max_vertices)
         fam = linearize.linearize_distributed(
             robot, box, grid, par, gains=gains, operating_points=ops
         )
@@ -515,21 +570,15 @@ def _linearize_step(
                 robot, box, samples, par, gains=gains, operating_points=ops
             )
         return _Linearized(fam, val)
-    family = linearize.linearize_family(
-        robot,
-        box,
-        levels=settings.levels,
-        gains=gains,
-        operating_points=settings.operating_points,
-    )
+    fam_settings = _family_settings(settings, gains)
+    family = gains_mod.linearize_stable_family(robot, box, fam_settings)
     validation = None
     if settings.n_validation > 0:
         validation = linearize.linearize_family(
             robot,
             box,
+            fam_settings,
             params=box.sample(settings.n_validation, seed=settings.seed),
-            gains=gains,
-            operating_points=settings.operating_points,
         )
     return _Linearized(family, validation)
 

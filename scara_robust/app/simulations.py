@@ -8,9 +8,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import sim as simulate
+from ..cases import OffsetSineReference
 from ..cases import sr60 as paper
-from ..io.design import SUMMARY_SCHEMA, load_design
+from ..errors import SimulationError
+from ..io.design import SUMMARY_SCHEMA, load_design, load_design_robot
 from ..io.files import save_json
+from ..io.reference import load_reference_file
 from ..io.trajectories import (
     TrajectoryFormat,
     TrajectoryStream,
@@ -29,17 +33,19 @@ from ..io.trajectories import (
 )
 from ..lti import linearize
 from ..model.ctc import TrackingGains
-from ..model.robot import Robot
+from ..model.robot import LoadOptions, Robot
 from ..model.uncertainty import UncertaintyBox
 from ..parallel import ParallelSettings
-from ..realtime.controller import robot_from_design
 from ..render.joint_plot import plot_joint_family
 from .pipeline import DesignResult
 from .staging import check_outputs, staged_output
+from .uncertainty_only import uncertainty_only_figures
 
 __all__ = [
     "SIMULATION_FILES",
+    "SimulateOptions",
     "SimulationFileTimings",
+    "robot_arrays",
     "run_simulations",
     "simulate_design",
     "write_simulation_files",
@@ -118,6 +124,7 @@ def _simulate_all(
     *,
     horizon: float = paper.SIM_HORIZON_S,
     x0: Sequence[float] = paper.SIM_X0,
+    reference: Any = None,
     executor: Any = None,
     progress: bool = False,
     parallel: ParallelSettings | None = None,
@@ -128,6 +135,7 @@ def _simulate_all(
     settings = simulate.SimulationSettings(
         horizon=horizon,
         x0=tuple(x0),
+        reference=reference,
         progress=progress,
         memory_limit=memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
         store=("q",),  # what the files, figures and metrics use
@@ -157,6 +165,20 @@ class SimulationFileTimings:
     figures: float
 
 
+def robot_arrays(robot: Robot) -> dict[str, NDArray[Any]]:
+    """What ``trajectories.npz`` records to rebuild ``robot``: ``lock``, ``package_names`` and
+    ``package_roots`` (string arrays), ``payload_json`` (a string, empty without payload)."""
+    names = sorted(robot.package_roots)
+    return {
+        "lock": np.array(list(robot.locked), dtype=str),
+        "package_names": np.array(names, dtype=str),
+        "package_roots": np.array([str(robot.package_roots[k]) for k in names], dtype=str),
+        "payload_json": np.array(
+            "" if robot.payload is None else json.dumps(robot.payload.to_dict())
+        ),
+    }
+
+
 def write_simulation_files(
     stage: Path,
     sims: Mapping[str, Any],
@@ -164,6 +186,7 @@ def write_simulation_files(
     y_model: NDArray[np.float64],
     *,
     figure_suffix: str = "",
+    robot: Robot | None = None,
     fmt: TrajectoryFormat | None = None,
 ) -> SimulationFileTimings:
     """Write ``trajectories.npz`` and the figures 3 and 4 (``joints_without/with.png``) into
@@ -179,6 +202,9 @@ def write_simulation_files(
         ``(T, n)`` reference and reference-model response.
     figure_suffix
         Appended to the figure titles; ``{}`` is replaced by the paper's figure number.
+    robot
+        The arm simulated: its locked joints, package roots and payload are stored too, so that
+        ``animate`` rebuilds it without repeated flags.
     fmt
         How ``trajectories.npz`` stores the trajectories (default the compact
         :class:`~scara_robust.io.trajectories.TrajectoryFormat`; the figures use the full-rate
@@ -192,44 +218,131 @@ def write_simulation_files(
         r=r,
         y_model=y_model,
         fmt=fmt or TrajectoryFormat(),
+        **({} if robot is None else robot_arrays(robot)),  # type: ignore[arg-type]
     )
     t1 = time.perf_counter()
     _draw(stage, sims, y_model, figure_suffix)
     return SimulationFileTimings(trajectories=t1 - t0, figures=time.perf_counter() - t1)
 
 
+@dataclass(frozen=True)
+class SimulateOptions:
+    """What ``simulate`` may override of what the design file records.
+
+    Attributes
+    ----------
+    levels
+        Grid levels (default: the design's).
+    reference
+        A reference file (CSV or NPZ of ``t, q_ref``, :func:`~scara_robust.io.reference.load_reference_file`)
+        or a callable ``r(t)``; default: the design's case (``sin t`` for the paper).
+    x0
+        Initial state ``[q; qd]`` (default: the case's, or on the reference at ``t = 0``).
+    horizon
+        Simulated time [s] (default: the case's, or the reference file's last sample).
+    lock
+        Locked joints; refused if they differ from the design's.
+    package_map, allow_outside_paths
+        Mesh packages beyond the recorded ones, and the escape permission.
+    parallel
+        Where the chunks run (a Dask scheduler, ``local:N``, a chunk size).
+    fmt
+        How ``trajectories.npz`` stores the trajectories.
+    memory_limit
+        Largest trajectories held in memory [bytes] (default
+        :data:`~scara_robust.sim.settings.DEFAULT_MEMORY_LIMIT`).
+    """
+
+    levels: int | tuple[int, ...] | None = None
+    reference: str | Path | Callable[[float], Any] | None = None
+    x0: Sequence[float] | None = None
+    horizon: float | None = None
+    lock: Sequence[str] | None = None
+    package_map: Mapping[str, str | Path] | None = None
+    allow_outside_paths: bool = False
+    parallel: ParallelSettings | None = None
+    fmt: TrajectoryFormat | None = None
+    memory_limit: int | None = None
+
+
+def _simulation_setting(
+    d: Any, robot: Robot, opts: SimulateOptions
+) -> tuple[Any, tuple[float, ...], float]:
+    """Reference, initial state and horizon: the options, else the design's case, else the paper's."""
+    recorded = d.extra.get("simulation") if isinstance(d.extra, Mapping) else None
+    reference: Any = None
+    x0: tuple[float, ...] = tuple(paper.SIM_X0) if robot.n == 4 else (0.0,) * (2 * robot.n)
+    horizon = paper.SIM_HORIZON_S
+    if isinstance(recorded, Mapping) and "reference" in recorded:
+        ref = recorded["reference"]
+        reference = OffsetSineReference(
+            tuple(ref["offset"]), tuple(ref["amplitude"]), float(ref.get("omega", 1.0))
+        )
+        x0 = tuple(float(v) for v in recorded.get("x0", reference.x0()))
+        horizon = float(recorded.get("horizon", horizon))
+    if isinstance(opts.reference, (str, Path)):
+        table = load_reference_file(opts.reference, robot.n)
+        reference, horizon = table, table.horizon
+        qd0 = (table.q[1] - table.q[0]) / (table.t[1] - table.t[0])
+        x0 = (*table.q[0].tolist(), *qd0.tolist())
+    elif opts.reference is not None:
+        reference = opts.reference
+    if opts.x0 is not None:
+        x0 = tuple(float(v) for v in opts.x0)
+        if len(x0) != 2 * robot.n:
+            raise SimulationError(f"x0 needs {2 * robot.n} values ([q; qd]), got {len(x0)}.")
+    return reference, x0, float(opts.horizon or horizon)
+
+
+def _limit_warnings(robot: Robot, r: NDArray[np.float64]) -> list[str]:
+    out = []
+    for k, j in enumerate(robot.joints):
+        lo, hi = float(r[:, k].min()), float(r[:, k].max())
+        if lo < j.lower - 1e-12 or hi > j.upper + 1e-12:
+            out.append(
+                f"the reference of joint '{j.name}' spans [{lo:.3g}, {hi:.3g}], beyond its URDF "
+                f"limits [{j.lower:.3g}, {j.upper:.3g}] (limits are not enforced in the simulation)"
+            )
+    return out
+
+
 def simulate_design(
     design_path: str | Path,
     out_dir: str | Path,
+    options: SimulateOptions | None = None,
     *,
-    levels: int | Sequence[int] | None = None,
     progress: bool = True,
-    parallel: ParallelSettings | None = None,
-    fmt: TrajectoryFormat | None = None,
-    memory_limit: int | None = None,
+    **overrides: Any,
 ) -> dict[str, Any]:
     """Simulate every grid vertex of a saved design without and with each stored compensator.
 
-    Writes ``trajectories.npz``, ``joints_without.png``, ``joints_with.png`` and
-    ``simulation.json`` into ``out_dir`` (atomically, all or nothing) and returns the simulation
-    summary with a plain-text ``table``. ``parallel`` says where the chunks run (a Dask
-    scheduler, ``local:N``, a chunk size); ``fmt`` how ``trajectories.npz`` stores them;
-    ``memory_limit`` [bytes] the largest trajectories held in memory (default
-    :data:`~scara_robust.sim.settings.DEFAULT_MEMORY_LIMIT`).
+    Everything comes from the design file (robot, locked joints, packages, payload, the case's
+    reference and initial state); ``options`` (or its fields as keywords) override. Writes
+    ``trajectories.npz``, ``joints_without.png``, ``joints_with.png`` and ``simulation.json``
+    into ``out_dir`` (atomically, all or nothing) and returns the simulation summary with a
+    plain-text ``table`` and ``warnings``.
     """
+    opts = replace(options or SimulateOptions(), **overrides)
     path = Path(design_path)
     d = load_design(path)
     outputs = [Path(out_dir) / f for f in SIMULATION_FILES]
-    check_outputs(outputs, [path, d.robot.resolve(path.parent)])
-    robot = robot_from_design(d, path)
+    reference_file = opts.reference if isinstance(opts.reference, (str, Path)) else None
+    check_outputs(outputs, [path, d.robot.resolve(path.parent), reference_file])
+    load = LoadOptions(
+        load_visuals=False,
+        package_map=opts.package_map,
+        allow_outside_paths=opts.allow_outside_paths,
+    )
+    robot = load_design_robot(d, path, lock=opts.lock, options=load)
     gains = TrackingGains(np.array(d.lambda0), np.array(d.lambda1))
-    grid_levels = d.levels if levels is None else levels
-    P = d.box.grid(grid_levels)
+    P = d.box.grid(d.levels if opts.levels is None else opts.levels)
+    reference, x0, horizon = _simulation_setting(d, robot, opts)
     controllers = {s: c.statespace() for s, c in d.controllers.items()}
     M = d.tf("M") if "M" in d.weights else None
     if len(P) > STREAM_VERTICES:
+        setting = _Setting(reference, x0, horizon, M)
         return _simulate_streamed(
-            robot, d.box, P, gains, controllers, out_dir, M, (progress, parallel, fmt, memory_limit)
+            robot, d.box, P, gains, controllers, out_dir, setting, opts, progress
         )
     sims = _simulate_all(
         robot,
@@ -237,19 +350,36 @@ def simulate_design(
         P,
         gains,
         controllers,
+        horizon=horizon,
+        x0=x0,
+        reference=reference,
         progress=progress,
-        parallel=parallel,
-        memory_limit=memory_limit,
+        parallel=opts.parallel,
+        memory_limit=opts.memory_limit,
     )
-    r, y_model = simulate.reference_model_response(sims["without"].t, robot.n, M=M)
+    r, y_model = simulate.reference_model_response(
+        sims["without"].t, robot.n, reference=reference, M=M
+    )
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     doc = simulate.simulation_summary(metrics)
     doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
+    doc["uncertainty_only"] = uncertainty_only_figures(sims, d.box)
+    doc["warnings"] = _limit_warnings(robot, r)
     with staged_output(out_dir) as stage:
-        write_simulation_files(stage, sims, r, y_model, fmt=fmt)
+        write_simulation_files(stage, sims, r, y_model, robot=robot, fmt=opts.fmt)
         save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
     doc["table"] = simulate.format_table(metrics)
     return doc
+
+
+@dataclass(frozen=True)
+class _Setting:
+    """Reference, initial state, horizon and reference model of a simulation."""
+
+    reference: Any
+    x0: tuple[float, ...]
+    horizon: float
+    M: Any
 
 
 def _simulate_streamed(
@@ -259,19 +389,23 @@ def _simulate_streamed(
     gains: TrackingGains,
     controllers: Mapping[str, Any],
     out_dir: str | Path,
-    M: Any,
-    options: tuple[bool, ParallelSettings | None, TrajectoryFormat | None, int | None],
+    setting: _Setting,
+    opts: SimulateOptions,
+    progress: bool,
 ) -> dict[str, Any]:
     """:func:`simulate_design` for a large grid: chunks streamed to the file and the metrics."""
-    progress, parallel, fmt, memory_limit = options
     settings = simulate.SimulationSettings(
-        x0=tuple(paper.SIM_X0),
+        horizon=setting.horizon,
+        x0=tuple(setting.x0),
+        reference=setting.reference,
         progress=progress,
-        memory_limit=memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
+        memory_limit=opts.memory_limit or simulate.DEFAULT_MEMORY_LIMIT,
         store=("q",),
     )
     t = simulate.output_times(settings.horizon, settings.output_dt)
-    r, y_model = simulate.reference_model_response(t, robot.n, M=M)
+    r, y_model = simulate.reference_model_response(
+        t, robot.n, reference=setting.reference, M=setting.M
+    )
     families: dict[str, Any] = {"without": None, **controllers}
     header = {
         "t": t,
@@ -280,12 +414,13 @@ def _simulate_streamed(
         "r": r,
         "y_model": y_model,
         "payload_mass": simulate.payload_masses(robot, box, P),
-        "urdf": np.array(str(robot.urdf_path)),
+        "urdf": np.array("" if robot.urdf_path is None else str(robot.urdf_path)),
         "joint_names": np.array(robot.joint_names, dtype=str),
         "joint_types": np.array([j.type for j in robot.joints], dtype=str),
+        **robot_arrays(robot),
     }
     with staged_output(out_dir) as stage:
-        with TrajectoryWriter(stage / "trajectories.npz", header, list(families), fmt) as w:
+        with TrajectoryWriter(stage / "trajectories.npz", header, list(families), opts.fmt) as w:
             stream = TrajectoryStream(w, y_model, keep_every=-(-len(P) // FIGURE_VERTICES))
             res = simulate.simulate_families(
                 robot,
@@ -294,7 +429,7 @@ def _simulate_streamed(
                 families,
                 gains=gains,
                 settings=settings,
-                parallel=parallel or ParallelSettings(),
+                parallel=opts.parallel or ParallelSettings(),
                 sink=stream,
             )
         types = tuple(j.type for j in robot.joints)
@@ -314,6 +449,7 @@ def _simulate_streamed(
         _draw(stage, figures, y_model, f" ({rows.size} of {len(P)} vertices)")
         doc = simulate.simulation_summary(metrics)
         doc["diverged"] = {k: m.diverged for k, m in metrics.items()}
+        doc["warnings"] = _limit_warnings(robot, r)
         save_json(stage / "simulation.json", {"schema": SUMMARY_SCHEMA, "simulation": doc})
     doc["table"] = simulate.format_table(metrics)
     return doc

@@ -1,16 +1,18 @@
-"""The ISMCR 2018 paper's case, in one place.
+"""The ISMCR 2018 paper's case, ``sr60-ismcr2018``, in one place.
 
 Everything the paper fixes (robot, Table 1, weights, simulation set-up) lives here and nowhere
-else; see ``shared/paper/NOTES.md`` for the transcription and the interpretation used. Other
-modules take these values as defaults through explicit arguments, never by importing constants
-deep inside an algorithm.
+else; ``docs/paper.md`` gives the transcription and the interpretation used. :func:`sr60_case`
+gathers it into a :class:`~scara_robust.cases.base.Case`, chosen whenever the URDF's *content*
+is the bundled SR 60 (:func:`is_sr60_robot`: comments, whitespace and the spelling of numbers do
+not matter; where the file lives does not either).
 
 Transfer functions are stored as ``(num, den)`` coefficient tuples, highest power first, one
-entry per joint, so that this module imports nothing heavy.
+entry per joint.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,14 +20,18 @@ import control
 import numpy as np
 
 from ..cover import CoverComparison, CoverResult, compare_weights
-from ..errors import ParameterError
+from ..errors import ParameterError, URDFError
 from ..lti.tf import TFCoeffs
 from ..model.bundled import bundled_urdf
+from ..model.ctc import TrackingGains
 from ..model.robot import Payload, Robot, load_robot
 from ..model.uncertainty import UncertaintyBox
+from ..model.urdf_safety import content_sha256, parse_urdf_xml, read_urdf_text
 from ..synthesis.core import PerformanceWeights
+from .base import Case, OffsetSineReference
 
 __all__ = [
+    "CASE_NAME",
     "CTC_LAMBDA0",
     "CTC_LAMBDA1",
     "GRAVITY",
@@ -43,18 +49,24 @@ __all__ = [
     "XI_M",
     "compare_weights_with_paper",
     "compare_with_paper",
+    "is_sr60_robot",
     "is_sr60_urdf",
     "paper_M",
     "paper_We",
     "paper_Wu",
     "paper_cover_weights",
     "paper_weights",
+    "sr60_case",
+    "sr60_content_sha256",
     "sr60_payload",
     "sr60_robot",
     "sr60_urdf_path",
     "table1_box",
 ]
 
+
+#: Name of the paper's case.
+CASE_NAME = "sr60-ismcr2018"
 
 #: Joint names of the bundled SR 60 URDF, in Pinocchio order.
 JOINT_NAMES: tuple[str, ...] = ("joint1", "joint2", "joint3", "joint4")
@@ -80,10 +92,10 @@ TABLE1: tuple[tuple[str, float, float, float, str, int | None], ...] = (
     ("Fv4", 0.5, 0.2, 0.8, "friction", 3),
 )
 
-#: Payload model (not in the paper; NOTES.md section 3 item 4): a rigid body fixed to link 4,
+#: Payload model (not in the paper; ``docs/paper.md``): a rigid body fixed to link 4,
 #: centre of mass 5 cm below the tool flange (joint 4 frame, z up; positive q3 points down),
 #: equal principal radii of gyration. Computed torque alone must be stable at every vertex of the
-#: 3-level grid, which needs a large enough nominal D44 (see NOTES.md); 0.28 m gives margin.
+#: 3-level grid, which needs a large enough nominal D44; 0.28 m gives margin.
 PAYLOAD_COM: tuple[float, float, float] = (0.0, 0.0, -0.05)
 PAYLOAD_RADIUS_OF_GYRATION = 0.28
 
@@ -99,7 +111,7 @@ CTC_LAMBDA1 = 2.0 * XI_M * OMEGA_M
 SIM_X0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0)
 SIM_HORIZON_S = 20.0
 
-#: The paper's printed ``ucover`` weights (OCR reading, NOTES.md); for comparison only, they
+#: The paper's printed ``ucover`` weights (OCR reading, ``docs/paper.md``); for comparison only, they
 #: depend on inertia data the paper does not give.
 PAPER_W1: tuple[TFCoeffs, ...] = (
     ((0.2684, 0.009635, 2.541e-5), (1.0, 2.097, 0.03992)),
@@ -125,7 +137,7 @@ def paper_We(omega_m: float = OMEGA_M) -> tuple[TFCoeffs, ...]:
     """Error weight ``We`` (the paper's low-pass weight, DC gain 500 on joints 1 and 2).
 
     ``diag(1000 wm/(s + 2 wm), 1000 wm/(s + 2 wm), 1000 wm/(20 s + 2 wm), 1000 wm/(40 s + 2 wm))``
-    as read in NOTES.md (the stray OCR digits around entries 3 and 4 are dropped).
+    as read in ``docs/paper.md`` (the stray OCR digits around entries 3 and 4 are dropped).
     """
     k = 1000.0 * omega_m
     return (
@@ -154,13 +166,30 @@ def sr60_urdf_path() -> Path:
     return bundled_urdf("bosch_sr60")
 
 
+@functools.lru_cache(maxsize=1)
+def sr60_content_sha256() -> str:
+    """Content hash of the bundled SR 60 (:func:`~scara_robust.model.urdf_safety.content_sha256`)."""
+    path, text = read_urdf_text(sr60_urdf_path())
+    return content_sha256(parse_urdf_xml(text, source=str(path)))
+
+
 def is_sr60_urdf(urdf: str | Path) -> bool:
-    """Whether the file ``urdf`` holds the bundled SR 60, byte for byte (wherever it lives)."""
+    """Whether the file ``urdf`` holds the bundled SR 60, wherever it lives.
+
+    The *content* decides: comments, whitespace and the spelling of numbers are ignored, so a
+    reformatted copy is still the SR 60 (Pinocchio builds the same model from it); any change to
+    an element, an attribute or a value makes it another robot.
+    """
     try:
-        data = Path(urdf).read_bytes()
-    except OSError:
+        path, text = read_urdf_text(urdf)
+        return content_sha256(parse_urdf_xml(text, source=str(path))) == sr60_content_sha256()
+    except URDFError:
         return False
-    return data == sr60_urdf_path().read_bytes()
+
+
+def is_sr60_robot(robot: Robot) -> bool:
+    """Whether ``robot`` was loaded from the SR 60's content with no joint locked."""
+    return robot.content_sha256 == sr60_content_sha256() and not robot.locked
 
 
 def sr60_payload(mass: float = TABLE1[0][1]) -> Payload:
@@ -180,6 +209,23 @@ def sr60_robot(**kwargs: object) -> Robot:
     return load_robot(sr60_urdf_path(), **kwargs)  # type: ignore[arg-type]
 
 
+def sr60_case() -> Case:
+    """The paper's setting as a case: payload, Table 1, gains, weights, ``sin t``, ``x(0)``."""
+    return Case(
+        name=CASE_NAME,
+        title="Bosch Turboscara SR 60 as in the ISMCR 2018 paper (payload, Table 1, sin t)",
+        payload=sr60_payload(),
+        box=table1_box(),
+        gains=TrackingGains.uniform(4, CTC_LAMBDA0, CTC_LAMBDA1),
+        We=paper_We(),
+        Wu=paper_Wu(),
+        reference=OffsetSineReference(offset=(0.0,) * 4, amplitude=(1.0,) * 4),
+        x0=SIM_X0,
+        horizon_s=SIM_HORIZON_S,
+        cover_reference=(PAPER_W1, PAPER_W2),
+    )
+
+
 def table1_box() -> UncertaintyBox:
     """Table 1 of the paper as an :class:`~scara_robust.model.uncertainty.UncertaintyBox`."""
     return UncertaintyBox.from_rows(TABLE1)
@@ -192,7 +238,7 @@ def paper_weights(
     xi: float = XI_M,
     joint4_gain: float = 140.0,
 ) -> PerformanceWeights:
-    """The paper's reference model and performance weights (NOTES.md interpretation).
+    """The paper's reference model and performance weights (``docs/paper.md`` reading).
 
     Parameters
     ----------

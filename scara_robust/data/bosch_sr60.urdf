@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  Bosch Turboscara SR 60, RRTR, as used in the ISMCR 2018 paper (see shared/paper/NOTES.md).
+  Bosch Turboscara SR 60, RRTR, as used in the ISMCR 2018 paper (see docs/paper.md).
 
   From the paper: m1 = 15 kg, m2 = 12 kg, m3 = 3 kg (everything moved by joint 3 except the payload:
   quill 2.5 kg + tool flange 0.5 kg), l1 = 0.5 m, l2 = 0.4 m, nominal viscous friction of Table 1

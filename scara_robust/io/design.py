@@ -9,8 +9,9 @@ weights and the controllers' state-space matrices. Floats are written with ``rep
 
 from __future__ import annotations
 
+import hashlib
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -22,6 +23,9 @@ from numpy.typing import NDArray
 
 from ..errors import DesignFileError, ScaraRobustError
 from ..lti.tf import TFCoeffs
+from ..model.bundled import is_earlier_bundled
+from ..model.payload import Payload
+from ..model.robot import LoadOptions, Robot, load_robot
 from ..model.uncertainty import UncertaintyBox
 from .files import read_json_object, save_json, sha256_of, to_plain
 from .schema import DESIGN_SCHEMA, SUMMARY_SCHEMA, validate
@@ -33,6 +37,7 @@ __all__ = [
     "Design",
     "RobotSpec",
     "load_design",
+    "load_design_robot",
     "save_design",
 ]
 
@@ -63,6 +68,16 @@ class RobotSpec:
         ``Payload.to_dict()`` or ``None``.
     lock
         Joints locked at zero.
+    content_sha256
+        Hash of the URDF's content, blind to comments and formatting (what the SR 60 case is
+        recognised by, and what a later step compares).
+    package_roots
+        The folders the URDF's ``package://`` names resolved to (absolute paths), so that later
+        steps find the meshes without ``--package``.
+    source
+        How the URDF was named (a path, ``example-robot-data:NAME``, ``<URDF string>``).
+    urdf_text
+        The URDF itself, for a robot loaded from a URDF string (``urdf_base == "inline"``).
     """
 
     urdf: str
@@ -72,6 +87,10 @@ class RobotSpec:
     friction_nominal: tuple[float, ...]
     payload: Mapping[str, Any] | None
     lock: tuple[str, ...] = ()
+    content_sha256: str = ""
+    package_roots: Mapping[str, str] = field(default_factory=dict)
+    source: str = ""
+    urdf_text: str | None = None
 
     def resolve(self, design_dir: Path) -> Path:
         """Absolute path of the URDF."""
@@ -84,6 +103,24 @@ class RobotSpec:
     @classmethod
     def from_robot(cls, robot: Any, design_dir: Path) -> RobotSpec:
         """Describe a loaded :class:`~scara_robust.model.robot.Robot` relative to ``design_dir``."""
+        extra: dict[str, Any] = {
+            "content_sha256": str(getattr(robot, "content_sha256", "")),
+            "package_roots": {k: str(v) for k, v in getattr(robot, "package_roots", {}).items()},
+            "source": str(getattr(robot, "source", "")),
+        }
+        if robot.urdf_path is None:  # a URDF string: the design keeps the text itself
+            text = str(robot.urdf_text)
+            return cls(
+                urdf="<URDF string>",
+                urdf_base="inline",
+                sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+                joints=tuple(robot.joint_names),
+                friction_nominal=tuple(float(v) for v in robot.friction_nominal),
+                payload=None if robot.payload is None else robot.payload.to_dict(),
+                lock=tuple(robot.locked),
+                urdf_text=text,
+                **extra,
+            )
         path = Path(robot.urdf_path).resolve()
         pkg = Path(str(resources.files("scara_robust"))).resolve()
         if pkg in path.parents:
@@ -101,6 +138,7 @@ class RobotSpec:
             friction_nominal=tuple(float(v) for v in robot.friction_nominal),
             payload=None if robot.payload is None else robot.payload.to_dict(),
             lock=tuple(robot.locked),
+            **extra,
         )
 
 
@@ -237,6 +275,10 @@ class Design:
                 "sha256": self.robot.sha256,
                 "joints": list(self.robot.joints),
                 "lock": list(self.robot.lock),
+                "content_sha256": self.robot.content_sha256,
+                "package_roots": dict(self.robot.package_roots),
+                "source": self.robot.source,
+                **({} if self.robot.urdf_text is None else {"urdf_text": self.robot.urdf_text}),
                 "friction_nominal": [float(v) for v in self.robot.friction_nominal],
                 "payload": to_plain(self.robot.payload),
             },
@@ -359,6 +401,10 @@ def _robot_spec(r: Mapping[str, Any]) -> RobotSpec:
         friction_nominal=_floats(r["friction_nominal"]),
         payload=r.get("payload"),
         lock=tuple(r.get("lock", ())),
+        content_sha256=str(r.get("content_sha256", "")),
+        package_roots={str(k): str(v) for k, v in r.get("package_roots", {}).items()},
+        source=str(r.get("source", "")),
+        urdf_text=None if r.get("urdf_text") is None else str(r["urdf_text"]),
     )
 
 
@@ -424,3 +470,75 @@ def load_design(path: str | Path) -> Design:
         f"Run 'scara-robust design URDF --out {path}' or 'scara-robust reproduce' first.",
     )
     return Design.from_dict(doc, what=f"design file '{path}'")
+
+
+def load_design_robot(
+    design: Design,
+    design_path: str | Path,
+    *,
+    check_hash: bool = True,
+    lock: Sequence[str] | None = None,
+    options: LoadOptions | None = None,
+) -> Robot:
+    """Rebuild exactly the robot a design was made for, from what the design file records.
+
+    The URDF (its path, or its text for a URDF string), the locked joints, the package roots,
+    the payload and the nominal friction come from the file, so no flag has to be repeated.
+
+    Parameters
+    ----------
+    design, design_path
+        The design and the file it was read from (relative paths refer to its folder).
+    check_hash
+        Refuse a URDF whose content changed since the design was made.
+    lock
+        Joints to lock; refused if it differs from the design's (that would be another robot).
+    options
+        Further load options (``package_map`` entries override the recorded package roots,
+        ``allow_outside_paths``, ``load_visuals``).
+
+    Raises
+    ------
+    DesignFileError
+        The URDF is missing or changed, or an override contradicts the design.
+    """
+    spec = design.robot
+    path = Path(design_path)
+    if lock is not None and tuple(lock) != tuple(spec.lock):
+        raise DesignFileError(
+            f"the design was made with locked joints {list(spec.lock)}, not {list(lock)}; "
+            "another set of locked joints is another robot: drop --lock or re-run the design."
+        )
+    urdf: str | Path
+    if spec.urdf_base == "inline":
+        urdf = str(spec.urdf_text or "")
+    else:
+        urdf = spec.resolve(path.parent)
+        if not Path(urdf).is_file():
+            raise DesignFileError(
+                f"the design's URDF '{urdf}' does not exist; move it back or edit robot.urdf in "
+                f"'{path}'."
+            )
+    opts = options or LoadOptions(load_visuals=False)
+    packages = {**spec.package_roots, **dict(opts.package_map or {})}
+    robot = load_robot(
+        urdf,
+        opts,
+        lock=spec.lock,
+        friction=list(spec.friction_nominal),
+        payload=None if spec.payload is None else Payload.from_dict(spec.payload),
+        package_map=packages,
+    )
+    recorded = spec.content_sha256 or spec.sha256
+    current = robot.content_sha256 if spec.content_sha256 else robot.urdf_sha256
+    if check_hash and recorded != current and not is_earlier_bundled(robot.urdf_path, recorded):
+        raise DesignFileError(
+            f"the URDF '{robot.source}' changed since the design was made (its content hash "
+            "differs); re-run the design, or pass check_hash=False if the change does not affect "
+            "the dynamics."
+        )
+    if robot.joint_names != spec.joints:
+        raise DesignFileError(
+            f"the URDF's joints {robot.joint_names} differ from the design's {spec.joints}."
+        )
+    return robot

@@ -12,7 +12,7 @@ Its Jacobians at an operating point ``(q0, qd0 = 0, y_r0 = q0)`` give ``G^i(s)``
 O(eps/h) rounding error, so that the Jacobian is accurate to about ``eps^(2/3) ~ 4e-11`` relative).
 
 Gravity mismatch on the prismatic joint is a constant force at ``qd = 0`` and does not appear in
-the Jacobians (NOTES.md section 3 item 3); the nonlinear simulation shows it.
+the Jacobians (:func:`closed_loop_offset` gives it); the nonlinear simulation shows it.
 
 Building the SR 60 family of the paper:
 
@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import control
 import numpy as np
@@ -40,11 +40,13 @@ from numpy.typing import NDArray
 from ..errors import ParameterError, UnstableVertexError
 from ..model.ctc import BatchedComputedTorque, ComputedTorque, TrackingGains
 from ..model.robot import Plant, Robot
-from ..model.uncertainty import UncertaintyBox
+from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings, chunk_slices, open_executor, run_chunks, worker_count
 
 __all__ = [
+    "Envelope",
     "Family",
+    "FamilySettings",
     "closed_loop_jacobians",
     "closed_loop_offset",
     "g0",
@@ -53,6 +55,7 @@ __all__ = [
     "linearize_vertex",
     "residual_bound",
     "to_statespace",
+    "unstable_joint",
 ]
 
 Method = Literal["analytic", "fd"]
@@ -156,6 +159,41 @@ def closed_loop_offset(
     return np.array(pin.aba(plant.model, data, q0, zero, tau - plant.friction * zero))
 
 
+@dataclass(frozen=True)
+class Envelope:
+    """The operating envelope over which :func:`residual_bound` samples states.
+
+    ``q ∈ q0 ± q_amplitude``, ``|qd| ≤ qd_amplitude``, ``y_r ∈ q ± q_amplitude``.
+
+    Attributes
+    ----------
+    q_amplitude, qd_amplitude
+        Half-widths [rad or m, rad/s or m/s], scalar or per joint (default: the paper's unit
+        sine reference and its initial velocity).
+    n_samples, seed
+        Random states per parameter vector and their seed.
+    """
+
+    q_amplitude: float | Sequence[float] = 1.0
+    qd_amplitude: float | Sequence[float] = 1.5
+    n_samples: int = 200
+    seed: int = 0
+
+
+def _envelope_states(
+    n: int, x0q: NDArray[np.float64], env: Envelope
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    qa = np.broadcast_to(np.asarray(env.q_amplitude, dtype=float), (n,))
+    va = np.broadcast_to(np.asarray(env.qd_amplitude, dtype=float), (n,))
+    if np.any(qa < 0) or np.any(va < 0) or env.n_samples < 1:
+        raise ParameterError("envelope amplitudes must be >= 0 and n_samples >= 1.")
+    rng = np.random.default_rng(env.seed)
+    q = x0q + rng.uniform(-1.0, 1.0, (env.n_samples, n)) * qa
+    qd = rng.uniform(-1.0, 1.0, (env.n_samples, n)) * va
+    yr = q + rng.uniform(-1.0, 1.0, (env.n_samples, n)) * qa
+    return q, qd, yr
+
+
 def residual_bound(
     robot: Robot,
     box: UncertaintyBox,
@@ -163,15 +201,12 @@ def residual_bound(
     *,
     gains: TrackingGains | None = None,
     q0: Sequence[float] | None = None,
-    q_amplitude: float | Sequence[float] = 1.0,
-    qd_amplitude: float | Sequence[float] = 1.5,
-    n_samples: int = 200,
-    seed: int = 0,
+    envelope: Envelope | None = None,
+    **overrides: Any,
 ) -> NDArray[np.float64]:
     """Largest acceleration the linearization misses, per joint, over an operating envelope.
 
-    For every parameter vector and every random state of the envelope
-    ``q ∈ q0 ± q_amplitude``, ``|qd| ≤ qd_amplitude``, ``y_r ∈ q ± q_amplitude``, the residual
+    For every parameter vector and every random state of the envelope the residual
     ``f(x, y_r) − A (x − x0) − B (y_r − q0)`` of the closed loop is evaluated (it contains the
     constant offset of :func:`closed_loop_offset` and the configuration and velocity dependence
     of the model mismatch). Its largest magnitude per joint [rad/s^2 or m/s^2] bounds the
@@ -186,35 +221,27 @@ def residual_bound(
         Tracking gains (default: the paper's).
     q0
         Operating point of the linearization (default zero).
-    q_amplitude, qd_amplitude
-        Half-widths of the envelope [rad or m, rad/s or m/s], scalar or per joint (default: the
-        paper's unit sine reference and its initial velocity).
-    n_samples, seed
-        Random states per parameter vector and their seed.
+    envelope
+        The sampled states (:class:`Envelope`); its fields may also be given directly
+        (``n_samples=50``, ``q_amplitude=0.1``, ...).
     """
+    env = dataclasses.replace(envelope or Envelope(), **overrides)
     gains = TrackingGains.coerce(gains, robot.n)
     n = robot.n
     x0q = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
-    qa = np.broadcast_to(np.asarray(q_amplitude, dtype=float), (n,))
-    va = np.broadcast_to(np.asarray(qd_amplitude, dtype=float), (n,))
-    if np.any(qa < 0) or np.any(va < 0) or n_samples < 1:
-        raise ParameterError("envelope amplitudes must be >= 0 and n_samples >= 1.")
-    rng = np.random.default_rng(seed)
-    q = x0q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
-    qd = rng.uniform(-1.0, 1.0, (n_samples, n)) * va
-    yr = q + rng.uniform(-1.0, 1.0, (n_samples, n)) * qa
+    q, qd, yr = _envelope_states(n, x0q, env)
     nominal = robot.plant(box)
     ctc = BatchedComputedTorque(nominal.model, nominal.friction, gains)
     tau = ctc.torque(np.asfortranarray(q.T), np.asfortranarray(qd.T), np.asfortranarray(yr.T)).T
     bound = np.zeros(n)
     for p in np.atleast_2d(np.asarray(params, dtype=float)):
         plant = robot.plant(box, p)
-        dt_ = plant.model.createData()
+        data = plant.model.createData()
         A, B = closed_loop_jacobians(plant, nominal.model, nominal.friction, gains, x0q)
         f = np.array(
             [
-                pin.aba(plant.model, dt_, q[k], qd[k], tau[k] - plant.friction * qd[k])
-                for k in range(n_samples)
+                pin.aba(plant.model, data, q[k], qd[k], tau[k] - plant.friction * qd[k])
+                for k in range(env.n_samples)
             ]
         )
         lin = (q - x0q) @ A[n:, :n].T + qd @ A[n:, n:].T + (yr - x0q) @ B[n:].T
@@ -304,28 +331,15 @@ class Family:
         return len(self.systems)
 
 
-def linearize_family(
-    robot: Robot,
-    box: UncertaintyBox,
-    *,
-    levels: int | Sequence[int] = 3,
-    params: NDArray[np.float64] | None = None,
-    gains: TrackingGains | None = None,
-    operating_points: Sequence[Sequence[float]] | None = None,
-    method: Method = "analytic",
-    stability_margin: float = 0.0,
-    check_stability: bool = True,
-) -> Family:
-    """Linearize the closed loop at every vertex of a grid (or at given parameter vectors).
+@dataclass(frozen=True)
+class FamilySettings:
+    """How :func:`linearize_family` builds the family.
 
-    Parameters
+    Attributes
     ----------
-    robot, box
-        The arm and the uncertainty box.
     levels
-        Grid levels per axis when ``params`` is not given (3 = the paper's 243 vertices).
-    params
-        Explicit ``(V, P)`` parameter vectors (e.g. random interior samples).
+        Grid levels per axis when no explicit parameter vectors are given (3 = the paper's 243
+        vertices).
     gains
         Tracking gains (default: the paper's).
     operating_points
@@ -338,26 +352,63 @@ def linearize_family(
     check_stability
         Raise :class:`UnstableVertexError` for an unstable member (a cover with stable ``Δ``
         cannot contain it).
+    max_vertices
+        Refuse, before building anything, a family with more members than this (grid vertices
+        times operating points).
     """
-    t_start = time.perf_counter()
-    robot.check_box(box)
-    gains = TrackingGains.coerce(gains, robot.n)
-    P = box.grid(levels) if params is None else np.atleast_2d(np.asarray(params, dtype=float))
-    if P.ndim != 2 or P.shape[1] != len(box):
-        raise ParameterError(f"params must have shape (V, {len(box)}), got {P.shape}.")
+
+    levels: int | Sequence[int] = 3
+    gains: TrackingGains | None = None
+    operating_points: Sequence[Sequence[float]] | None = None
+    method: Method = "analytic"
+    stability_margin: float = 0.0
+    check_stability: bool = True
+    max_vertices: int = MAX_GRID_VERTICES
+
+
+def _family_inputs(
+    robot: Robot, box: UncertaintyBox, settings: FamilySettings, params: Any
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """The parameter vectors and operating points, checked and sized before any work."""
     ops = (
         [np.zeros(robot.n)]
-        if operating_points is None
-        else [np.asarray(q, float) for q in operating_points]
+        if settings.operating_points is None
+        else [np.asarray(q, float) for q in settings.operating_points]
     )
     for q in ops:
-        if q.shape != (robot.n,):
-            raise ParameterError(f"operating point {q.tolist()} must have {robot.n} entries.")
+        if q.shape != (robot.n,) or not np.all(np.isfinite(q)):
+            raise ParameterError(
+                f"operating point {q.tolist()} must have {robot.n} entries, all finite."
+            )
+    if params is None:
+        limit = max(1, settings.max_vertices // len(ops))
+        P = box.grid(settings.levels, max_vertices=limit)
+    else:
+        P = np.atleast_2d(np.asarray(params, dtype=float))
+        if P.ndim != 2 or P.shape[1] != len(box):
+            raise ParameterError(f"params must have shape (V, {len(box)}), got {P.shape}.")
+        if P.shape[0] * len(ops) > settings.max_vertices:
+            raise ParameterError(
+                f"{P.shape[0] * len(ops)} family members are more than the limit of "
+                f"{settings.max_vertices} (max_vertices)."
+            )
+    return P, ops
+
+
+def _linearize_members(
+    robot: Robot,
+    box: UncertaintyBox,
+    P: NDArray[np.float64],
+    ops: list[NDArray[np.float64]],
+    settings: FamilySettings,
+) -> dict[str, list[NDArray[np.float64]]]:
+    """A, B, q0, params and offset of every member (one model and Data per payload mass)."""
+    gains = TrackingGains.coerce(settings.gains, robot.n)
     nominal = robot.plant(box)
     data_nom = nominal.model.createData()
     mass_idx = box.mass_index
     models: dict[float, tuple[pin.Model, pin.Data]] = {}
-    As, Bs, q0s, ps, offs = [], [], [], [], []
+    out: dict[str, list[NDArray[np.float64]]] = {k: [] for k in ("A", "B", "q0", "p", "off")}
     for p in P:
         p = box.validate_vector(p)
         key = float(p[mass_idx]) if mass_idx is not None else 0.0
@@ -365,78 +416,106 @@ def linearize_family(
         if key not in models:
             models[key] = (plant.model, plant.model.createData())
         shared = Plant(models[key][0], plant.friction, plant.params)
+        data = {"data_true": models[key][1], "data_nom": data_nom}
         for q0 in ops:
-            A, B = closed_loop_jacobians(
-                shared,
-                nominal.model,
-                nominal.friction,
-                gains,
-                q0,
-                method=method,
-                data_true=models[key][1],
-                data_nom=data_nom,
-            )
-            offs.append(
-                closed_loop_offset(
-                    shared,
-                    nominal.model,
-                    nominal.friction,
-                    gains,
-                    q0,
-                    data_true=models[key][1],
-                    data_nom=data_nom,
-                )
-            )
-            As.append(A)
-            Bs.append(B)
-            q0s.append(q0)
-            ps.append(p)
-    A_all = np.array(As)
-    B_all = np.array(Bs)
+            args = (shared, nominal.model, nominal.friction, gains, q0)
+            A, B = closed_loop_jacobians(*args, method=settings.method, **data)
+            out["off"].append(closed_loop_offset(*args, **data))
+            out["A"].append(A)
+            out["B"].append(B)
+            out["q0"].append(q0)
+            out["p"].append(p)
+    return out
+
+
+def unstable_joint(A: NDArray[np.float64], n: int) -> int:
+    """Index of the joint whose coordinates carry most of the least stable mode of ``A``."""
+    w, V = np.linalg.eig(A)
+    k = int(np.argmax(w.real))
+    mode = np.abs(V[:, k])
+    return int(np.argmax(mode[:n] + mode[n:]))
+
+
+def _raise_unstable(
+    robot: Robot,
+    box: UncertaintyBox,
+    members: Mapping[str, list[NDArray[np.float64]]],
+    poles: NDArray[Any],
+    bad: NDArray[np.intp],
+    max_re: NDArray[np.float64],
+) -> None:
+    i = int(bad[np.argmax(max_re[bad])])
+    p, q0 = members["p"][i], members["q0"][i]
+    named = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(box.names, p, strict=True))
+    worst = poles[i][np.argsort(-poles[i].real)][:3]
+    joint = robot.joint_names[unstable_joint(members["A"][i], robot.n)]
+    raise UnstableVertexError(
+        f"computed torque alone is unstable at {bad.size} of {len(max_re)} vertices; the worst is "
+        f"vertex {i} ({named}, q0={q0.tolist()}) with poles "
+        f"{', '.join(f'{z:.4g}' for z in worst)}, a mode of joint '{joint}'. A cover with stable "
+        "uncertainty cannot contain it: raise that joint's tracking gains (--gains auto finds "
+        "the smallest that work), shrink the box, or fix the model's inertia.",
+        vertex=p,
+        poles=poles[i],
+        joint=joint,
+    )
+
+
+def linearize_family(
+    robot: Robot,
+    box: UncertaintyBox,
+    settings: FamilySettings | None = None,
+    *,
+    params: NDArray[np.float64] | None = None,
+    **overrides: Any,
+) -> Family:
+    """Linearize the closed loop at every vertex of a grid (or at given parameter vectors).
+
+    Parameters
+    ----------
+    robot, box
+        The arm and the uncertainty box.
+    settings
+        Grid, gains, operating points, method and checks (:class:`FamilySettings`); its fields
+        may also be given directly (``levels=3``, ``gains=...``).
+    params
+        Explicit ``(V, P)`` parameter vectors (e.g. random interior samples) instead of a grid.
+
+    Raises
+    ------
+    UnstableVertexError
+        A member is unstable (``check_stability``), naming the vertex and the joint.
+    ParameterError
+        Bad operating points or parameter vectors, or a family above ``max_vertices``.
+    """
+    t_start = time.perf_counter()
+    settings = dataclasses.replace(settings or FamilySettings(), **overrides)
+    robot.check_box(box)
+    gains = TrackingGains.coerce(settings.gains, robot.n)
+    P, ops = _family_inputs(robot, box, settings, params)
+    members = _linearize_members(robot, box, P, ops, settings)
+    A_all = np.array(members["A"])
+    B_all = np.array(members["B"])
     t_lin = time.perf_counter()
     poles = np.linalg.eigvals(A_all)
     max_re = poles.real.max(axis=1)
-    if check_stability:
-        _raise_if_unstable(box, np.array(ps), np.array(q0s), A_all, max_re, stability_margin)
+    if settings.check_stability:
+        bad = np.flatnonzero(max_re >= -settings.stability_margin)
+        if bad.size:
+            _raise_unstable(robot, box, members, poles, bad, max_re)
     systems = tuple(to_statespace(A, B) for A, B in zip(A_all, B_all, strict=True))
     t_end = time.perf_counter()
     return Family(
-        params=np.array(ps),
+        params=np.array(members["p"]),
         param_names=box.names,
-        q0=np.array(q0s),
+        q0=np.array(members["q0"]),
         A=A_all,
         B=B_all,
         systems=systems,
         G0=g0(gains),
         max_real_pole=max_re,
-        accel_offset=np.array(offs),
+        accel_offset=np.array(members["off"]),
         timings={"linearize_s": t_lin - t_start, "statespace_s": t_end - t_lin},
-    )
-
-
-def _raise_if_unstable(
-    box: UncertaintyBox,
-    params: NDArray[np.float64],
-    q0: NDArray[np.float64],
-    A: NDArray[np.float64],
-    max_re: NDArray[np.float64],
-    margin: float,
-) -> None:
-    """:class:`UnstableVertexError` naming the worst member whose poles are not below ``-margin``."""
-    bad = np.flatnonzero(max_re >= -margin)
-    if not bad.size:
-        return
-    i = int(bad[np.argmax(max_re[bad])])
-    poles = np.linalg.eigvals(A[i])
-    named = ", ".join(f"{nm}={v:.6g}" for nm, v in zip(box.names, params[i], strict=True))
-    worst = poles[np.argsort(-poles.real)][:3]
-    raise UnstableVertexError(
-        f"computed torque alone is unstable at {bad.size} of {len(params)} vertices; the worst is "
-        f"vertex {i} ({named}, q0={q0[i].tolist()}) with poles "
-        f"{', '.join(f'{z:.4g}' for z in worst)}. A cover with stable uncertainty cannot "
-        "contain it: shrink the box, raise the tracking gains, or fix the model's inertia.",
-        vertex=params[i],
-        poles=poles,
     )
 
 
@@ -501,5 +580,8 @@ def linearize_distributed(
         timings={"linearize_s": time.perf_counter() - t_start, "statespace_s": 0.0},
     )
     if stability_margin is not None:
-        _raise_if_unstable(box, fam.params, fam.q0, fam.A, fam.max_real_pole, stability_margin)
+        bad = np.flatnonzero(fam.max_real_pole >= -stability_margin)
+        if bad.size:
+            members = {"p": list(fam.params), "q0": list(fam.q0), "A": list(fam.A)}
+            _raise_unstable(robot, box, members, np.linalg.eigvals(fam.A), bad, fam.max_real_pole)
     return fam

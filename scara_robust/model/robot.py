@@ -1,4 +1,4 @@
-"""Robot layer: a URDF in Pinocchio, joint roles, payload, friction and vertex models.
+"""The robot: a URDF in Pinocchio, with its payload, its friction and its vertex models.
 
 Load any fixed-base URDF whose movable joints are revolute, continuous or prismatic:
 
@@ -10,17 +10,20 @@ Load any fixed-base URDF whose movable joints are revolute, continuous or prisma
 >>> arm.scara.is_scara
 True
 
+:func:`load_robot` runs named steps: read the source (:mod:`~scara_robust.model.sources`), parse
+it safely and check the tree (:mod:`~scara_robust.model.urdf_check`), normalise the joints,
+resolve the meshes (visuals only), build the Pinocchio models, lock joints, attach the payload
+and friction. Its knobs travel in :class:`LoadOptions`.
+
 The :class:`Robot` keeps the arm's ``pin.Model`` *without* the payload (``arm_model``) and builds
 models with a payload of any mass as copies (:meth:`Robot.model_with_payload`). A parameter vector
-of an :class:`~scara_robust.uncertainty.UncertaintyBox` gives a :class:`Plant` (model + viscous
-friction) with :meth:`Robot.plant`; the shared models are never mutated.
-
-Continuous joints are modelled as unbounded revolute joints (one coordinate, ``nq == nv``), so
-that every joint quantity in this package is a plain vector of length ``n``.
+of an :class:`~scara_robust.model.uncertainty.UncertaintyBox` gives a :class:`Plant` (model +
+viscous friction) with :meth:`Robot.plant`; the models held are never mutated.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings as _warnings
 import xml.etree.ElementTree as ET
@@ -34,12 +37,19 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import ParameterError, UnsupportedJointError, URDFError
+from .joints import MOVABLE, JointInfo, LinkInfo, joint_infos, links_of, normalise_joints
+from .packages import PackageResolver
+from .payload import Payload, default_payload
+from .sources import UrdfSource, read_urdf_source
 from .uncertainty import UncertaintyBox
-from .urdf_safety import parse_urdf_xml, read_urdf_text, sanitize_meshes
+from .urdf_check import PhysicalLimits, check_urdf_tree
+from .urdf_safety import MeshResolution, content_sha256, parse_urdf_xml, sanitize_meshes
+from .verdict import DEFAULT_AXIS_TOLERANCE_DEG, ScaraVerdict, scara_verdict
 
 __all__ = [
     "JointInfo",
     "LinkInfo",
+    "LoadOptions",
     "Payload",
     "Plant",
     "Robot",
@@ -47,143 +57,6 @@ __all__ = [
     "load_robot",
     "scara_verdict",
 ]
-
-JointType = Literal["revolute", "continuous", "prismatic"]
-
-_MOVABLE = ("revolute", "continuous", "prismatic")
-_SUPPORTED = (*_MOVABLE, "fixed")
-
-
-@dataclass(frozen=True)
-class JointInfo:
-    """A movable joint of the model.
-
-    Attributes
-    ----------
-    name
-        URDF joint name.
-    type
-        ``"revolute"``, ``"continuous"`` or ``"prismatic"`` (as written in the URDF).
-    axis
-        Unit axis in the base frame at the zero configuration.
-    index
-        Position in ``q`` (and ``v``), 0-based.
-    lower, upper
-        Position limits [rad or m] (``-inf``/``inf`` for continuous joints).
-    """
-
-    name: str
-    type: JointType
-    axis: tuple[float, float, float]
-    index: int
-    lower: float
-    upper: float
-
-
-@dataclass(frozen=True)
-class LinkInfo:
-    """A URDF link with its mass [kg] (0 for links without ``<inertial>``)."""
-
-    name: str
-    mass: float
-
-
-@dataclass(frozen=True)
-class ScaraVerdict:
-    """Whether the movable joints form a SCARA, and why (not)."""
-
-    is_scara: bool
-    reason: str
-    order: str = ""
-
-
-@dataclass(frozen=True, eq=False)
-class Payload:
-    """A rigid payload fixed to a joint's body.
-
-    The body is ``pin.Inertia(m, com, m * inertia_per_kg)`` expressed in the frame ``placement``
-    relative to the frame of ``parent_joint``.
-
-    Attributes
-    ----------
-    parent_joint
-        Name of the joint whose body carries the payload.
-    placement
-        4x4 homogeneous transform of the payload frame in the joint frame.
-    mass_nominal
-        Nominal mass [kg].
-    com
-        Centre of mass in the payload frame [m].
-    inertia_per_kg
-        Rotational inertia about the centre of mass divided by the mass [m^2], 3x3 symmetric.
-    """
-
-    parent_joint: str
-    placement: NDArray[np.float64]
-    mass_nominal: float
-    com: NDArray[np.float64]
-    inertia_per_kg: NDArray[np.float64]
-
-    def __post_init__(self) -> None:
-        placement = np.array(self.placement, dtype=float)
-        com = np.array(self.com, dtype=float).reshape(-1)
-        ipk = np.array(self.inertia_per_kg, dtype=float)
-        if placement.shape != (4, 4) or not np.all(np.isfinite(placement)):
-            raise ParameterError("payload placement must be a finite 4x4 homogeneous matrix.")
-        rot = placement[:3, :3]
-        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
-            raise ParameterError("payload placement's 3x3 block must be a rotation matrix.")
-        if com.shape != (3,) or not np.all(np.isfinite(com)):
-            raise ParameterError("payload com must be a finite 3-vector [m].")
-        if ipk.shape != (3, 3) or not np.all(np.isfinite(ipk)) or not np.allclose(ipk, ipk.T):
-            raise ParameterError("payload inertia_per_kg must be a finite symmetric 3x3 matrix.")
-        if np.linalg.eigvalsh(ipk).min() < -1e-15:
-            raise ParameterError("payload inertia_per_kg must be positive semi-definite.")
-        if not (math.isfinite(self.mass_nominal) and self.mass_nominal > 0):
-            raise ParameterError(f"payload mass must be > 0 kg, got {self.mass_nominal}.")
-        for name, arr in (("placement", placement), ("com", com), ("inertia_per_kg", ipk)):
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-    def inertia(self, mass: float) -> pin.Inertia:
-        """The payload's spatial inertia for ``mass`` [kg], in the parent joint frame."""
-        if not (math.isfinite(mass) and mass > 0):
-            raise ParameterError(f"payload mass must be > 0 kg, got {mass}.")
-        body = pin.Inertia(float(mass), self.com.copy(), float(mass) * self.inertia_per_kg)
-        return pin.SE3(self.placement.copy()).act(body)
-
-    def with_mass(self, mass: float) -> Payload:
-        """A copy with another nominal mass."""
-        return Payload(self.parent_joint, self.placement, mass, self.com, self.inertia_per_kg)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form used in ``design.json`` and ``info --json``."""
-        return {
-            "parent_joint": self.parent_joint,
-            "placement": self.placement.tolist(),
-            "mass_nominal": float(self.mass_nominal),
-            "com": self.com.tolist(),
-            "inertia_per_kg": self.inertia_per_kg.tolist(),
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> Payload:
-        """Inverse of :meth:`to_dict`."""
-        try:
-            return cls(
-                parent_joint=str(d["parent_joint"]),
-                placement=np.array(d["placement"], dtype=float),
-                mass_nominal=float(d["mass_nominal"]),
-                com=np.array(d["com"], dtype=float),
-                inertia_per_kg=np.array(d["inertia_per_kg"], dtype=float),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, ParameterError):
-                raise
-            raise ParameterError(
-                f"bad payload description ({exc}); it needs parent_joint, placement (4x4), "
-                "mass_nominal, com (3) and inertia_per_kg (3x3)."
-            ) from exc
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,10 +88,29 @@ class Robot:
 
     Build with :func:`load_robot`. The models held here are never mutated: every method that
     changes a parameter returns a new ``pin.Model``.
+
+    Attributes
+    ----------
+    urdf_path
+        The URDF file (``None`` for a URDF string).
+    source
+        How the URDF was named (a path, ``example-robot-data:ur5``, ``<URDF string>``).
+    urdf_sha256
+        sha256 of the URDF text as read [hex].
+    content_sha256
+        sha256 of its content, blind to comments and formatting
+        (:func:`~scara_robust.model.urdf_safety.content_sha256`).
+    package_roots
+        The folders the URDF's ``package://`` names resolved to.
+    urdf_text
+        The URDF text as read (for xacro: as expanded).
+    payload_is_default
+        Whether the payload is the generic default (``payload="default"``), which a case may
+        replace by its own.
     """
 
     name: str
-    urdf_path: Path
+    urdf_path: Path | None
     arm_model: pin.Model
     visual_model: pin.GeometryModel | None
     joints: tuple[JointInfo, ...]
@@ -228,6 +120,12 @@ class Robot:
     locked: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     scara: ScaraVerdict = field(default_factory=lambda: ScaraVerdict(False, "not checked"))
+    source: str = ""
+    urdf_sha256: str = ""
+    content_sha256: str = ""
+    package_roots: Mapping[str, Path] = field(default_factory=dict)
+    urdf_text: str = field(default="", repr=False)
+    payload_is_default: bool = False
 
     @property
     def n(self) -> int:
@@ -238,6 +136,17 @@ class Robot:
     def joint_names(self) -> tuple[str, ...]:
         """Movable joint names in ``q`` order."""
         return tuple(j.name for j in self.joints)
+
+    def with_payload(self, payload: Payload | None) -> Robot:
+        """The same arm with another payload (``None``: none)."""
+        if payload is not None and payload.parent_joint not in self.joint_names:
+            raise ParameterError(
+                f"payload parent joint '{payload.parent_joint}' is not a movable joint; "
+                f"choose one of {list(self.joint_names)}."
+            )
+        robot = dataclasses.replace(self, payload=payload, payload_is_default=False)
+        _check_inertia(robot, 1e-9)
+        return robot
 
     def payload_joint_id(self) -> int:
         """Pinocchio joint id carrying the payload."""
@@ -310,11 +219,21 @@ class Robot:
                     f"parameter '{par.name}' is a payload mass but no payload is attached."
                 )
 
+    @property
+    def arm_mass(self) -> float:
+        """Mass of the links the joints move, payload excluded [kg]."""
+        data = self.arm_model.createData()
+        pin.computeSubtreeMasses(self.arm_model, data)
+        return float(data.mass[1]) if self.arm_model.njoints > 1 else 0.0
+
     def info(self) -> dict[str, Any]:
-        """The ``info --json`` document (DESIGN.md)."""
+        """The ``info --json`` document (``docs/contracts.md``)."""
         return {
             "name": self.name,
-            "urdf": str(self.urdf_path),
+            "urdf": self.source or str(self.urdf_path),
+            "sha256": self.urdf_sha256,
+            "content_sha256": self.content_sha256,
+            "package_roots": {k: str(v) for k, v in self.package_roots.items()},
             "joints": [
                 {
                     "name": j.name,
@@ -328,6 +247,10 @@ class Robot:
             "links": [{"name": lk.name, "mass": lk.mass} for lk in self.links],
             "is_scara": self.scara.is_scara,
             "scara_reason": self.scara.reason,
+            "scara_max_deviation_deg": None
+            if math.isnan(self.scara.max_deviation_deg)
+            else self.scara.max_deviation_deg,
+            "axis_tolerance_deg": self.scara.tolerance_deg,
             "friction_nominal": self.friction_nominal.tolist(),
             "payload": None if self.payload is None else self.payload.to_dict(),
             "locked": list(self.locked),
@@ -335,269 +258,144 @@ class Robot:
         }
 
 
-# ----------------------------------------------------------------------------------------------
-# Loading
-# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoadOptions:
+    """How :func:`load_robot` reads a URDF and what it attaches.
 
-
-def _float_attr(el: ET.Element | None, attr: str, default: float, what: str) -> float:
-    if el is None or el.get(attr) is None:
-        return default
-    raw = el.get(attr, "")
-    try:
-        value = float(raw)
-    except ValueError:
-        raise URDFError(f"{what}: attribute {attr}='{raw}' is not a number.") from None
-    if not math.isfinite(value):
-        raise URDFError(f"{what}: attribute {attr}='{raw}' is not finite.")
-    return value
-
-
-def _check_and_normalise_joints(
-    root: ET.Element, source: str, lock: Sequence[str], allow_mimic: bool
-) -> tuple[dict[str, str], list[str]]:
-    """Refuse unsupported joints; rewrite continuous joints as unbounded revolute ones.
-
-    Mimic joints are refused unless they are locked or ``allow_mimic`` is set; in both cases
-    the ``<mimic>`` tag is dropped, so Pinocchio sees an independent joint.
-    """
-    types: dict[str, str] = {}
-    notes: list[str] = []
-    for joint in root.findall("joint"):
-        name = joint.get("name", "?")
-        jtype = joint.get("type", "")
-        if jtype in ("floating", "planar"):
-            raise UnsupportedJointError(
-                f"joint '{name}' in '{source}' is of type '{jtype}': only fixed-base arms are "
-                "supported. Remove the floating/planar joint (the base is fixed to the world)."
-            )
-        if jtype not in _SUPPORTED:
-            raise UnsupportedJointError(
-                f"joint '{name}' in '{source}' has unsupported type '{jtype}'; supported are "
-                f"{', '.join(_SUPPORTED)}."
-            )
-        mimic = joint.find("mimic")
-        if mimic is not None and (name in lock or allow_mimic):
-            joint.remove(mimic)
-            if name not in lock:
-                notes.append(
-                    f"mimic joint '{name}' is treated as an independent joint (lock it for design)"
-                )
-        elif mimic is not None:
-            raise UnsupportedJointError(
-                f"joint '{name}' in '{source}' is a mimic joint, which is not supported: lock it "
-                f"(--lock {name}) together with the joint it mimics, or remove the <mimic> tag."
-            )
-        if jtype in _MOVABLE:
-            axis = joint.find("axis")
-            if axis is not None:
-                xyz = axis.get("xyz", "1 0 0").split()
-                try:
-                    vec = np.array([float(x) for x in xyz])
-                except ValueError:
-                    raise URDFError(
-                        f"joint '{name}': axis '{axis.get('xyz')}' is not numeric."
-                    ) from None
-                if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) < 1e-12:
-                    raise URDFError(f"joint '{name}': axis '{axis.get('xyz')}' is not a 3-vector.")
-            dyn = joint.find("dynamics")
-            damping = _float_attr(dyn, "damping", 0.0, f"joint '{name}' <dynamics>")
-            if damping < 0:
-                raise URDFError(
-                    f"joint '{name}': negative damping {damping}; viscous friction must be >= 0."
-                )
-        if jtype == "continuous":
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit")
-            limit.set("lower", "-1e10")
-            limit.set("upper", "1e10")
-            limit.set("effort", limit.get("effort", "1e10"))
-            limit.set("velocity", limit.get("velocity", "1e10"))
-        elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
-            ET.SubElement(
-                joint,
-                "limit",
-                {"lower": "-1e10", "upper": "1e10", "effort": "1e10", "velocity": "1e10"},
-            )
-        types[name] = jtype
-    return types, notes
-
-
-def _links(root: ET.Element) -> tuple[LinkInfo, ...]:
-    out = []
-    for link in root.findall("link"):
-        name = link.get("name", "?")
-        mass_el = link.find("inertial/mass")
-        mass = _float_attr(mass_el, "value", 0.0, f"link '{name}' <mass>")
-        if mass < 0:
-            raise URDFError(f"link '{name}' has negative mass {mass}; masses must be >= 0 kg.")
-        out.append(LinkInfo(name, mass))
-    return tuple(out)
-
-
-def _joint_axes_base(model: pin.Model) -> list[NDArray[np.float64]]:
-    """Unit axis of every movable joint in the base frame at q = 0 (from the Jacobian)."""
-    data = model.createData()
-    q = np.zeros(model.nq)
-    pin.computeJointJacobians(model, data, q)
-    axes = []
-    for jid in range(1, model.njoints):
-        idx = model.joints[jid].idx_v
-        J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL)
-        rot = data.oMi[jid].rotation
-        col = J[:, idx]
-        ang, lin = col[3:], col[:3]
-        vec = ang if np.linalg.norm(ang) > 1e-12 else lin
-        vec = rot @ vec
-        axes.append(vec / np.linalg.norm(vec))
-    return axes
-
-
-def scara_verdict(joints: Sequence[JointInfo], *, tol: float = 1e-6) -> ScaraVerdict:
-    """Decide whether ``joints`` form a SCARA.
-
-    A SCARA has exactly four movable joints: three revolute (or continuous) with parallel axes and
-    one prismatic with an axis parallel to them, in any order (RRPR, RRTR, RRRP, PRRR, ...).
-    Anti-parallel axes count as parallel.
-
-    Parameters
+    Attributes
     ----------
-    tol
-        Tolerance on ``1 - |cos(angle)|`` between axes.
-    """
-    if len(joints) != 4:
-        return ScaraVerdict(
-            False,
-            f"it has {len(joints)} movable joints and a SCARA has 4 (lock extra joints such as "
-            "gripper fingers with --lock).",
-        )
-    letters = "".join("P" if j.type == "prismatic" else "R" for j in joints)
-    n_p = letters.count("P")
-    if n_p != 1:
-        return ScaraVerdict(
-            False,
-            f"its joint sequence is {letters}; a SCARA has 3 revolute and 1 prismatic joint.",
-            letters,
-        )
-    ref = np.array(joints[0].axis)
-    for j in joints[1:]:
-        c = abs(float(np.dot(ref, np.array(j.axis))))
-        if 1.0 - c > tol:
-            ang = math.degrees(math.acos(min(1.0, c)))
-            return ScaraVerdict(
-                False,
-                f"the axis of joint '{j.name}' is {ang:.1f} deg away from that of joint "
-                f"'{joints[0].name}'; a SCARA has all four axes parallel.",
-                letters,
-            )
-    return ScaraVerdict(
-        True,
-        f"joint sequence {letters}: three parallel revolute axes and a parallel prismatic axis.",
-        letters,
-    )
-
-
-def _default_payload(last_joint: str) -> Payload:
-    """A compact 1 kg body on the last joint: the payload of an arm no case describes."""
-    return Payload(
-        parent_joint=last_joint,
-        placement=np.eye(4),
-        mass_nominal=1.0,
-        com=np.zeros(3),
-        inertia_per_kg=np.eye(3) * 0.05**2,
-    )
-
-
-def load_robot(
-    urdf: str | Path,
-    *,
-    lock: Sequence[str] = (),
-    friction: Sequence[float] | Mapping[str, float] | None = None,
-    payload: Payload | Literal["default"] | None = "default",
-    package_map: Mapping[str, str | Path] | None = None,
-    allow_outside_paths: bool = False,
-    load_visuals: bool = True,
-    allow_mimic: bool = False,
-    inertia_tol: float = 1e-9,
-) -> Robot:
-    """Load a fixed-base URDF into Pinocchio.
-
-    Parameters
-    ----------
-    urdf
-        Path of the URDF file.
     lock
         Names of movable joints to fix at their zero position (e.g. a gripper's fingers).
     friction
-        Viscous friction per movable joint (sequence in joint order, or ``{name: value}``),
-        overriding the URDF's ``<dynamics damping>``.
+        Viscous friction per movable joint (sequence in joint order, or ``{name: value}``)
+        [N m s/rad or N s/m], overriding the URDF's ``<dynamics damping>``.
     payload
-        The payload to attach; ``"default"`` is a compact 1 kg body on the last joint (a case
-        such as the paper's SR 60 passes its own); ``None`` attaches nothing.
+        The payload to attach; ``"default"`` is :func:`~scara_robust.model.payload.default_payload`
+        on the last joint (a case such as the paper's SR 60 passes its own); ``None`` attaches
+        nothing.
     package_map
-        ``{package: folder}`` to resolve ``package://`` mesh URIs.
+        ``{package: folder}`` for ``package://`` URIs; other packages are found as ROS finds them
+        (:class:`~scara_robust.model.packages.PackageResolver`).
     allow_outside_paths
         Permit mesh paths outside the URDF folder and the package folders.
     load_visuals
-        Build the visual ``pin.GeometryModel`` (needs meshes to load).
+        Build the visual ``pin.GeometryModel`` (reads the meshes). Without it no mesh is read and
+        no mesh problem is more than a warning.
     allow_mimic
         Load unlocked mimic joints as independent joints (with a warning) instead of refusing
         them; meant for inspection (``info``), not for control design.
+    allow_xacro
+        Expand ``.xacro`` input with the ``xacro`` package (it evaluates expressions).
+    base_dir
+        Folder that the relative mesh paths of a URDF string refer to (default: current folder).
+    axis_tolerance_deg
+        Tolerance of the SCARA verdict on the angle between axes [deg].
     inertia_tol
         A joint whose diagonal mass-matrix entry is below this [kg or kg m^2] at random
         configurations moves no inertia: the mass matrix is singular and loading fails.
-
-    Raises
-    ------
-    URDFError, UnsupportedJointError, UnsafePathError, ParameterError
-        With a message saying what is wrong and how to fix it.
+    limits
+        Largest physically sensible numbers in the URDF.
+    environ
+        Environment for ``ROS_PACKAGE_PATH`` / ``AMENT_PREFIX_PATH`` (default ``os.environ``).
     """
-    path, text = read_urdf_text(urdf)
-    source = str(path)
-    root = parse_urdf_xml(text, source=source)
-    types, notes = _check_and_normalise_joints(root, source, lock, allow_mimic)
-    links = _links(root)
-    if not any(t in _MOVABLE for t in types.values()):
-        raise URDFError(
-            f"URDF '{source}' has no movable joint (revolute, continuous or prismatic); there is "
-            "nothing to control."
-        )
-    resolution = sanitize_meshes(root, path.parent, package_map, allow_outside=allow_outside_paths)
-    xml = ET.tostring(root, encoding="unicode")
+
+    lock: Sequence[str] = ()
+    friction: Sequence[float] | Mapping[str, float] | None = None
+    payload: Payload | Literal["default"] | None = "default"
+    package_map: Mapping[str, str | Path] | None = None
+    allow_outside_paths: bool = False
+    load_visuals: bool = True
+    allow_mimic: bool = False
+    allow_xacro: bool = False
+    base_dir: str | Path | None = None
+    axis_tolerance_deg: float = DEFAULT_AXIS_TOLERANCE_DEG
+    inertia_tol: float = 1e-9
+    limits: PhysicalLimits = field(default_factory=PhysicalLimits)
+    environ: Mapping[str, str] | None = None
+
+
+def _options(options: LoadOptions | None, overrides: Mapping[str, Any]) -> LoadOptions:
+    opts = LoadOptions() if options is None else options
+    known = {f.name for f in dataclasses.fields(LoadOptions)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise TypeError(f"load_robot() got unexpected keyword arguments {unknown}")
+    if overrides:
+        opts = dataclasses.replace(opts, **overrides)
+    if isinstance(opts.lock, str):
+        opts = dataclasses.replace(opts, lock=(opts.lock,))
+    return dataclasses.replace(opts, lock=tuple(opts.lock))
+
+
+def _build_models(
+    xml: str, source: str, load_visuals: bool
+) -> tuple[pin.Model, pin.GeometryModel | None, tuple[str, ...]]:
+    """Pinocchio models from checked XML; a mesh that cannot be read becomes a warning."""
     try:
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore")
-            full_model = pin.buildModelFromXML(xml)
+            model = pin.buildModelFromXML(xml)
     except (ValueError, RuntimeError) as exc:
         raise URDFError(
             f"Pinocchio cannot build a model from '{source}': {exc}. Check links, joints and "
             "inertias (each joint needs an existing parent and child link)."
         ) from exc
-    full_visual = None
-    if load_visuals:
-        try:
-            full_visual = pin.buildGeomFromUrdfString(full_model, xml, pin.GeometryType.VISUAL)
-        except (ValueError, RuntimeError) as exc:
-            raise URDFError(f"cannot load the visual geometry of '{source}': {exc}.") from exc
+    if not load_visuals:
+        return model, None, ()
+    try:
+        return model, pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL), ()
+    except (ValueError, RuntimeError) as exc:
+        first_error = str(exc)
+    root = ET.fromstring(xml)  # our own serialisation of a checked tree
+    notes = []
+    for geometry in root.iter("geometry"):
+        for mesh in list(geometry.findall("mesh")):
+            if not _mesh_loads(model, mesh):
+                notes.append(f"mesh file '{mesh.get('filename')}' cannot be read; drawn as a box")
+                geometry.remove(mesh)
+                ET.SubElement(geometry, "box", {"size": "0.05 0.05 0.05"})
+    try:
+        visual = pin.buildGeomFromUrdfString(
+            model, ET.tostring(root, "unicode"), pin.GeometryType.VISUAL
+        )
+    except (ValueError, RuntimeError):
+        notes.append(
+            f"the visual geometry of '{source}' cannot be built ({first_error}); none drawn"
+        )
+        visual = pin.GeometryModel()
+    return model, visual, tuple(notes)
 
-    movable_names = [full_model.names[j] for j in range(1, full_model.njoints)]
-    unknown = [name for name in lock if name not in movable_names]
+
+def _mesh_loads(model: pin.Model, mesh: ET.Element) -> bool:
+    """Whether Pinocchio can read one mesh (on a one-link robot of its own)."""
+    probe = (
+        '<robot name="probe"><link name="probe"><visual><geometry>'
+        f"{ET.tostring(mesh, 'unicode')}</geometry></visual></link></robot>"
+    )
+    try:
+        pin.buildGeomFromUrdfString(pin.buildModelFromXML(probe), probe, pin.GeometryType.VISUAL)
+    except (ValueError, RuntimeError):
+        return False
+    return True
+
+
+def _lock(
+    model: pin.Model, visual: pin.GeometryModel | None, lock: Sequence[str], source: str
+) -> tuple[pin.Model, pin.GeometryModel | None]:
+    movable = [model.names[j] for j in range(1, model.njoints)]
+    unknown = [name for name in lock if name not in movable]
     if unknown:
         raise URDFError(
             f"cannot lock {unknown}: not movable joints of '{source}'. Movable joints are "
-            f"{movable_names}."
+            f"{movable}."
         )
     if lock:
-        lock_ids = [full_model.getJointId(name) for name in lock]
-        q_ref = np.zeros(full_model.nq)
-        if full_visual is not None:
-            model, visual = pin.buildReducedModel(full_model, full_visual, lock_ids, q_ref)
+        ids = [model.getJointId(name) for name in lock]
+        q_ref = np.zeros(model.nq)
+        if visual is not None:
+            model, visual = pin.buildReducedModel(model, visual, ids, q_ref)
         else:
-            model, visual = pin.buildReducedModel(full_model, lock_ids, q_ref), None
-    else:
-        model, visual = full_model, full_visual
+            model = pin.buildReducedModel(model, ids, q_ref)
     if model.njoints <= 1:
         raise URDFError(f"locking {list(lock)} leaves no movable joint in '{source}'.")
     if model.nq != model.nv:
@@ -605,76 +403,135 @@ def load_robot(
             f"'{source}' has joints with nq != nv ({model.nq} vs {model.nv}); only 1-dof "
             "revolute, continuous and prismatic joints are supported."
         )
+    return model, visual
 
-    axes = _joint_axes_base(model)
-    joints = []
-    for jid in range(1, model.njoints):
-        name = model.names[jid]
-        idx = model.joints[jid].idx_q
-        jtype = types.get(name, "revolute")
-        lo = float(model.lowerPositionLimit[idx])
-        hi = float(model.upperPositionLimit[idx])
-        if jtype == "continuous" or abs(lo) >= 1e9:
-            lo = -math.inf
-        if jtype == "continuous" or abs(hi) >= 1e9:
-            hi = math.inf
-        joints.append(
-            JointInfo(
-                name=name,
-                type=jtype,  # type: ignore[arg-type]
-                axis=(float(axes[jid - 1][0]), float(axes[jid - 1][1]), float(axes[jid - 1][2])),
-                index=int(idx),
-                lower=lo,
-                upper=hi,
-            )
-        )
-    names = [j.name for j in joints]
 
+def _friction(
+    model: pin.Model, names: Sequence[str], friction: Sequence[float] | Mapping[str, float] | None
+) -> NDArray[np.float64]:
     fric = np.array(model.damping, dtype=float).copy()
-    if friction is not None:
+    try:
         if isinstance(friction, Mapping):
             for key, value in friction.items():
                 if key not in names:
                     raise ParameterError(
-                        f"friction given for unknown joint '{key}'; joints: {names}."
+                        f"friction given for unknown joint '{key}'; joints: {list(names)}."
                     )
-                fric[names.index(key)] = float(value)
-        else:
+                fric[list(names).index(key)] = float(value)
+        elif friction is not None:
             arr = np.asarray(friction, dtype=float)
             if arr.shape != (len(names),):
                 raise ParameterError(
-                    f"friction has {arr.size} entries, the robot has {len(names)} joints ({names})."
+                    f"friction has {arr.size} entries, the robot has {len(names)} joints "
+                    f"({list(names)})."
                 )
             fric = arr.copy()
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"friction must be numbers, one per joint ({exc}).") from None
     if not np.all(np.isfinite(fric)) or np.any(fric < 0):
         raise ParameterError(f"viscous friction must be finite and >= 0, got {fric.tolist()}.")
     fric.setflags(write=False)
+    return fric
 
-    if payload == "default":
-        payload_obj: Payload | None = _default_payload(names[-1])
-    else:
-        payload_obj = payload  # type: ignore[assignment]
-    if payload_obj is not None and payload_obj.parent_joint not in names:
+
+def _payload(
+    payload: Payload | Literal["default"] | None, names: Sequence[str], model: pin.Model
+) -> Payload | None:
+    if isinstance(payload, str):
+        if payload != "default":
+            raise ParameterError(f"payload must be a Payload, 'default' or None, got {payload!r}.")
+        data = model.createData()
+        pin.computeSubtreeMasses(model, data)
+        return default_payload(names[-1], float(data.mass[1]))
+    if payload is not None and payload.parent_joint not in names:
         raise ParameterError(
-            f"payload parent joint '{payload_obj.parent_joint}' is not a movable joint; "
-            f"choose one of {names}."
+            f"payload parent joint '{payload.parent_joint}' is not a movable joint; "
+            f"choose one of {list(names)}."
         )
+    return payload
 
-    name = root.get("name", path.stem)
+
+def _parse(source: UrdfSource, opts: LoadOptions) -> tuple[ET.Element, str]:
+    """The checked XML tree and its content hash."""
+    root = parse_urdf_xml(source.text, source=source.label)
+    check_urdf_tree(root, source.label, opts.limits)
+    return root, content_sha256(root)
+
+
+def _meshes(root: ET.Element, source: UrdfSource, opts: LoadOptions) -> MeshResolution:
+    resolver = PackageResolver(
+        source.base_dir,
+        opts.package_map,
+        environ=opts.environ,
+        allow_outside=opts.allow_outside_paths,
+    )
+    return sanitize_meshes(
+        root,
+        source.base_dir,
+        allow_outside=opts.allow_outside_paths,
+        read=opts.load_visuals,
+        resolver=resolver,
+    )
+
+
+def load_robot(urdf: str | Path, options: LoadOptions | None = None, **overrides: Any) -> Robot:
+    """Load a fixed-base URDF into Pinocchio.
+
+    Parameters
+    ----------
+    urdf
+        A path, a URDF string, ``example-robot-data:NAME`` or (when allowed) a ``.xacro`` file
+        (:func:`~scara_robust.model.sources.read_urdf_source`).
+    options
+        How to load it (:class:`LoadOptions`).
+    **overrides
+        Fields of :class:`LoadOptions` given directly (``lock=``, ``payload=``, ...).
+
+    Raises
+    ------
+    URDFError, UnsupportedJointError, UnsafePathError, ParameterError
+        With a message saying what is wrong and how to fix it.
+    """
+    opts = _options(options, overrides)
+    source = read_urdf_source(urdf, allow_xacro=opts.allow_xacro, base_dir=opts.base_dir)
+    root, content_hash = _parse(source, opts)
+    types, notes = normalise_joints(
+        root, source.label, opts.lock, allow_mimic=opts.allow_mimic, limits=opts.limits
+    )
+    if not any(t in MOVABLE for t in types.values()):
+        raise URDFError(
+            f"URDF '{source.label}' has no movable joint (revolute, continuous or prismatic); "
+            "there is nothing to control."
+        )
+    meshes = _meshes(root, source, opts)
+    full, full_visual, visual_notes = _build_models(
+        ET.tostring(root, encoding="unicode"), source.label, opts.load_visuals
+    )
+    model, visual = _lock(full, full_visual, opts.lock, source.label)
+    joints = joint_infos(model, types)
+    names = [j.name for j in joints]
     robot = Robot(
-        name=name,
-        urdf_path=path,
+        name=root.get("name") or (source.path.stem if source.path else "robot"),
+        urdf_path=source.path,
         arm_model=model,
         visual_model=visual,
-        joints=tuple(joints),
-        links=links,
-        friction_nominal=fric,
-        payload=payload_obj,
-        locked=tuple(lock),
-        warnings=(*notes, *resolution.warnings),
-        scara=scara_verdict(joints),
+        joints=joints,
+        links=links_of(root),
+        friction_nominal=_friction(model, names, opts.friction),
+        payload=_payload(opts.payload, names, model),
+        locked=tuple(opts.lock),
+        warnings=(*notes, *meshes.warnings, *visual_notes),
+        scara=scara_verdict(joints, tolerance_deg=opts.axis_tolerance_deg),
+        source=source.label,
+        urdf_sha256=source.sha256,
+        content_sha256=content_hash,
+        package_roots=dict(meshes.packages),
+        urdf_text=source.text,
+        payload_is_default=isinstance(opts.payload, str),
     )
-    _check_inertia(robot, inertia_tol)
+    _check_inertia(robot, opts.inertia_tol)
     return robot
 
 
@@ -690,13 +547,13 @@ def _check_inertia(robot: Robot, tol: float) -> None:
         bad = [robot.joints[i].name for i in range(robot.n) if diag[i] < tol]
         if bad:
             raise URDFError(
-                f"joint(s) {bad} of '{robot.urdf_path}' move no inertia, so the mass matrix is "
+                f"joint(s) {bad} of '{robot.source}' move no inertia, so the mass matrix is "
                 "singular: give the links they move an <inertial> with mass and inertia, attach a "
                 "payload to them, or lock them (--lock)."
             )
         M = 0.5 * (M + M.T)
         if np.linalg.eigvalsh(M).min() <= tol * max(1.0, float(np.max(diag))):
             raise URDFError(
-                f"the mass matrix of '{robot.urdf_path}' is singular at q = {q.round(3).tolist()}: "
+                f"the mass matrix of '{robot.source}' is singular at q = {q.round(3).tolist()}: "
                 "some joint moves no inertia of its own; add inertials or lock the joint."
             )

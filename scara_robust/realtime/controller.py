@@ -33,10 +33,9 @@ from numpy.typing import NDArray
 from scipy.signal import cont2discrete
 
 from ..errors import DesignFileError, ParameterError
-from ..io.design import ControllerSpec, Design, load_design
-from ..io.files import sha256_of
+from ..io.design import ControllerSpec, Design, load_design, load_design_robot
 from ..model.ctc import ComputedTorque, TrackingGains
-from ..model.robot import Payload, Plant, Robot, load_robot
+from ..model.robot import Plant, Robot
 from ..model.structure import input_count
 
 __all__ = [
@@ -222,32 +221,8 @@ class RobustController:
 
 
 def robot_from_design(design: Design, design_path: Path, *, check_hash: bool = True) -> Robot:
-    """Reload the arm a design was made for (URDF, lock, friction, payload)."""
-
-    urdf = design.robot.resolve(design_path.parent)
-    if not urdf.is_file():
-        raise DesignFileError(
-            f"the design's URDF '{urdf}' does not exist; move it back or edit robot.urdf in "
-            f"'{design_path}'."
-        )
-    if check_hash and sha256_of(urdf) != design.robot.sha256:
-        raise DesignFileError(
-            f"the URDF '{urdf}' changed since the design was made (sha256 differs); re-run the "
-            "design, or pass check_hash=False if the change does not affect the dynamics."
-        )
-    payload = None if design.robot.payload is None else Payload.from_dict(design.robot.payload)
-    robot = load_robot(
-        urdf,
-        lock=design.robot.lock,
-        friction=list(design.robot.friction_nominal),
-        payload=payload,
-        load_visuals=False,
-    )
-    if robot.joint_names != design.robot.joints:
-        raise DesignFileError(
-            f"the URDF's joints {robot.joint_names} differ from the design's {design.robot.joints}."
-        )
-    return robot
+    """Reload the arm a design was made for (URDF, lock, packages, friction, payload)."""
+    return load_design_robot(design, design_path, check_hash=check_hash)
 
 
 def load_controller(

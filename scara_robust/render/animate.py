@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import json
 import os
 import time
 import warnings as _warnings
@@ -37,6 +38,7 @@ from numpy.typing import ArrayLike
 from ..errors import DesignFileError, OutputPathError, RenderError
 from ..io.files import atomic_write_text
 from ..model.bundled import bundled_urdf
+from ..model.payload import Payload
 from ..model.robot import Robot, load_robot
 from .live import LiveViewer, serve_commands
 from .npzview import LazyNpz, urdf_of
@@ -476,6 +478,33 @@ def _check_joints(robot: Robot, joints: tuple[str, ...], what: str) -> None:
         )
 
 
+def _strings(data: Mapping[str, Any], key: str) -> list[str]:
+    return [str(x) for x in np.asarray(data[key]).reshape(-1)] if key in data else []
+
+
+def _robot_of_npz(
+    data: Mapping[str, Any],
+    urdf_path: Path,
+    package_map: Mapping[str, str | Path] | None,
+    allow_outside_paths: bool,
+) -> Robot:
+    """The simulated robot: locked joints, package roots and payload as the file records them
+    (``lock``, ``package_names``/``package_roots``, ``payload_json``); ``package_map`` adds to
+    the recorded packages."""
+    names, roots = _strings(data, "package_names"), _strings(data, "package_roots")
+    payload_json = "".join(_strings(data, "payload_json"))
+    payload: Any = "default"
+    if payload_json:
+        payload = Payload.from_dict(json.loads(payload_json))
+    return load_robot(
+        urdf_path,
+        lock=_strings(data, "lock"),
+        package_map={**dict(zip(names, roots, strict=False)), **dict(package_map or {})},
+        allow_outside_paths=allow_outside_paths,
+        payload=payload,
+    )
+
+
 def animate_trajectories(
     npz_path: str | Path,
     out_html: str | Path,
@@ -536,9 +565,7 @@ def animate_trajectories(
         urdf_path = Path(urdf) if urdf is not None else (urdf_of(data, npz) or bundled_urdf())
         inputs.append(urdf_path)
         check_output(out, inputs)
-        robot = load_robot(
-            urdf_path, package_map=package_map, allow_outside_paths=s.scene.allow_outside_paths
-        )
+        robot = _robot_of_npz(data, urdf_path, package_map, s.scene.allow_outside_paths)
         check_output(out, inputs + _mesh_files(robot))
         animation = animate_arrays(robot, data, s)
     finally:

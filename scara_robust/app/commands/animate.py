@@ -6,17 +6,32 @@ import argparse
 import sys
 from pathlib import Path
 
+from ...errors import DesignFileError
+from ...io.trajectories import load_trajectories
 from ...render.animate import animate_trajectories
 from ..staging import check_outputs
-from ._common import package_map
+from ._common import package_map, split_names
 
 __all__ = ["run"]
+
+
+def _check_lock(npz: Path, lock: list[str]) -> None:
+    """``--lock`` must match the locked joints the trajectories were simulated with."""
+    data = load_trajectories(npz)
+    recorded = [str(x) for x in data["lock"].reshape(-1)] if "lock" in data else []
+    if recorded and recorded != lock:
+        raise DesignFileError(
+            f"'{npz}' was simulated with locked joints {recorded}, not {lock}; drop --lock (the "
+            "file records them) or simulate again."
+        )
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the animation (default ``animation.html`` beside the trajectories)."""
     out = Path(args.out) if args.out else Path(args.trajectories).with_name("animation.html")
     check_outputs([out], [args.trajectories])
+    if args.lock is not None:
+        _check_lock(Path(args.trajectories), split_names(args.lock))
     res = animate_trajectories(
         args.trajectories,
         out,

@@ -7,54 +7,76 @@ import json
 import sys
 from pathlib import Path
 
-from ...errors import NotScaraError
 from ...io.design import save_design
 from ...io.files import save_json
-from ...model.ctc import TrackingGains
 from ...model.uncertainty import load_box_file
 from ...parallel import ParallelSettings
+from ...render import cover_plot
 from ..cli import PROG
-from ..pipeline import DesignSettings, default_box, run_design
+from ..pipeline import DesignResult, DesignSettings, run_design
 from ..staging import check_outputs, staged_output
 from ..summary import format_summary, summary_document
-from ._common import load_robot_from_args, structures
+from ._common import gains_from_args, load_robot_from_args, structures
 
 __all__ = ["run"]
 
 
+def _write_cover_png(design: DesignResult, path: Path) -> None:
+    """``cover.png``: the paper's printed weights are drawn only for the paper's case."""
+    ref = None if design.case is None else design.case.cover_reference
+    cover_plot.plot_cover(
+        design.cover,
+        design.family.G0,
+        design.family.systems,
+        path,
+        reference_w1=None if ref is None else ref[0],
+        reference_w2=None if ref is None else ref[1],
+    )
+
+
 def run(args: argparse.Namespace) -> int:
-    """Design, write ``--out`` (and ``--summary``); exit 1 if a verification failed."""
+    """Design, write ``--out`` and ``cover.png`` beside it (and ``--summary``); exit 1 if a
+    verification failed."""
     out = Path(args.out)
-    outputs = [out] if not args.summary else [out, out.parent / Path(args.summary).name]
-    check_outputs(outputs, [args.urdf, args.box, args.payload])
+    outputs = [out, out.parent / "cover.png"]
+    if args.summary:
+        outputs.append(out.parent / Path(args.summary).name)
+    urdf_file = None if args.urdf.lstrip().startswith("<") else args.urdf  # not a URDF string
+    check_outputs(outputs, [urdf_file, args.box, args.payload])
     robot = load_robot_from_args(args, load_visuals=False)
-    if not robot.scara.is_scara and not args.force:
-        raise NotScaraError(
-            f"'{args.urdf}' is not a SCARA: {robot.scara.reason} Pass --force to design anyway."
-        )
-    box = default_box(robot) if args.box is None else load_box_file(args.box, robot.joint_names)
-    gains = None
-    if args.lambda0 is not None or args.lambda1 is not None:
-        gains = TrackingGains.uniform(robot.n, args.lambda0, args.lambda1)
+    box = None if args.box is None else load_box_file(args.box, robot.joint_names)
     settings = DesignSettings(
         levels=args.levels,
         structures=tuple(structures(args.structure)),
-        gains=gains,
+        gains=gains_from_args(args, robot.n),  # type: ignore[arg-type]
         n_validation=args.validation,
         parallel=ParallelSettings(scheduler=args.scheduler, chunk_size=args.chunk_size),
+        case=args.case,
+        force=args.force,
+        max_vertices=args.max_vertices,
     )
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
     doc["passed"] = design.passed
+    doc["notes"] = list(design.notes)
     with staged_output(out.parent if str(out.parent) else ".") as stage:
         save_design(design.to_design(out.parent.resolve()), stage / out.name)
+        _write_cover_png(design, stage / "cover.png")
         if args.summary:
             save_json(stage / Path(args.summary).name, doc)
     if args.json:
         print(json.dumps(doc, indent=2, default=str))
     else:
+        for note in design.notes:
+            print(f"note: {note}")
+        print("box used:")
+        for par in design.box.parameters:
+            joint = "" if par.joint is None else f" on {design.robot.joint_names[par.joint]}"
+            print(
+                f"  {par.name:<12} {par.kind}{joint}: {par.nominal:g} in [{par.low:g}, {par.high:g}]"
+            )
         print(format_summary(doc))
-        print(f"design written to {out.resolve()}")
+        print(f"design written to {out.resolve()} (cover.png beside it)")
     if not design.passed:
         failed = [v.name for v in design.failed]
         print(f"{PROG}: error: verifications failed: {', '.join(failed)}.", file=sys.stderr)
