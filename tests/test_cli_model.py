@@ -158,19 +158,24 @@ def test_info_reports_the_case_payload_and_box(capsys):
 
 
 def test_uncertainty_only_figures(simulated):
+    """``worst_rms_to_nominal``: the distance of every vertex from the exact nominal run.
+
+    Independent bound: for any two vertices, ``rms(q_i - q_j) <= rms(q_i - q_nom) + rms(q_j -
+    q_nom)``, so the figure is at least half the largest pairwise RMS distance in the file.
+    """
     out = simulated
-    doc = json.loads((out / "simulation.json").read_text())["simulation"]["uncertainty_only"]
+    doc = json.loads((out / "simulation.json").read_text())["simulation"]
     with np.load(out / "trajectories.npz", allow_pickle=False) as npz:
         for family, key in (("without", "q_without"), ("two-dof", "q_with_two_dof")):
-            q = npz[key]
-            k = doc[family]["nominal_vertex"]
-            # by hand: the largest RMS distance from the nominal vertex's own trajectory
-            expected = np.sqrt(np.mean((q - q[k][None]) ** 2, axis=1)).max(axis=0)
-            got = [j["worst_rms_vs_nominal"] for j in doc[family]["per_joint"]]
-            np.testing.assert_allclose(got, expected, rtol=1e-12)
-            assert doc[family]["at_nominal"] is False  # a 2-level grid has no nominal vertex
+            q = npz[key].astype(float)
+            pair = np.sqrt(np.mean((q[:, None] - q[None, :]) ** 2, axis=2)).max(axis=(0, 1))
+            got = np.array([j["worst_rms_to_nominal"] for j in doc[family]["per_joint"]])
+            assert np.all(np.isfinite(got))
+            assert np.all(got >= 0.5 * pair * (1 - 1e-6)), (family, got, pair)
     # the compensator shrinks what the uncertainty does
     assert (
-        doc["two-dof"]["per_joint"][1]["worst_rms_vs_nominal"]
-        < doc["without"]["per_joint"][1]["worst_rms_vs_nominal"]
+        doc["two-dof"]["per_joint"][1]["worst_rms_to_nominal"]
+        < doc["without"]["per_joint"][1]["worst_rms_to_nominal"]
     )
+    red = doc["reduction"]["two-dof"]["worst_rms_to_nominal"]
+    assert len(red) == 4 and red[1] > 1

@@ -39,7 +39,6 @@ from ..parallel import ParallelSettings
 from ..render.joint_plot import plot_joint_family
 from .pipeline import DesignResult
 from .staging import check_outputs, staged_output
-from .uncertainty_only import uncertainty_only_figures
 
 __all__ = [
     "SIMULATION_FILES",
@@ -363,7 +362,6 @@ def simulate_design(
     metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     doc = simulate.simulation_summary(metrics)
     doc["diverged"] = {k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()}
-    doc["uncertainty_only"] = uncertainty_only_figures(sims, d.box)
     doc["warnings"] = _limit_warnings(robot, r)
     with staged_output(out_dir) as stage:
         write_simulation_files(stage, sims, r, y_model, robot=robot, fmt=opts.fmt)

@@ -17,7 +17,6 @@ from .._version import __version__
 from ..io.design import SUMMARY_SCHEMA
 from ..lti.tf import tf_coeffs
 from .pipeline import DesignResult, Verification
-from .uncertainty_only import uncertainty_only_figures
 
 __all__ = [
     "SummaryDocument",
@@ -122,7 +121,6 @@ def summary_document(
             doc["simulation"]["diverged"] = {
                 k: int(np.count_nonzero(v.diverged)) for k, v in sims.items()
             }
-            doc["simulation"]["uncertainty_only"] = uncertainty_only_figures(sims, design.box)
     return doc
 
 
