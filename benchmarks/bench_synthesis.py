@@ -39,8 +39,8 @@ def main() -> None:
     import control
     import numpy as np
 
+    from scara_robust import synthesis as sy
     from scara_robust.cases import sr60 as paper
-    from scara_robust.synthesis import core as sy
     from scara_robust.synthesis import hinf
 
     print(f"python {sys.version.split()[0]}, control {control.__version__}, numpy {np.__version__}")

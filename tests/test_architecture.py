@@ -65,7 +65,6 @@ MANY_PARAMS_ALLOWED: dict[str, str] = {
 }
 #: Function-level imports still to move (to be emptied).
 LOCAL_IMPORTS_ALLOWED: set[str] = {
-    "scara_robust.synthesis.core:scipy.linalg",
 }
 
 

@@ -18,12 +18,12 @@ import pytest
 
 import scara_robust
 from scara_robust import cover as cover_mod
+from scara_robust import synthesis as syn
 from scara_robust.app import cli, pipeline, reproduce, simulations, summary
 from scara_robust.cases import sr60 as paper
 from scara_robust.errors import ParameterError, VerificationError
 from scara_robust.io import schema
 from scara_robust.lti import linearize
-from scara_robust.synthesis import core as syn
 
 SETTINGS = pipeline.DesignSettings(levels=2, n_validation=12, worst_case_starts=1)
 

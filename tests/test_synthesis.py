@@ -11,6 +11,7 @@ import control
 import numpy as np
 import pytest
 
+from scara_robust import synthesis as sy
 from scara_robust.cases import sr60 as paper
 from scara_robust.errors import (
     InfeasibleSynthesisError,
@@ -18,8 +19,8 @@ from scara_robust.errors import (
     SynthesisError,
     VerificationError,
 )
-from scara_robust.synthesis import core as sy
 from scara_robust.synthesis import hinf
+from scara_robust.synthesis.plant import _blockdiag
 
 NORM_TOL = 1e-3  # the contract: independent norm <= reported gamma within 0.1 %
 
@@ -270,9 +271,9 @@ def _covered_family(G0, W1, W2, count: int, seed: int = 0, coupled: bool = True)
     """Plants (I + W2 Δ W1) G0 with random stable Δ, ||Δ||_inf <= 1 (full 4x4 block)."""
     rng = np.random.default_rng(seed)
     n = len(G0)
-    G0m = sy._blockdiag([control.ss(g) for g in G0])
-    W1m = sy._blockdiag([control.ss(g) for g in W1])
-    W2m = sy._blockdiag([control.ss(g) for g in W2])
+    G0m = _blockdiag([control.ss(g) for g in G0])
+    W1m = _blockdiag([control.ss(g) for g in W1])
+    W2m = _blockdiag([control.ss(g) for g in W2])
     family = []
     for k in range(count):
         Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
@@ -299,7 +300,7 @@ def test_robust_stability_on_covered_family(paper_problem, results, structure):
     assert rs.vertices == 8 and rs.all_stable
     assert rs.worst_real_part < 0 and rs.max_real_pole.shape == (8,)
     # nominal loop q = G0 y_r, y_r = K [r; q] (the public interconnection contract)
-    G0m = sy._blockdiag([control.ss(g) for g in G0])
+    G0m = _blockdiag([control.ss(g) for g in G0])
     poles = sy.closed_loop_poles(r.K, G0m, structure)
     assert poles.real.max() < 0
 
@@ -470,8 +471,8 @@ def test_disturbance_channel_keeps_low_frequency_sensitivity_small():
     """
     import control
 
+    from scara_robust import synthesis
     from scara_robust.cases import sr60 as paper
-    from scara_robust.synthesis import core as synthesis
 
     W1, W2 = paper.paper_cover_weights()
     G0 = [control.tf(*m) for m in paper.paper_M()]

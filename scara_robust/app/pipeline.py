@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 
 from .. import _lazy
 from .. import cover as cover_mod
+from .. import synthesis as syn
 from .._version import __version__
 from ..cases import Case, resolve_case
 from ..errors import ParameterError
@@ -33,7 +34,6 @@ from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings
-from ..synthesis import core as syn
 from .setting import resolve_setting
 
 __all__ = [
@@ -216,7 +216,7 @@ class DesignResult:
     weights
         The performance weights ``M``, ``We``, ``Wu``.
     synthesis
-        One :class:`~scara_robust.synthesis.core.SynthesisResult` per structure.
+        One :class:`~scara_robust.synthesis.results.SynthesisResult` per structure.
     robust_stability
         Per structure: the compensator against every grid vertex.
     robust_stability_validation

@@ -21,7 +21,7 @@ from ..lti.linearize import FamilySettings
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import UncertaintyBox
-from ..synthesis.core import PerformanceWeights
+from ..synthesis.weights import PerformanceWeights
 
 __all__ = ["Setting", "resolve_setting"]
 

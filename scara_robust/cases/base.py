@@ -21,7 +21,7 @@ from ..lti.tf import TFCoeffs
 from ..model.ctc import TrackingGains
 from ..model.payload import Payload
 from ..model.uncertainty import UncertaintyBox
-from ..synthesis.core import PerformanceWeights
+from ..synthesis.weights import PerformanceWeights
 
 __all__ = ["Case", "OffsetSineReference", "reference_model"]
 

@@ -27,7 +27,7 @@ from ..model.ctc import TrackingGains
 from ..model.robot import Payload, Robot, load_robot
 from ..model.uncertainty import UncertaintyBox
 from ..model.urdf_safety import content_sha256, parse_urdf_xml, read_urdf_text
-from ..synthesis.core import PerformanceWeights
+from ..synthesis.weights import PerformanceWeights
 from .base import Case, OffsetSineReference
 
 __all__ = [

@@ -2,23 +2,7 @@
 
 from __future__ import annotations
 
-from .core import (
-    STRUCTURES,
-    JointSynthesis,
-    MuResult,
-    PerformanceWeights,
-    RobustStabilityResult,
-    SynthesisResult,
-    SynthesisTimings,
-    WorstCaseResult,
-    build_augmented_plant,
-    build_augmented_plant_mimo,
-    closed_loop_poles,
-    mu_analysis,
-    robust_stability,
-    synthesize,
-    worst_case_pole,
-)
+from .core import STRUCTURES, synthesize
 from .hinf import (
     HinfSolution,
     check_regularity,
@@ -31,6 +15,18 @@ from .hinf import (
     sigma_max_batch,
     sweep_norm,
 )
+from .plant import build_augmented_plant, build_augmented_plant_mimo
+from .results import JointSynthesis, SynthesisResult, SynthesisTimings
+from .robustness import (
+    MuResult,
+    RobustStabilityResult,
+    WorstCaseResult,
+    closed_loop_poles,
+    mu_analysis,
+    robust_stability,
+    worst_case_pole,
+)
+from .weights import PerformanceWeights
 
 __all__ = [
     "STRUCTURES",
