@@ -55,17 +55,10 @@ MAX_BODY_LINES = 80
 MAX_PUBLIC_PARAMS = 8
 
 #: Functions still over a limit, each with its reason. Keep this list short.
-LONG_FUNCTIONS_ALLOWED: dict[str, str] = {
-    "scara_robust.synthesis.core.synthesize": "to split into named steps (issue 12)",
-    "scara_robust.synthesis.hinf.hinfsyn": "to split into named steps (issue 12)",
-}
-MANY_PARAMS_ALLOWED: dict[str, str] = {
-    "scara_robust.synthesis.core.synthesize": "to take a settings object (issue 12)",
-    "scara_robust.synthesis.hinf.hinfsyn": "to take a settings object (issue 12)",
-}
+LONG_FUNCTIONS_ALLOWED: dict[str, str] = {}
+MANY_PARAMS_ALLOWED: dict[str, str] = {}
 #: Function-level imports still to move (to be emptied).
-LOCAL_IMPORTS_ALLOWED: set[str] = {
-}
+LOCAL_IMPORTS_ALLOWED: set[str] = set()
 
 
 def _modules() -> list[Path]:

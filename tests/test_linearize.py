@@ -49,7 +49,7 @@ def test_family_with_several_operating_points(sr60, box):
 
 
 def test_unstable_vertex_is_named(sr60):
-    # over-compensating friction on joint 4 (3 N m s/rad that is not there) destabilizes computed torque (NOTES.md §3 item 4)
+    # over-compensating friction on joint 4 (3 N m s/rad that is not there) destabilizes computed torque (docs/paper.md §3 item 4)
     wild = UncertaintyBox.from_rows([("Fv4", 3.0, 0.0, 3.0, "friction", 3)])
     with pytest.raises(UnstableVertexError, match=r"Fv4=0, .*poles") as info:
         linearize.linearize_family(sr60, wild, levels=3)

@@ -55,7 +55,7 @@ def _weighted_floor(j: int) -> float:
 def paper_problem() -> tuple:
     W1, W2 = paper.paper_cover_weights()
     w = paper.paper_weights()
-    return w.M, W1, W2, w  # G0 = M (NOTES.md section 3 item 1)
+    return w.M, W1, W2, w  # G0 = M (docs/paper.md section 3, item 1)
 
 
 @pytest.fixture(scope="module")

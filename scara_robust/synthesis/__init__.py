@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from .core import STRUCTURES, synthesize
+from .core import STRUCTURES, SynthesisSettings, synthesize
 from .hinf import (
+    HinfSettings,
     HinfSolution,
     check_regularity,
     closed_loop,
@@ -30,12 +31,14 @@ from .weights import PerformanceWeights
 
 __all__ = [
     "STRUCTURES",
+    "HinfSettings",
     "HinfSolution",
     "JointSynthesis",
     "MuResult",
     "PerformanceWeights",
     "RobustStabilityResult",
     "SynthesisResult",
+    "SynthesisSettings",
     "SynthesisTimings",
     "WorstCaseResult",
     "build_augmented_plant",

@@ -32,6 +32,7 @@ the verified norm of a real controller, and the best iterate is kept. With
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Sequence
@@ -70,11 +71,11 @@ from .plant import (
 from .results import JointSynthesis, SynthesisResult, SynthesisTimings
 from .weights import PerformanceWeights, _check_stable, _is_per_joint, _per_joint_tfs
 
-__all__ = ["STRUCTURES", "synthesize"]
+__all__ = ["STRUCTURES", "SynthesisSettings", "synthesize"]
 
 
 @dataclass
-class _Sub:
+class _Subproblem:
     """One generalized plant of the (possibly split) problem, with its D-scaling map."""
 
     mats: Matrices
@@ -107,7 +108,7 @@ def _scaled_peak(resp: NDArray[np.complex128], n_unc: int, dd: Array) -> float:
 
 
 def _best_d(
-    subs: Sequence[_Sub],
+    subs: Sequence[_Subproblem],
     responses: Sequence[NDArray[np.complex128]],
     n_d: int,
     d_start: Array,
@@ -144,7 +145,7 @@ def _best_d(
 
 
 def _solve_group(
-    subs: Sequence[_Sub],
+    subs: Sequence[_Subproblem],
     n_d: int,
     *,
     dscale: bool,
@@ -226,6 +227,294 @@ def _reduce(sol: HinfSolution, order: int) -> Matrices:
     return _ss_arrays(K)
 
 
+@dataclass(frozen=True)
+class SynthesisSettings:
+    """Tolerances and options of :func:`synthesize` (documented defaults).
+
+    Attributes
+    ----------
+    gamma_tol : float
+        Suboptimality of the returned controller: ``gamma = (1 + gamma_tol) gamma_opt`` (1 %
+        keeps the Riccati solutions well conditioned).
+    bisect_tol : float
+        Relative accuracy of the gamma bisection.
+    verify_tol : float
+        Relative slack of the independent norm check (``verified_norm <= gamma (1+verify_tol)``).
+    stability_tol : float
+        Closed-loop poles must have real parts below ``-stability_tol``.
+    gamma_max : float
+        Levels above this are not tried (:class:`InfeasibleSynthesisError` if none is achieved).
+    max_retries : int
+        Retries at slightly larger gamma if a final controller fails verification.
+    dscale : bool
+        Run the D–K iteration after the plain problem; ``False`` gives the paper's plain problem.
+    uncertainty : {"full", "diagonal"}
+        Structure of ``Δ``: one full block (one shared ``d``) or one scalar per joint (one ``d``
+        per joint). Used by the D-scaling only.
+    dk_max_iter : int
+        Largest number of D–K iterations after the plain solve.
+    dk_tol : float
+        The iteration stops when gamma improves by less than this fraction.
+    d_bounds : (float, float)
+        Range searched for ``d``.
+    omega : sequence of float or None
+        Frequency grid [rad/s] of the D step; ``None``: ``logspace(-3, 4, 200)``.
+    method : {"auto", "per-joint", "mimo"}
+        ``"auto"`` splits per joint when ``G0``, ``W1``, ``W2`` are given per joint;
+        ``"mimo"`` always solves the stacked ``n x n`` problem.
+    reduce_order : int or None
+        Balanced truncation of each per-joint controller (of the MIMO controller for
+        ``method="mimo"``) to this order, re-verified.
+    """
+
+    gamma_tol: float = 0.01
+    bisect_tol: float = 1e-3
+    verify_tol: float = 1e-3
+    stability_tol: float = 1e-10
+    gamma_max: float = 1e12
+    max_retries: int = 4
+    dscale: bool = True
+    uncertainty: str = "full"
+    dk_max_iter: int = 6
+    dk_tol: float = 0.01
+    d_bounds: tuple[float, float] = (1e-3, 1e3)
+    omega: Any = None
+    method: str = "auto"
+    reduce_order: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.uncertainty not in ("full", "diagonal"):
+            raise ParameterError(
+                f"uncertainty must be 'full' or 'diagonal', got {self.uncertainty!r}"
+            )
+        if self.method not in ("auto", "per-joint", "mimo"):
+            raise ParameterError(
+                f"method must be 'auto', 'per-joint' or 'mimo', got {self.method!r}"
+            )
+        lo, hi = self.d_bounds
+        if not (0 < lo < 1 < hi and np.isfinite(hi)):
+            raise ParameterError(
+                f"d_bounds must satisfy 0 < low < 1 < high < inf, got {self.d_bounds}"
+            )
+        if self.dk_max_iter < 0 or not (0 <= self.dk_tol < 1):
+            raise ParameterError("need dk_max_iter >= 0 and 0 <= dk_tol < 1")
+        grid = self.omega_grid()
+        if grid.ndim != 1 or grid.size < 2 or np.any(grid < 0):
+            raise ParameterError("omega must be a 1-D grid of at least 2 non-negative frequencies")
+
+    def omega_grid(self) -> Array:
+        """The D step's frequency grid."""
+        if self.omega is None:
+            return np.logspace(-3, 4, 200)
+        return np.asarray(self.omega, float)
+
+    def hinf(self) -> dict[str, Any]:
+        """The options of :func:`~scara_robust.synthesis.hinf.hinfsyn` these settings fix."""
+        return {
+            "gamma_tol": self.gamma_tol,
+            "bisect_tol": self.bisect_tol,
+            "verify_tol": self.verify_tol,
+            "stability_tol": self.stability_tol,
+            "gamma_max": self.gamma_max,
+            "max_retries": self.max_retries,
+        }
+
+
+def _settings(settings: SynthesisSettings | None, overrides: dict[str, Any]) -> SynthesisSettings:
+    base = SynthesisSettings() if settings is None else settings
+    if not isinstance(base, SynthesisSettings):
+        raise ParameterError(f"settings must be a SynthesisSettings, got {type(base).__name__}")
+    known = {f.name for f in dataclasses.fields(SynthesisSettings)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ParameterError(
+            f"unknown synthesis option(s) {', '.join(unknown)}; the options are the fields of "
+            f"SynthesisSettings: {', '.join(sorted(known))}"
+        )
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+@dataclass
+class _Problem:
+    """The validated subproblems of one synthesis and how they share their D-scalings."""
+
+    n: int
+    structure: str
+    nmeas: int  # measurements per joint
+    subs: list[_Subproblem]
+    groups: list[tuple[list[_Subproblem], int]]
+    plant: control.StateSpace  # the stacked n x n augmented plant
+    mimo: bool
+
+
+def _build_problem(
+    G0: Any,
+    W1: Any,
+    W2: Any,
+    weights: PerformanceWeights,
+    structure: str,
+    disturbance: Any,
+    s: SynthesisSettings,
+) -> _Problem:
+    """Validate the inputs and build the per-joint (or MIMO) subproblems."""
+    if not isinstance(weights, PerformanceWeights):
+        raise ParameterError(
+            "weights must be a PerformanceWeights (M, We, Wu per joint); the paper's are "
+            "scara_robust.cases.sr60.paper_weights()."
+        )
+    n = weights.n_joints
+    per_joint_input = all(_is_per_joint(x) for x in (G0, W1, W2)) and (
+        disturbance is None or _is_per_joint(disturbance)
+    )
+    if s.method == "per-joint" and not per_joint_input:
+        raise ParameterError("method='per-joint' needs G0, W1, W2 given per joint (diagonal)")
+    nmeas = 1 if structure == "prefilter" else 2
+    full = s.uncertainty == "full"
+    if s.method == "mimo" or not per_joint_input:
+        plant = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance)
+        _check_mimo_inputs(plant, n)
+        index = np.zeros(n, int) if full else np.arange(n)
+        subs = [_Subproblem(_ss_arrays(plant), nmeas * n, n, n, index)]
+        return _Problem(n, structure, nmeas, subs, [(subs, 1 if full else n)], plant, True)
+    G0t, W1t, W2t = (_per_joint_tfs(x, nm, n) for x, nm in ((G0, "G0"), (W1, "W1"), (W2, "W2")))
+    _check_diagonal_inputs(G0t, W1t, W2t, weights, structure)
+    Dyt: tuple[control.TransferFunction | None, ...] = (None,) * n
+    if disturbance is not None:
+        Dyt = _per_joint_tfs(disturbance, "disturbance", n)
+        for j, dj in enumerate(Dyt):
+            assert dj is not None
+            _check_stable(
+                dj, f"disturbance path of joint {j + 1}", "the disturbance path must be stable"
+            )
+    subs = []
+    for j in range(n):
+        P = build_augmented_plant(
+            G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure, Dyt[j]
+        )
+        subs.append(_Subproblem(_ss_arrays(P), nmeas, 1, 1, np.zeros(1, int)))
+    groups = [(subs, 1)] if full else [([sub], 1) for sub in subs]
+    ins, outs = _signal_names(n, structure, disturbance is not None)
+    plant = control.ss(
+        *_stack_joints([sub.mats for sub in subs]),
+        inputs=ins,
+        outputs=outs,
+        name=f"P_{structure}",
+    )
+    return _Problem(n, structure, nmeas, subs, groups, plant, False)
+
+
+@dataclass
+class _Solved:
+    final: list[HinfSolution]
+    d_of_sub: list[Array]
+    dk_gammas: tuple[float, ...]
+    plain_s: float
+    dscale_s: float
+
+
+def _solve(prob: _Problem, s: SynthesisSettings) -> _Solved:
+    """Plain solves and D–K per group, then the optional reduction of every subproblem."""
+    plain_s = dscale_s = 0.0
+    d_of_sub: list[Array] = []
+    histories: list[list[float]] = []
+    for group, n_d in prob.groups:
+        d, hist, tp, tdk = _solve_group(
+            group,
+            n_d,
+            dscale=s.dscale,
+            omega=s.omega_grid(),
+            d_bounds=s.d_bounds,
+            dk_max_iter=s.dk_max_iter,
+            dk_tol=s.dk_tol,
+            hinf_kw=s.hinf(),
+        )
+        plain_s += tp
+        dscale_s += tdk
+        histories.append(hist)
+        d_of_sub.extend(d[sub.d_index] for sub in group)
+    final: list[HinfSolution] = []
+    for sub, dd in zip(prob.subs, d_of_sub, strict=True):
+        assert sub.sol is not None
+        sol = sub.sol
+        if s.reduce_order is not None:
+            sol = _reverify_reduced(sub, dd, sol, s.reduce_order, s.verify_tol, s.stability_tol)
+        final.append(sol)
+    # D-K histories: pad to the longest one with the last value, combine with max over groups.
+    length = max(len(h) for h in histories)
+    dk_gammas = tuple(max(h[min(i, len(h) - 1)] for h in histories) for i in range(length))
+    return _Solved(final, d_of_sub, dk_gammas, plain_s, dscale_s)
+
+
+@dataclass
+class _Checked:
+    K: control.StateSpace
+    mats: Matrices
+    plain_norms: list[float]
+    n11: float
+    pole: float
+    verified: float
+    gamma: float
+
+
+def _assemble_and_check(prob: _Problem, sv: _Solved, s: SynthesisSettings) -> _Checked:
+    """The n x n compensator, its unscaled norms, and the independent check of the stacked loop.
+
+    The stacked closed loop is block diagonal, so its norms are the largest per-joint ones;
+    stability of the assembled ``n x n`` loop is rechecked.
+    """
+    n, structure = prob.n, prob.structure
+    if prob.mimo:
+        sol = sv.final[0]
+        mats: Matrices = (sol.A, sol.B, sol.C, sol.D)
+    else:
+        mats = _assemble_K(sv.final, structure, n)
+    in_names, out_names = _k_names(n, structure)
+    K = control.ss(*mats, inputs=list(in_names), outputs=list(out_names), name=f"K_{structure}")
+    plain_norms, n11s = [], []
+    for sub, sol in zip(prob.subs, sv.final, strict=True):
+        cl = closed_loop(sub.mats, (sol.A, sol.B, sol.C, sol.D), sub.nmeas, sub.ncon)
+        plain_norms.append(hinf_norm(*cl)[0])
+        k = sub.n_unc
+        n11s.append(hinf_norm(cl[0], cl[1][:, :k], cl[2][:k], cl[3][:k, :k])[0])
+    Acl = closed_loop(_ss_arrays(prob.plant), mats, prob.nmeas * n, n)[0]
+    pole = float(np.linalg.eigvals(Acl).real.max())
+    verified = max(sol.verified_norm for sol in sv.final)
+    gamma = max(sol.gamma for sol in sv.final)
+    if pole >= -s.stability_tol or not verified <= gamma * (1.0 + s.verify_tol):
+        raise VerificationError(
+            f"the assembled {n}x{n} closed loop failed the final check (max pole real part "
+            f"{pole:.3g}, norm {verified:.6g} vs gamma {gamma:.6g}); increase gamma_tol"
+        )
+    return _Checked(K, mats, plain_norms, max(n11s), pole, verified, gamma)
+
+
+def _joint_results(prob: _Problem, sv: _Solved, ck: _Checked) -> tuple[JointSynthesis, ...]:
+    if prob.mimo:
+        return ()
+    kin = ["r", "q"] if prob.structure == "two-dof" else ["r"]
+    items = []
+    for j, (sub, sol, dd) in enumerate(zip(prob.subs, sv.final, sv.d_of_sub, strict=True)):
+        assert sub.plain is not None
+        items.append(
+            JointSynthesis(
+                joint=j,
+                K=control.ss(sol.A, sol.B, sol.C, sol.D, inputs=kin, outputs=["yr"]),
+                gamma=sol.gamma,
+                gamma_opt=sol.gamma_opt,
+                gamma_plain=sub.plain.gamma,
+                gamma_plain_opt=sub.plain.gamma_opt,
+                verified_norm=sol.verified_norm,
+                plain_norm=ck.plain_norms[j],
+                d=float(dd[0]),
+                order=sol.order,
+                controller_poles=sol.controller_poles,
+                closed_loop_max_real_pole=sol.closed_loop_max_real_pole,
+                n_solves=sub.n_solves,
+            )
+        )
+    return tuple(items)
+
+
 def synthesize(
     G0: Any,
     W1: Any,
@@ -233,21 +522,9 @@ def synthesize(
     weights: PerformanceWeights,
     structure: str = "two-dof",
     *,
-    gamma_tol: float = 0.01,
-    bisect_tol: float = 1e-3,
-    verify_tol: float = 1e-3,
-    stability_tol: float = 1e-10,
-    gamma_max: float = 1e12,
-    max_retries: int = 4,
-    dscale: bool = True,
-    uncertainty: str = "full",
-    dk_max_iter: int = 6,
-    dk_tol: float = 0.01,
-    d_bounds: tuple[float, float] = (1e-3, 1e3),
-    omega: Array | None = None,
-    method: str = "auto",
-    reduce_order: int | None = None,
     disturbance: Any = None,
+    settings: SynthesisSettings | None = None,
+    **options: Any,
 ) -> SynthesisResult:
     """Synthesize the robustifying compensator ``K`` (verified, optionally D-scaled).
 
@@ -263,38 +540,6 @@ def synthesize(
         ``M``, ``We``, ``Wu`` (the paper's: :func:`scara_robust.cases.sr60.paper_weights`).
     structure : {"prefilter", "two-dof"}, optional
         ``y_r = K r`` or ``y_r = K [r; q]``.
-    gamma_tol : float, optional
-        Suboptimality of the returned controller: ``gamma = (1 + gamma_tol) gamma_opt`` (1 %
-        by default, for well-conditioned Riccati solutions).
-    bisect_tol : float, optional
-        Relative accuracy of the gamma bisection.
-    verify_tol : float, optional
-        Relative slack of the independent norm check (``verified_norm <= gamma (1+verify_tol)``).
-    stability_tol : float, optional
-        Closed-loop poles must have real parts below ``-stability_tol``.
-    gamma_max : float, optional
-        Levels above this are not tried (:class:`InfeasibleSynthesisError` if none is achieved).
-    max_retries : int, optional
-        Retries at slightly larger gamma if a final controller fails verification.
-    dscale : bool, optional
-        Run the D–K iteration after the plain problem; ``False`` gives the paper's plain problem.
-    uncertainty : {"full", "diagonal"}, optional
-        Structure of ``Δ``: one full block (one shared ``d``) or one scalar per joint (one ``d``
-        per joint). Used by the D-scaling only.
-    dk_max_iter : int, optional
-        Largest number of D–K iterations after the plain solve.
-    dk_tol : float, optional
-        The iteration stops when gamma improves by less than this fraction.
-    d_bounds : (float, float), optional
-        Range searched for ``d``.
-    omega : ndarray, optional
-        Frequency grid [rad/s] of the D step; default ``logspace(-3, 4, 200)``.
-    method : {"auto", "per-joint", "mimo"}, optional
-        ``"auto"`` splits per joint when ``G0``, ``W1``, ``W2`` are given per joint.
-        ``"mimo"`` always solves the stacked ``n x n`` problem.
-    reduce_order : int, optional
-        Balanced truncation of each per-joint controller (of the MIMO controller for
-        ``method="mimo"``) to this order, re-verified.
     disturbance : sequence of SISO weights or n x n LTI, optional
         Beyond the paper: the weighted path ``Dy`` of a disturbance ``wdist`` to the joint
         outputs, ``y = G0 u + W2 wΔ + Dy wdist``, added to the performance inputs
@@ -302,6 +547,11 @@ def synthesize(
         disturbance, so without it nothing asks the two-dof feedback to keep the sensitivity
         small at DC, and it may amplify the gravity mismatch the linearization drops. ``None``
         is the paper's formulation.
+    settings : SynthesisSettings, optional
+        Tolerances and options (defaults: ``SynthesisSettings()``).
+    **options
+        Single fields of :class:`SynthesisSettings` overriding ``settings`` (e.g.
+        ``dscale=False``, ``method="mimo"``, ``reduce_order=8``).
 
     Returns
     -------
@@ -322,211 +572,51 @@ def synthesize(
     """
     t_start = time.perf_counter()
     check_structure(structure)
-    if uncertainty not in ("full", "diagonal"):
-        raise ParameterError(f"uncertainty must be 'full' or 'diagonal', got {uncertainty!r}")
-    if method not in ("auto", "per-joint", "mimo"):
-        raise ParameterError(f"method must be 'auto', 'per-joint' or 'mimo', got {method!r}")
-    if not (0 < d_bounds[0] < 1 < d_bounds[1] and np.isfinite(d_bounds[1])):
-        raise ParameterError(f"d_bounds must satisfy 0 < low < 1 < high < inf, got {d_bounds}")
-    if dk_max_iter < 0 or not (0 <= dk_tol < 1):
-        raise ParameterError("need dk_max_iter >= 0 and 0 <= dk_tol < 1")
-    if not isinstance(weights, PerformanceWeights):
-        raise ParameterError(
-            "weights must be a PerformanceWeights (M, We, Wu per joint); the paper's are "
-            "scara_robust.cases.sr60.paper_weights()."
-        )
-    n = weights.n_joints
-    omega_grid = np.logspace(-3, 4, 200) if omega is None else np.asarray(omega, float)
-    if omega_grid.ndim != 1 or omega_grid.size < 2 or np.any(omega_grid < 0):
-        raise ParameterError("omega must be a 1-D grid of at least 2 non-negative frequencies")
-    hinf_kw: dict[str, Any] = {
-        "gamma_tol": gamma_tol,
-        "bisect_tol": bisect_tol,
-        "verify_tol": verify_tol,
-        "stability_tol": stability_tol,
-        "gamma_max": gamma_max,
-        "max_retries": max_retries,
-    }
-
-    per_joint_input = all(_is_per_joint(x) for x in (G0, W1, W2)) and (
-        disturbance is None or _is_per_joint(disturbance)
-    )
-    use_mimo = method == "mimo" or not per_joint_input
-    if method == "per-joint" and not per_joint_input:
-        raise ParameterError("method='per-joint' needs G0, W1, W2 given per joint (diagonal)")
-
-    # Validate and build the subproblems.
-    nmeas_j = 1 if structure == "prefilter" else 2
-    G0t: tuple[control.TransferFunction, ...] = ()
-    W1t: tuple[control.TransferFunction, ...] = ()
-    W2t: tuple[control.TransferFunction, ...] = ()
-    if per_joint_input:
-        G0t = _per_joint_tfs(G0, "G0", n)
-        W1t = _per_joint_tfs(W1, "W1", n)
-        W2t = _per_joint_tfs(W2, "W2", n)
-        _check_diagonal_inputs(G0t, W1t, W2t, weights, structure)
-    Dyt: tuple[control.TransferFunction | None, ...] = (None,) * n
-    if disturbance is not None and per_joint_input:
-        Dyt = _per_joint_tfs(disturbance, "disturbance", n)
-        for j, dj in enumerate(Dyt):
-            assert dj is not None
-            _check_stable(
-                dj, f"disturbance path of joint {j + 1}", "the disturbance path must be stable"
-            )
-    if use_mimo:
-        plant_mimo = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance)
-        _check_mimo_inputs(plant_mimo, n)
-        subs = [
-            _Sub(
-                _ss_arrays(plant_mimo),
-                nmeas_j * n,
-                n,
-                n,
-                np.zeros(n, int) if uncertainty == "full" else np.arange(n),
-            )
-        ]
-        groups = [(subs, 1 if uncertainty == "full" else n)]
-    else:
-        subs = []
-        for j in range(n):
-            P = build_augmented_plant(
-                G0t[j],
-                W1t[j],
-                W2t[j],
-                weights.M[j],
-                weights.We[j],
-                weights.Wu[j],
-                structure,
-                Dyt[j],
-            )
-            subs.append(_Sub(_ss_arrays(P), nmeas_j, 1, 1, np.zeros(1, int)))
-        groups = [(subs, 1)] if uncertainty == "full" else [([s], 1) for s in subs]
-        ins, outs = _signal_names(n, structure, disturbance is not None)
-        plant_mimo = control.ss(
-            *_stack_joints([s.mats for s in subs]),
-            inputs=ins,
-            outputs=outs,
-            name=f"P_{structure}",
-        )
+    s = _settings(settings, options)
+    prob = _build_problem(G0, W1, W2, weights, structure, disturbance, s)
     t_build = time.perf_counter() - t_start
-
-    t_plain = t_dk = 0.0
-    d_of_sub: list[Array] = []
-    histories: list[list[float]] = []
-    for group_subs, n_d in groups:
-        d, hist, tp, tdk = _solve_group(
-            group_subs,
-            n_d,
-            dscale=dscale,
-            omega=omega_grid,
-            d_bounds=d_bounds,
-            dk_max_iter=dk_max_iter,
-            dk_tol=dk_tol,
-            hinf_kw=hinf_kw,
-        )
-        t_plain += tp
-        t_dk += tdk
-        histories.append(hist)
-        d_of_sub.extend(d[s.d_index] for s in group_subs)
-
-    # Final figures, optional reduction, verification.
+    sv = _solve(prob, s)
     t_v = time.perf_counter()
-    final: list[HinfSolution] = []
-    for s, dd in zip(subs, d_of_sub, strict=True):
-        assert s.sol is not None
-        sol = s.sol
-        if reduce_order is not None:
-            sol = _reverify_reduced(s, dd, sol, reduce_order, verify_tol, stability_tol)
-        final.append(sol)
-    # D-K histories: pad to the longest one with the last value, combine with max over groups.
-    length = max(len(h) for h in histories)
-    dk_gammas = tuple(max(h[min(i, len(h) - 1)] for h in histories) for i in range(length))
-    if use_mimo:
-        sol = final[0]
-        Ka, Kb, Kc, Kd = sol.A, sol.B, sol.C, sol.D
-        dscaling = tuple(float(x) for x in d_of_sub[0])
-    else:
-        Ka, Kb, Kc, Kd = _assemble_K(final, structure, n)
-        dscaling = tuple(float(x[0]) for x in d_of_sub)
-    in_names, out_names = _k_names(n, structure)
-    K = control.ss(
-        Ka, Kb, Kc, Kd, inputs=list(in_names), outputs=list(out_names), name=f"K_{structure}"
-    )
-    # Unscaled norms per subproblem (the stacked closed loop is block diagonal, so its norms
-    # are the largest per-joint ones); stability of the assembled n x n loop is rechecked.
-    plain_norms, n11s = [], []
-    for s_, sol in zip(subs, final, strict=True):
-        cl = closed_loop(s_.mats, (sol.A, sol.B, sol.C, sol.D), s_.nmeas, s_.ncon)
-        plain_norms.append(hinf_norm(*cl)[0])
-        k = s_.n_unc
-        n11s.append(hinf_norm(cl[0], cl[1][:, :k], cl[2][:k], cl[3][:k, :k])[0])
-    plain_norm, n11 = max(plain_norms), max(n11s)
-    Acl = closed_loop(_ss_arrays(plant_mimo), (Ka, Kb, Kc, Kd), nmeas_j * n, n)[0]
-    cl_pole = float(np.linalg.eigvals(Acl).real.max())
-    verified = max(sol.verified_norm for sol in final)
-    gamma = max(sol.gamma for sol in final)
-    if cl_pole >= -stability_tol or not verified <= gamma * (1.0 + verify_tol):
-        raise VerificationError(
-            f"the assembled {n}x{n} closed loop failed the final check (max pole real part "
-            f"{cl_pole:.3g}, norm {verified:.6g} vs gamma {gamma:.6g}); increase gamma_tol"
-        )
-    per_joint: tuple[JointSynthesis, ...] = ()
-    if not use_mimo:
-        items = []
-        for j, (s, sol, dd) in enumerate(zip(subs, final, d_of_sub, strict=True)):
-            assert s.plain is not None
-            kin = ["r", "q"] if structure == "two-dof" else ["r"]
-            items.append(
-                JointSynthesis(
-                    joint=j,
-                    K=control.ss(sol.A, sol.B, sol.C, sol.D, inputs=kin, outputs=["yr"]),
-                    gamma=sol.gamma,
-                    gamma_opt=sol.gamma_opt,
-                    gamma_plain=s.plain.gamma,
-                    gamma_plain_opt=s.plain.gamma_opt,
-                    verified_norm=sol.verified_norm,
-                    plain_norm=plain_norms[j],
-                    d=float(dd[0]),
-                    order=sol.order,
-                    controller_poles=sol.controller_poles,
-                    closed_loop_max_real_pole=sol.closed_loop_max_real_pole,
-                    n_solves=s.n_solves,
-                )
-            )
-        per_joint = tuple(items)
+    ck = _assemble_and_check(prob, sv, s)
+    per_joint = _joint_results(prob, sv, ck)
     t_verify = time.perf_counter() - t_v
-    plain_sols = [s.plain for s in subs if s.plain is not None]
+    Ka, Kb, Kc, Kd = ck.mats
+    plain_sols = [sub.plain for sub in prob.subs if sub.plain is not None]
+    if prob.mimo:
+        dscaling = tuple(float(x) for x in sv.d_of_sub[0])
+    else:
+        dscaling = tuple(float(x[0]) for x in sv.d_of_sub)
     return SynthesisResult(
         structure=structure,
-        K=K,
+        K=ck.K,
         A=Ka,
         B=Kb,
         C=Kc,
         D=Kd,
-        input_names=in_names,
-        output_names=out_names,
-        gamma=float(gamma),
-        gamma_opt=float(max(s.gamma_opt for s in final)),
+        input_names=tuple(ck.K.input_labels),
+        output_names=tuple(ck.K.output_labels),
+        gamma=float(ck.gamma),
+        gamma_opt=float(max(sol.gamma_opt for sol in sv.final)),
         gamma_plain=float(max(p.gamma for p in plain_sols)),
         gamma_plain_opt=float(max(p.gamma_opt for p in plain_sols)),
-        verified_norm=float(verified),
-        plain_norm=float(plain_norm),
-        uncertainty_margin=float(1.0 / n11) if n11 > 0 else float("inf"),
+        verified_norm=float(ck.verified),
+        plain_norm=float(max(ck.plain_norms)),
+        uncertainty_margin=float(1.0 / ck.n11) if ck.n11 > 0 else float("inf"),
         dscaling=dscaling,
-        dk_gammas=dk_gammas,
+        dk_gammas=sv.dk_gammas,
         order=int(Ka.shape[0]),
         controller_poles=eigenvalues(Ka),
-        closed_loop_max_real_pole=cl_pole,
+        closed_loop_max_real_pole=ck.pole,
         per_joint=per_joint,
-        method="mimo" if use_mimo else "per-joint",
-        uncertainty=uncertainty,
-        plant=plant_mimo,
-        gamma_tol=gamma_tol,
-        verify_tol=verify_tol,
+        method="mimo" if prob.mimo else "per-joint",
+        uncertainty=s.uncertainty,
+        plant=prob.plant,
+        gamma_tol=s.gamma_tol,
+        verify_tol=s.verify_tol,
         timings=SynthesisTimings(
             build_s=t_build,
-            plain_s=t_plain,
-            dscale_s=t_dk,
+            plain_s=sv.plain_s,
+            dscale_s=sv.dscale_s,
             verify_s=t_verify,
             total_s=time.perf_counter() - t_start,
         ),
@@ -534,7 +624,12 @@ def synthesize(
 
 
 def _reverify_reduced(
-    s: _Sub, dd: Array, sol: HinfSolution, order: int, verify_tol: float, stability_tol: float
+    s: _Subproblem,
+    dd: Array,
+    sol: HinfSolution,
+    order: int,
+    verify_tol: float,
+    stability_tol: float,
 ) -> HinfSolution:
     if order < 0:
         raise ParameterError(f"reduce_order must be >= 0, got {order}")

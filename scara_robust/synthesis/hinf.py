@@ -18,8 +18,10 @@ Sign convention: ``u = K y`` (python-control's ``lft``, SLICOT's convention), no
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -29,6 +31,7 @@ from numpy.typing import NDArray
 from ..errors import InfeasibleSynthesisError, ParameterError, SynthesisError, VerificationError
 
 __all__ = [
+    "HinfSettings",
     "HinfSolution",
     "check_regularity",
     "closed_loop",
@@ -439,20 +442,179 @@ class _Problem:
         return K, rcond, norm, pole
 
 
+@dataclass(frozen=True)
+class HinfSettings:
+    """Tolerances of :func:`hinfsyn` (documented defaults).
+
+    Attributes
+    ----------
+    gamma_tol : float
+        Suboptimality of the returned controller: it is computed at
+        ``(1 + gamma_tol) * gamma_opt``. About 1 % keeps the Riccati solutions well conditioned;
+        0 asks for the bisection optimum itself.
+    bisect_tol : float
+        Relative width at which the bisection stops (``gamma_opt / gamma_lower - 1``), > 0.
+    verify_tol : float
+        A level counts as achieved when the independently computed closed-loop norm is at most
+        ``gamma * (1 + verify_tol)``.
+    stability_tol : float
+        Every closed-loop pole must have a real part below ``-stability_tol``.
+    gamma_max : float
+        Largest level tried; if even that is not achieved the problem is declared infeasible.
+    max_retries : int
+        If the controller at the final level fails verification, the level is multiplied by
+        ``1 + max(gamma_tol, bisect_tol)`` and the solve repeated up to this many times.
+    rank_tol : float
+        Tolerance of the ``D12``/``D21`` rank checks (:func:`check_regularity`).
+    """
+
+    gamma_tol: float = 0.01
+    bisect_tol: float = 1e-3
+    verify_tol: float = 1e-3
+    stability_tol: float = 1e-10
+    gamma_max: float = 1e12
+    max_retries: int = 4
+    rank_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name in ("gamma_tol", "bisect_tol", "verify_tol"):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and val >= 0):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {val!r}")
+        if self.bisect_tol <= 0:
+            raise ParameterError("bisect_tol must be > 0")
+
+
+def _hinf_settings(settings: HinfSettings | None, options: dict[str, Any]) -> HinfSettings:
+    base = HinfSettings() if settings is None else settings
+    known = {f.name for f in dataclasses.fields(HinfSettings)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ParameterError(
+            f"unknown hinfsyn option(s) {', '.join(unknown)}; the options are the fields of "
+            f"HinfSettings: {', '.join(sorted(known))}"
+        )
+    return dataclasses.replace(base, **options) if options else base
+
+
+def _plant_matrices(plant: control.StateSpace | Matrices, nmeas: int, ncon: int) -> Matrices:
+    if isinstance(plant, control.StateSpace):
+        mats: Matrices = (
+            np.asarray(plant.A, float),
+            np.asarray(plant.B, float),
+            np.asarray(plant.C, float),
+            np.asarray(plant.D, float),
+        )
+    else:
+        mats = tuple(np.atleast_2d(np.asarray(x, float)) for x in plant)  # type: ignore[assignment]
+    A, B, C, _ = mats
+    if A.shape[0] == 0:
+        raise ParameterError("the generalized plant has no states; add the weights' dynamics")
+    if not (0 < ncon < B.shape[1] and 0 < nmeas < C.shape[0]):
+        raise ParameterError(
+            f"need 0 < ncon < inputs ({B.shape[1]}) and 0 < nmeas < outputs ({C.shape[0]}); "
+            f"got ncon={ncon}, nmeas={nmeas}"
+        )
+    if not all(np.all(np.isfinite(x)) for x in mats):
+        raise ParameterError("the generalized plant has non-finite entries")
+    return mats
+
+
+def _start_level(prob: _Problem, gamma_hint: float | None) -> tuple[float, float]:
+    """``(start, floor)``: where the bracketing walk starts and the ``‖D11‖`` floor."""
+    A, B, C, D = prob.plant
+    nmeas, ncon = prob.nmeas, prob.ncon
+    if gamma_hint is not None and np.isfinite(gamma_hint) and gamma_hint > 0:
+        start = float(gamma_hint)
+    elif np.linalg.eigvals(A).real.max() < 0:
+        p1 = C.shape[0] - nmeas
+        m1 = B.shape[1] - ncon
+        start = 1.01 * max(hinf_norm(A, B[:, :m1], C[:p1], D[:p1, :m1])[0], 1e-6)
+    else:
+        start = 1.0
+    d11 = D[: C.shape[0] - nmeas, : B.shape[1] - ncon]
+    floor = float(np.linalg.norm(d11, 2)) if d11.size else 0.0
+    return max(start, 2.0 * floor), floor
+
+
+def _witnessed(prob: _Problem, level: float) -> float | None:
+    # A controller verified at ``level`` with closed-loop norm ``nu`` witnesses every level
+    # >= nu: the bracket shrinks to the norm actually reached, not just to level.
+    out = prob.achieved(level)
+    return None if out is None else min(level, out[2])
+
+
+_RELAX = (
+    "relax the performance weights (smaller We/Wu gains) or the cover (smaller W1, W2), or raise "
+    "gamma_max"
+)
+
+
+def _bracket(prob: _Problem, start: float, floor: float, gamma_max: float) -> tuple[float, float]:
+    """``(lo, hi)``: a level not achieved and a witnessed one.
+
+    Walks from the start with 5 % steps, squaring the step factor after every step (up to a
+    factor 2): cheap when the start (a hint, or the witnessed norm) is close.
+    """
+    step = 1.05
+    got = _witnessed(prob, start)
+    if got is not None:
+        hi, lo = got, floor
+        while True:  # walk down until a level is not achieved
+            cand = hi / step
+            if cand <= floor or cand < 1e-12 * start:
+                break
+            got = _witnessed(prob, cand)
+            if got is None:
+                lo = cand
+                break
+            hi = got
+            step = min(step * step, 2.0)
+        return lo, hi
+    lo, level = start, start * step
+    while True:  # walk up until a level is achieved
+        if level > gamma_max:
+            raise InfeasibleSynthesisError(
+                "no controller achieves a closed-loop H-infinity norm <= gamma_max = "
+                f"{gamma_max:.6g} (largest level tried {lo:.6g}); {_RELAX}"
+            )
+        got = _witnessed(prob, level)
+        if got is not None:
+            return lo, got
+        step = min(step * step, 2.0)
+        lo, level = level, level * step
+
+
+def _optimum(prob: _Problem, s: HinfSettings, gamma_hint: float | None) -> tuple[float, float]:
+    """``(gamma_opt, lower)`` by bracketing then geometric bisection on the verified predicate."""
+    start, floor = _start_level(prob, gamma_hint)
+    lo, hi = _bracket(prob, start, floor, s.gamma_max)
+    lo = min(max(lo, hi * 1e-12), hi)
+    lower = lo
+    while hi / lo - 1.0 > s.bisect_tol:
+        mid = float(np.sqrt(lo * hi))
+        got = _witnessed(prob, mid)
+        if got is None:
+            lo = lower = mid
+        else:
+            hi = max(got, lo)
+    if hi > s.gamma_max:
+        raise InfeasibleSynthesisError(
+            f"the optimal closed-loop H-infinity norm is about {hi:.6g} > gamma_max = "
+            f"{s.gamma_max:.6g}; {_RELAX}"
+        )
+    return hi, lower
+
+
 def hinfsyn(
     plant: control.StateSpace | Matrices,
     nmeas: int,
     ncon: int,
     *,
     gamma: float | None = None,
-    gamma_tol: float = 0.01,
-    bisect_tol: float = 1e-3,
-    verify_tol: float = 1e-3,
-    stability_tol: float = 1e-10,
-    gamma_max: float = 1e12,
     gamma_hint: float | None = None,
-    max_retries: int = 4,
-    rank_tol: float = 1e-9,
+    settings: HinfSettings | None = None,
+    **options: Any,
 ) -> HinfSolution:
     """H-infinity synthesis with a verified gamma iteration.
 
@@ -465,27 +627,14 @@ def hinfsyn(
         Number of measurements and of control inputs.
     gamma : float, optional
         If given, skip the optimization and return a controller for this level (verified).
-    gamma_tol : float, optional
-        Suboptimality of the returned controller: it is computed at
-        ``(1 + gamma_tol) * gamma_opt``. About 1 % keeps the Riccati solutions well conditioned;
-        0 asks for the bisection optimum itself.
-    bisect_tol : float, optional
-        Relative width at which the bisection stops (``gamma_opt / gamma_lower - 1``).
-    verify_tol : float, optional
-        A level counts as achieved when the independently computed closed-loop norm is at most
-        ``gamma * (1 + verify_tol)``.
-    stability_tol : float, optional
-        Every closed-loop pole must have a real part below ``-stability_tol``.
-    gamma_max : float, optional
-        Largest level tried; if even that is not achieved the problem is declared infeasible.
     gamma_hint : float, optional
         Starting guess of the bracketing search (for warm starts); by default the open-loop
         norm of the plant if the plant is stable, else 1.
-    max_retries : int, optional
-        If the controller at the final level fails verification, the level is multiplied by
-        ``1 + max(gamma_tol, bisect_tol)`` and the solve repeated up to this many times.
-    rank_tol : float, optional
-        Tolerance of the ``D12``/``D21`` rank checks (:func:`check_regularity`).
+    settings : HinfSettings, optional
+        Tolerances (defaults: ``HinfSettings()``).
+    **options
+        Single fields of :class:`HinfSettings` overriding ``settings`` (e.g.
+        ``gamma_tol=0.0``, ``gamma_max=1e4``).
 
     Returns
     -------
@@ -505,120 +654,24 @@ def hinfsyn(
         When the final controller fails the independent check after ``max_retries`` retries.
     """
     t0 = time.perf_counter()
-    if isinstance(plant, control.StateSpace):
-        mats: Matrices = (
-            np.asarray(plant.A, float),
-            np.asarray(plant.B, float),
-            np.asarray(plant.C, float),
-            np.asarray(plant.D, float),
-        )
-    else:
-        mats = tuple(np.atleast_2d(np.asarray(x, float)) for x in plant)  # type: ignore[assignment]
-    A, B, C, D = mats
-    if A.shape[0] == 0:
-        raise ParameterError("the generalized plant has no states; add the weights' dynamics")
-    if not (0 < ncon < B.shape[1] and 0 < nmeas < C.shape[0]):
-        raise ParameterError(
-            f"need 0 < ncon < inputs ({B.shape[1]}) and 0 < nmeas < outputs ({C.shape[0]}); "
-            f"got ncon={ncon}, nmeas={nmeas}"
-        )
-    for name, val in (
-        ("gamma_tol", gamma_tol),
-        ("bisect_tol", bisect_tol),
-        ("verify_tol", verify_tol),
-    ):
-        if not (np.isfinite(val) and val >= 0):
-            raise ParameterError(f"{name} must be a finite number >= 0, got {val!r}")
-    if bisect_tol <= 0:
-        raise ParameterError("bisect_tol must be > 0")
-    if not all(np.all(np.isfinite(x)) for x in mats):
-        raise ParameterError("the generalized plant has non-finite entries")
-    check_regularity(mats, nmeas, ncon, rank_tol=rank_tol)
-    prob = _Problem(mats, nmeas, ncon, verify_tol, stability_tol)
-
-    lower = 0.0
+    s = _hinf_settings(settings, options)
+    mats = _plant_matrices(plant, nmeas, ncon)
+    check_regularity(mats, nmeas, ncon, rank_tol=s.rank_tol)
+    prob = _Problem(mats, nmeas, ncon, s.verify_tol, s.stability_tol)
     if gamma is not None:
         if not (np.isfinite(gamma) and gamma > 0):
             raise ParameterError(f"gamma must be a positive finite number, got {gamma!r}")
-        hi = float(gamma)
-        if prob.achieved(hi) is None:
+        if prob.achieved(float(gamma)) is None:
             raise InfeasibleSynthesisError(
-                f"no verified controller at the requested gamma = {hi:.6g}; increase gamma or "
-                "call without gamma to let the bisection find the optimum"
+                f"no verified controller at the requested gamma = {gamma:.6g}; increase gamma "
+                "or call without gamma to let the bisection find the optimum"
             )
-        gamma_target = hi
+        gamma_opt, lower, target = float(gamma), 0.0, float(gamma)
     else:
-        # Bracket: find an achieved level hi and a non-achieved level lo.
-        if gamma_hint is not None and np.isfinite(gamma_hint) and gamma_hint > 0:
-            start = float(gamma_hint)
-        elif np.linalg.eigvals(A).real.max() < 0:
-            p1 = C.shape[0] - nmeas
-            m1 = B.shape[1] - ncon
-            start = 1.01 * max(hinf_norm(A, B[:, :m1], C[:p1], D[:p1, :m1])[0], 1e-6)
-        else:
-            start = 1.0
-        d11 = D[: C.shape[0] - nmeas, : B.shape[1] - ncon]
-        floor = float(np.linalg.norm(d11, 2)) if d11.size else 0.0
-        start = max(start, 2.0 * floor)
-
-        def witnessed(level: float) -> float | None:
-            # A controller verified at ``level`` with closed-loop norm ``nu`` witnesses every
-            # level >= nu: the bracket shrinks to the norm actually reached, not just to level.
-            out = prob.achieved(level)
-            return None if out is None else min(level, out[2])
-
-        # Walk from the start with 5 % steps, squaring the step factor after every step (up to
-        # a factor 2): cheap when the start (a hint, or the witnessed norm) is close.
-        step = 1.05
-        got = witnessed(start)
-        if got is not None:
-            hi, lo = got, floor
-            while True:  # walk down until a level is not achieved
-                cand = hi / step
-                if cand <= floor or cand < 1e-12 * start:
-                    break
-                got = witnessed(cand)
-                if got is None:
-                    lo = cand
-                    break
-                hi = got
-                step = min(step * step, 2.0)
-        else:
-            lo, level = start, start * step
-            while True:  # walk up until a level is achieved
-                if level > gamma_max:
-                    raise InfeasibleSynthesisError(
-                        f"no controller achieves a closed-loop H-infinity norm <= "
-                        f"gamma_max = {gamma_max:.6g} (largest level tried {lo:.6g}); relax the "
-                        "performance weights (smaller We/Wu gains) or the cover (smaller W1, W2), "
-                        "or raise gamma_max"
-                    )
-                got = witnessed(level)
-                if got is not None:
-                    hi = got
-                    break
-                step = min(step * step, 2.0)
-                lo, level = level, level * step
-        lo = min(max(lo, hi * 1e-12), hi)
-        lower = lo
-        while hi / lo - 1.0 > bisect_tol:
-            mid = float(np.sqrt(lo * hi))
-            got = witnessed(mid)
-            if got is None:
-                lo = lower = mid
-            else:
-                hi = max(got, lo)
-        if hi > gamma_max:
-            raise InfeasibleSynthesisError(
-                f"the optimal closed-loop H-infinity norm is about {hi:.6g} > gamma_max = "
-                f"{gamma_max:.6g}; relax the performance weights (smaller We/Wu gains) or the "
-                "cover (smaller W1, W2), or raise gamma_max"
-            )
-        gamma_target = hi * (1.0 + gamma_tol)
-
-    gamma_opt = hi
-    level = gamma_target
-    for _ in range(max_retries + 1):
+        gamma_opt, lower = _optimum(prob, s, gamma_hint)
+        target = gamma_opt * (1.0 + s.gamma_tol)
+    level = target
+    for _ in range(s.max_retries + 1):
         out = prob.achieved(level)
         if out is not None:
             K, rcond, norm, pole = out
@@ -637,9 +690,9 @@ def hinfsyn(
                 n_solves=prob.n_solves,
                 solve_time_s=time.perf_counter() - t0,
             )
-        level *= 1.0 + max(gamma_tol, bisect_tol)
+        level *= 1.0 + max(s.gamma_tol, s.bisect_tol)
     raise VerificationError(
-        f"the controller at gamma = {gamma_target:.6g} (and {max_retries} larger levels) failed "
+        f"the controller at gamma = {target:.6g} (and {s.max_retries} larger levels) failed "
         "the independent check (internal stability and ab13dd norm <= gamma); increase "
         "gamma_tol or max_retries, or rescale the plant"
     )
