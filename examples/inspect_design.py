@@ -15,6 +15,7 @@ import sys
 import matplotlib
 
 matplotlib.use("Agg")
+import control
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -41,18 +42,17 @@ def main(argv: list[str] | None = None) -> int:
         mag = np.abs(a(1j * omega) * b(1j * omega))
         print(f"  joint {k + 1}: " + ", ".join(f"{m:.4f}" for m in mag))
 
+    # singular values through python-control (SISO: the magnitude)
     w = np.logspace(-3, 3, 400)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for k, (a, b) in enumerate(zip(W1, W2, strict=True)):
-        axes[0].loglog(w, np.abs(a(1j * w) * b(1j * w)), label=f"joint {k + 1}")
-    axes[0].set(xlabel="omega [rad/s]", ylabel="|W1,kk W2,kk|", title="cover bound")
-    axes[0].legend()
-    for s, c in d.controllers.items():
-        K = c.statespace()
-        sv = [np.linalg.svd(K(1j * x), compute_uv=False).max() for x in w]
-        axes[1].loglog(w, sv, label=s)
-    axes[1].set(xlabel="omega [rad/s]", ylabel="largest singular value", title="compensators K")
-    axes[1].legend()
+    covers = [a * b for a, b in zip(W1, W2, strict=True)]
+    control.singular_values_plot(
+        covers, w, ax=axes[0], label=[f"joint {k + 1}" for k in range(len(covers))]
+    )
+    axes[0].set_title("cover bound |W1,kk W2,kk|")
+    Ks = [c.statespace() for c in d.controllers.values()]
+    control.singular_values_plot(Ks, w, ax=axes[1], label=list(d.controllers))
+    axes[1].set_title("compensators K: singular values")
     fig.tight_layout()
     fig.savefig(args.png, dpi=110)
     print(f"figure written to {args.png}")
