@@ -55,6 +55,10 @@ class FamilyStyle:
             raise RenderError("line_px and oversample must be whole numbers >= 1.")
 
 
+#: Longest run of samples per pixel column that :func:`_reduce_columns` gathers into a block.
+_GATHER_MAX = 6
+
+
 def _transformed(values: NDArray[np.float64], log: bool) -> NDArray[np.float64]:
     """``values`` in the axis's linear display units: ``log10`` on a log axis (NaN if <= 0)."""
     if not log:
@@ -67,6 +71,31 @@ def _span_units(x: ArrayLike, lim: tuple[float, float], log: bool) -> NDArray[np
     """``x`` in units of the axis span: 0 at ``lim[0]``, 1 at ``lim[1]``."""
     lo, hi = _transformed(np.asarray(lim, dtype=float), log)
     return (_transformed(np.asarray(x, dtype=float), log) - lo) / (hi - lo)
+
+
+def _reduce_columns(
+    samples: NDArray[np.float64], starts: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Min and max along axis 1 of ``samples`` over the runs beginning at ``starts``.
+
+    ``np.minimum.reduceat`` pays a call per run and curve: when every run is short (sparse data,
+    a few samples per pixel column) the runs are gathered into a padded ``(V, S, m)`` block
+    instead (the last sample of a run repeated) and reduced along its short axis.
+    """
+    lengths = np.diff(np.r_[starts, samples.shape[1]])
+    longest = int(lengths.max())
+    if longest == 1:
+        return samples, samples
+    if longest > _GATHER_MAX:
+        return np.minimum.reduceat(samples, starts, 1), np.maximum.reduceat(samples, starts, 1)
+    pos = starts[:, None] + np.minimum(np.arange(longest), lengths[:, None] - 1)
+    block = np.take(samples, pos.T.ravel(), axis=1)  # run element i of every run, then i + 1
+    parts = np.split(block, longest, axis=1)
+    lo, hi = parts[0].copy(), parts[0].copy()
+    for part in parts[1:]:
+        np.minimum(lo, part, out=lo)
+        np.maximum(hi, part, out=hi)
+    return lo, hi
 
 
 def column_extents(
@@ -101,27 +130,29 @@ def column_extents(
     step = np.where(u[k1] > u[k], u[k1] - u[k], 1.0)
     w = np.clip((edges - u[k]) / step, 0.0, 1.0)
     w = w.reshape((1, -1) + (1,) * (curves.ndim - 2))
-    at_edges = _transformed(curves[:, k], log) * (1.0 - w) + _transformed(curves[:, k1], log) * w
+    left = _transformed(np.take(curves, k, axis=1), log)  # take: much faster than [:, k]
+    at_edges = left + (_transformed(np.take(curves, k1, axis=1), log) - left) * w
     at_edges[:, (edges < u[0]) | (edges > u[-1])] = np.nan
     lo = np.fmin(at_edges[:, :-1], at_edges[:, 1:])
     hi = np.fmax(at_edges[:, :-1], at_edges[:, 1:])
     col = np.floor(u * n_columns).astype(np.int64)
     col[u == 1.0] = n_columns - 1  # the right end belongs to the last column
-    inside = (col >= 0) & (col < n_columns)
-    if np.any(inside):
-        idx = np.flatnonzero(inside)
-        cols = col[idx]
-        samples = curves if idx.size == u.size else curves[:, idx]
-        starts = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
-        which = cols[starts]
-        # every column holds samples (dense data): a slice, not a fancy index
-        sel = slice(None) if which.size == n_columns else which
-        # reduced in data units, then transformed (log10 is monotone); a column holding a NaN
-        # sample keeps only its edge values (fmin/fmax ignore the NaN)
-        sample_lo = _transformed(np.minimum.reduceat(samples, starts, 1), log)
-        sample_hi = _transformed(np.maximum.reduceat(samples, starts, 1), log)
-        lo[:, sel] = np.fmin(lo[:, sel], sample_lo)
-        hi[:, sel] = np.fmax(hi[:, sel], sample_hi)
+    idx = np.flatnonzero((col >= 0) & (col < n_columns))
+    if idx.size == 0:
+        return lo, hi
+    cols = col[idx]
+    samples = curves if idx.size == u.size else np.take(curves, idx, axis=1)
+    starts = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
+    which = cols[starts]
+    # reduced in data units, then transformed (log10 is monotone); a column holding a NaN
+    # sample keeps only its edge values (np.minimum propagates the NaN, np.fmin ignores it)
+    sample_lo, sample_hi = (_transformed(v, log) for v in _reduce_columns(samples, starts))
+    if which.size == n_columns:  # every column holds samples (dense data): in place
+        np.fmin(lo, sample_lo, out=lo)
+        np.fmax(hi, sample_hi, out=hi)
+    else:  # np.take: a fancy index along axis 1 copies element by element
+        lo[:, which] = np.fmin(np.take(lo, which, axis=1), sample_lo)
+        hi[:, which] = np.fmax(np.take(hi, which, axis=1), sample_hi)
     return lo, hi
 
 
@@ -179,7 +210,10 @@ def extents_image(
     image = np.empty((height, width, 4))
     for ch in range(3):
         image[..., ch] = accumulate(rgb[v_idx, ch]) * inverse  # mean colour of the curves
-    image[..., 3] = 1.0 - np.power(1.0 - style.alpha, np.maximum(count, 0.0))
+    # 1 - (1 - alpha)^count from a table of the possible counts
+    image[..., 3] = (
+        1.0 - np.power(1.0 - style.alpha, np.arange(n_curves + 1))[np.rint(count).astype(np.int64)]
+    )
     return image
 
 
