@@ -18,11 +18,11 @@ import control
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullLocator
 
 from ..cover import CoverResponse, CoverResult, cover_response
 from ..lti.tf import TFCoeffs
-from .figures import axes_figure, new_figure, panel_grid, save_figure
+from .figures import axes_figure, fix_ticks, label_outer_x, new_figure, panel_grid, save_figure
 from .raster import FamilyStyle, draw_family
 
 __all__ = ["CoverFigureSettings", "cover_figure", "plot_cover", "plot_cover_response"]
@@ -63,12 +63,12 @@ class CoverFigureSettings:
     family: FamilyStyle = field(default_factory=lambda: FamilyStyle(alpha=0.35, line_px=1))
 
 
-def _log_axes(ax: Axes) -> None:
-    """Log-log axes with decade ticks and no minor ticks (each tick is costly to draw)."""
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_locator(LogLocator(base=10.0, numticks=8))
+def _decade_ticks(ax: Axes, y_log: bool) -> None:
+    """Decade ticks on the log axes of ``ax`` (limits set), no minor ticks (each tick is
+    costly to draw), plain-text labels; a linear y axis gets a few round ticks."""
+    decades = LogLocator(base=10.0, numticks=8)
+    fix_ticks(ax, decades, decades if y_log else MaxNLocator(nbins=6))
+    for axis in (ax.xaxis, ax.yaxis) if y_log else (ax.xaxis,):
         axis.set_major_formatter(FuncFormatter(_decade_label))
         axis.set_minor_locator(NullLocator())
 
@@ -79,9 +79,11 @@ def _joint_panel(ax: Axes, data: CoverResponse, k: int, style: FamilyStyle, lege
     positive = errors[errors > 0]
     lo = max(float(positive.min()) if positive.size else 1e-6, 1e-6)
     hi = max(float(data.bound[:, k].max()), float(positive.max()) if positive.size else 1.0)
-    _log_axes(ax)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlim(float(w[0]), float(w[-1]))
     ax.set_ylim(lo / 2, hi * 2)
+    _decade_ticks(ax, y_log=True)
     draw_family(ax, w, errors, np.tile(_GREY, (errors.shape[0], 1)), style=style)
     ax.plot([], [], color="0.6", lw=0.8, label="|E_i,kk| (members)")
     ax.plot(
@@ -97,7 +99,6 @@ def _joint_panel(ax: Axes, data: CoverResponse, k: int, style: FamilyStyle, lege
     if data.paper is not None:
         ax.plot(w, data.paper[:, k], "--", color="k", lw=1, label="paper |W₁ W₂|", zorder=2)
     ax.set_title(f"joint {k + 1}", y=1.0)
-    ax.set_xlabel("ω [rad/s]")
     ax.grid(True, which="major", alpha=0.3)
     if legend:
         ax.legend(fontsize=7, loc="lower right")
@@ -106,15 +107,12 @@ def _joint_panel(ax: Axes, data: CoverResponse, k: int, style: FamilyStyle, lege
 def _ratio_panel(ax: Axes, data: CoverResponse) -> None:
     w = data.omega
     ax.set_xscale("log")
-    ax.xaxis.set_major_locator(LogLocator(base=10.0, numticks=8))
-    ax.xaxis.set_major_formatter(FuncFormatter(_decade_label))
-    ax.xaxis.set_minor_locator(NullLocator())
     ax.plot(w, data.max_ratio, color="tab:green")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     ax.set_title("max over members of σ̄(W₂⁻¹ Eᵢ W₁⁻¹)  (≤ 1: covered)", y=1.0)
-    ax.set_xlabel("ω [rad/s]")
     ax.set_xlim(float(w[0]), float(w[-1]))
     ax.set_ylim(0, max(1.1, float(np.nanmax(data.max_ratio)) * 1.05))
+    _decade_ticks(ax, y_log=False)
     ax.grid(True, which="major", alpha=0.3)
 
 
@@ -155,8 +153,11 @@ def cover_figure(
         fig = new_figure((w * cols, height), settings.dpi)
         margins = (0.08, 0.98, 0.5 / height, 1.0 - 0.6 / height)
         panels = panel_grid(fig, n + 1, cols, margins=margins)
+        label_outer_x(panels, cols, "ω [rad/s]")
     else:
         fig, panels = axes_figure(axes, n + 1, "cover_figure"), list(axes)
+        for ax in panels:
+            ax.set_xlabel("ω [rad/s]")
     for k in range(n):
         _joint_panel(panels[k], data, k, settings.family, legend=k == 0)
     _ratio_panel(panels[n], data)

@@ -11,18 +11,25 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, Locator
 
 from ..errors import RenderError
 from ..io.files import atomic_write
 
-__all__ = ["axes_figure", "new_figure", "panel_grid", "save_figure"]
+__all__ = ["axes_figure", "fix_ticks", "label_outer_x", "new_figure", "panel_grid", "save_figure"]
 
 #: File formats :func:`save_figure` writes (by suffix).
 FORMATS = ("png", "pdf", "svg")
+
+#: zlib level of the PNG files: 1 encodes about twice as fast as Pillow's default 6, for files
+#: about a third larger (the figures are mostly flat colour either way).
+PNG_COMPRESS_LEVEL = 1
 
 
 def new_figure(size_in: tuple[float, float], dpi: float) -> Figure:
@@ -35,30 +42,55 @@ def new_figure(size_in: tuple[float, float], dpi: float) -> Figure:
 def panel_grid(
     fig: Figure, n_panels: int, n_cols: int, *, margins: tuple[float, float, float, float]
 ) -> list[Axes]:
-    """``n_panels`` axes on a grid of ``n_cols`` columns with fixed margins; spare cells hidden.
+    """``n_panels`` axes on a grid of ``n_cols`` columns with fixed margins, row by row.
 
     Fixed margins (left, right, bottom, top as figure fractions) instead of a layout engine: the
     axes' size is known before anything is drawn (the family images are made to measure) and
-    saving draws the figure once.
+    saving draws the figure once. Only the cells that hold a panel get axes (an axes costs its
+    ticks even when hidden).
     """
     rows = max(1, math.ceil(n_panels / n_cols))
     left, right, bottom, top = margins
-    axes = fig.subplots(
+    grid = fig.add_gridspec(
         rows,
         n_cols,
-        squeeze=False,
-        gridspec_kw={
-            "left": left,
-            "right": right,
-            "bottom": bottom,
-            "top": top,
-            "wspace": 0.22,
-            "hspace": 0.45,
-        },
-    ).ravel()
-    for ax in axes[n_panels:]:
-        ax.set_visible(False)
-    return list(axes[:n_panels])
+        left=left,
+        right=right,
+        bottom=bottom,
+        top=top,
+        wspace=0.22,
+        hspace=0.45,
+    )
+    return [fig.add_subplot(grid[i // n_cols, i % n_cols]) for i in range(n_panels)]
+
+
+def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
+    """Tick labels and the x label ``label`` only under the lowest panel of each column.
+
+    For panels of :func:`panel_grid` that share one abscissa range (the same time or frequency
+    axis): the others keep their ticks and grid lines, and skip the text (each glyph of a tick
+    label costs as much to draw as a whole family image).
+    """
+    for i, ax in enumerate(panels):
+        if i + n_cols < len(panels):
+            ax.tick_params(axis="x", labelbottom=False)
+        else:
+            ax.set_xlabel(label)
+
+
+def fix_ticks(ax: Axes, x: Locator, y: Locator) -> None:
+    """Freeze the major ticks of ``ax`` at what ``x`` and ``y`` place inside its current limits.
+
+    A locator also returns ticks just outside the view, and the axis builds a tick (five
+    artists) for each of them before dropping them; fixed in-view positions skip that. For axes
+    whose limits are final (the family images are made for them).
+    """
+    for axis, locator, lim in ((ax.xaxis, x, ax.get_xlim()), (ax.yaxis, y, ax.get_ylim())):
+        lo, hi = sorted(float(v) for v in lim)
+        slack = 1e-9 * (hi - lo)
+        values = np.asarray(locator.tick_values(lo, hi), dtype=float)
+        inside = values[(values >= lo - slack) & (values <= hi + slack)]
+        axis.set_major_locator(FixedLocator(inside.tolist()))
 
 
 def axes_figure(axes: Sequence[Axes], n_panels: int, what: str) -> Figure:
@@ -102,9 +134,12 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: float | None = None) -> P
         )
     if target.is_dir():
         raise RenderError(f"cannot save a figure to '{target}': it is a folder.")
+    extra: dict[str, Any] = {}
+    if fmt == "png":
+        extra["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
     try:
         return atomic_write(
-            target, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi or fig.get_dpi())
+            target, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi or fig.get_dpi(), **extra)
         )
     except OSError as exc:
         raise RenderError(f"cannot write '{target}': {exc.strerror or exc}.") from exc

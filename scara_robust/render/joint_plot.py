@@ -20,10 +20,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RenderError
-from .figures import axes_figure, new_figure, panel_grid, save_figure
+from .figures import axes_figure, fix_ticks, label_outer_x, new_figure, panel_grid, save_figure
 from .raster import FamilyStyle, axes_size_px, column_extents, extents_image, place_image
 
 if TYPE_CHECKING:
@@ -37,6 +38,7 @@ _TITLES = {
     "two-dof": "with the two-dof compensator",
 }
 _DIVERGED_RGB = (0.84, 0.15, 0.16)  # matplotlib's tab:red
+_TICK_STEPS = (1, 2, 2.5, 5, 10)
 
 
 @dataclass(frozen=True)
@@ -135,8 +137,9 @@ def _draw_panel(
     name = result.joint_names[j]
     label = f"joint {j + 1}" + ("" if name == f"joint{j + 1}" else f" ({name})")
     ax.set_title(label, fontsize=10, y=1.0)
-    ax.set_xlabel("time [s]")
     ax.set_ylabel(f"q{j + 1} [{unit}]")
+    # a few round ticks (each tick is a handful of artists, each label glyph is drawn apart)
+    fix_ticks(ax, MaxNLocator(nbins=4, steps=_TICK_STEPS), MaxNLocator(nbins=5, steps=_TICK_STEPS))
     ax.grid(True, lw=0.3, alpha=0.5)
 
 
@@ -186,8 +189,11 @@ def joint_family_figure(
         bottom = 0.62 / (h * rows + 0.9)
         top = 1.0 - 0.55 / (h * rows + 0.9)
         panels = panel_grid(fig, n, cols, margins=(0.07, 0.97, bottom + 0.05, top))
+        label_outer_x(panels, cols, "time [s]")
     else:
         fig, panels = axes_figure(axes, n, "joint_family_figure"), list(axes)
+        for ax in panels:
+            ax.set_xlabel("time [s]")
     colors, lo, hi = _vertex_colors(np.asarray(result.payload_mass, dtype=float), settings.cmap)
     style = settings.family
     style = FamilyStyle(style.alpha, style.line_px * style.oversample, style.oversample)
