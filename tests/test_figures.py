@@ -225,8 +225,29 @@ def test_save_figure_is_atomic_and_checks_the_name(tmp_path):
         raise Boom
 
     fig.savefig = fail  # type: ignore[method-assign]
+    fig.canvas.draw = fail  # type: ignore[method-assign]  # the PNG path draws the canvas itself
     (tmp_path / "keep.png").write_bytes(b"old")
     with pytest.raises(Boom):
         save_figure(fig, tmp_path / "keep.png")
     assert (tmp_path / "keep.png").read_bytes() == b"old"  # untouched
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.png", "f.svg", "keep.png"]
+
+
+def test_png_is_what_savefig_writes(tmp_path):
+    from io import BytesIO
+
+    from PIL import Image
+
+    res = family(n_joints=2)
+    fig = joint_family_figure(res, res.r)
+    png = save_figure(fig, tmp_path / "fast.png")
+    reference = BytesIO()
+    fig.savefig(reference, format="png", dpi=fig.get_dpi())
+    ours, theirs = Image.open(png), Image.open(reference)
+    assert ours.mode == "RGB"  # opaque: no alpha channel written
+    assert ours.info["dpi"] == pytest.approx((fig.get_dpi(),) * 2, abs=0.05)  # px per metre
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs.convert("RGB")))
+    # a transparent figure keeps its alpha; another resolution goes through savefig
+    fig.patch.set_alpha(0.0)
+    assert Image.open(save_figure(fig, tmp_path / "clear.png")).mode == "RGBA"
+    assert Image.open(save_figure(fig, tmp_path / "half.png", dpi=60)).size[0] * 2 == ours.size[0]

@@ -31,6 +31,9 @@ _GREY = (0.6, 0.6, 0.6)
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
+_GRID = {"linewidths": 0.8, "colors": "#b0b0b0", "alpha": 0.3}  # ax.grid's look
+
+
 def _decade_label(value: float, _pos: int | None = None) -> str:
     """``10⁻³`` as plain text (no mathtext: parsing it costs more than drawing the panel)."""
     if value <= 0:
@@ -39,6 +42,14 @@ def _decade_label(value: float, _pos: int | None = None) -> str:
     if not math.isclose(value, 10.0**exponent, rel_tol=1e-9):
         return f"{value:g}"
     return "10" + str(exponent).translate(_SUPERSCRIPT)
+
+
+def _even_decade_label(value: float, _pos: int | None = None) -> str:
+    """:func:`_decade_label` on even decades, nothing on odd ones (a tick label costs a text
+    layout each; every decade keeps its tick and grid line)."""
+    if value > 0 and round(math.log10(value)) % 2:
+        return ""
+    return _decade_label(value)
 
 
 @dataclass(frozen=True)
@@ -67,9 +78,9 @@ def _decade_ticks(ax: Axes, y_log: bool) -> None:
     """Decade ticks on the log axes of ``ax`` (limits set), no minor ticks (each tick is
     costly to draw), plain-text labels; a linear y axis gets a few round ticks."""
     decades = LogLocator(base=10.0, numticks=8)
-    fix_ticks(ax, decades, decades if y_log else MaxNLocator(nbins=6))
+    fix_ticks(ax, decades, decades if y_log else MaxNLocator(nbins=3, steps=[1, 5, 10]), grid=_GRID)
     for axis in (ax.xaxis, ax.yaxis) if y_log else (ax.xaxis,):
-        axis.set_major_formatter(FuncFormatter(_decade_label))
+        axis.set_major_formatter(FuncFormatter(_even_decade_label))
         axis.set_minor_locator(NullLocator())
 
 
@@ -99,7 +110,6 @@ def _joint_panel(ax: Axes, data: CoverResponse, k: int, style: FamilyStyle, lege
     if data.paper is not None:
         ax.plot(w, data.paper[:, k], "--", color="k", lw=1, label="paper |W₁ W₂|", zorder=2)
     ax.set_title(f"joint {k + 1}", y=1.0)
-    ax.grid(True, which="major", alpha=0.3)
     if legend:
         ax.legend(fontsize=7, loc="lower right")
 
@@ -113,7 +123,6 @@ def _ratio_panel(ax: Axes, data: CoverResponse) -> None:
     ax.set_xlim(float(w[0]), float(w[-1]))
     ax.set_ylim(0, max(1.1, float(np.nanmax(data.max_ratio)) * 1.05))
     _decade_ticks(ax, y_log=False)
-    ax.grid(True, which="major", alpha=0.3)
 
 
 def cover_figure(

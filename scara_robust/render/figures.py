@@ -9,15 +9,17 @@ an Agg canvas (no ``pyplot`` state, no window), so they can be drawn from any th
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, Locator
+from PIL import Image
 
 from ..errors import RenderError
 from ..io.files import atomic_write
@@ -78,19 +80,38 @@ def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
             ax.set_xlabel(label)
 
 
-def fix_ticks(ax: Axes, x: Locator, y: Locator) -> None:
+def fix_ticks(ax: Axes, x: Locator, y: Locator, *, grid: Mapping[str, Any] | None = None) -> None:
     """Freeze the major ticks of ``ax`` at what ``x`` and ``y`` place inside its current limits.
 
     A locator also returns ticks just outside the view, and the axis builds a tick (five
     artists) for each of them before dropping them; fixed in-view positions skip that. For axes
     whose limits are final (the family images are made for them).
+
+    Parameters
+    ----------
+    ax
+        The axes, scales and limits set.
+    x, y
+        Where the ticks of each axis go.
+    grid
+        Draw grid lines at the ticks, as one ``LineCollection`` with these properties
+        (``linewidths``, ``colors``, ``alpha``, ...) instead of a line artist per tick.
     """
-    for axis, locator, lim in ((ax.xaxis, x, ax.get_xlim()), (ax.yaxis, y, ax.get_ylim())):
-        lo, hi = sorted(float(v) for v in lim)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    segments: list[list[tuple[float, float]]] = []
+    for axis, locator, (lo, hi) in ((ax.xaxis, x, (x0, x1)), (ax.yaxis, y, (y0, y1))):
+        lo, hi = sorted((float(lo), float(hi)))
         slack = 1e-9 * (hi - lo)
         values = np.asarray(locator.tick_values(lo, hi), dtype=float)
-        inside = values[(values >= lo - slack) & (values <= hi + slack)]
-        axis.set_major_locator(FixedLocator(inside.tolist()))
+        inside = values[(values >= lo - slack) & (values <= hi + slack)].tolist()
+        axis.set_major_locator(FixedLocator(inside))
+        if axis is ax.xaxis:
+            segments += [[(v, y0), (v, y1)] for v in inside]
+        else:
+            segments += [[(x0, v), (x1, v)] for v in inside]
+    if grid is not None:
+        lines = LineCollection(segments, zorder=1.5, **grid)  # where ax.grid would draw
+        ax.add_collection(lines, autolim=False)
 
 
 def axes_figure(axes: Sequence[Axes], n_panels: int, what: str) -> Figure:
@@ -102,6 +123,21 @@ def axes_figure(axes: Sequence[Axes], n_panels: int, what: str) -> Figure:
     if len(figs) != 1 or not isinstance(fig, Figure):
         raise RenderError(f"the axes given to {what} must belong to one figure.")
     return fig
+
+
+def _write_png(canvas: FigureCanvasAgg, path: Path) -> None:
+    """Draw ``canvas`` once and write it as a PNG (what ``savefig`` writes, faster).
+
+    An opaque picture is written as RGB (a quarter less to filter and compress than RGBA) at
+    zlib level :data:`PNG_COMPRESS_LEVEL`, with the figure's resolution recorded.
+    """
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    image = Image.fromarray(rgba)  # (H, W, 4) uint8: RGBA
+    if int(rgba[..., 3].min()) == 255:
+        image = image.convert("RGB")
+    dpi = float(canvas.figure.get_dpi())
+    image.save(path, format="png", compress_level=PNG_COMPRESS_LEVEL, dpi=(dpi, dpi))
 
 
 def save_figure(fig: Figure, path: str | Path, *, dpi: float | None = None) -> Path:
@@ -134,12 +170,15 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: float | None = None) -> P
         )
     if target.is_dir():
         raise RenderError(f"cannot save a figure to '{target}': it is a folder.")
-    extra: dict[str, Any] = {}
-    if fmt == "png":
-        extra["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
+    resolution = float(dpi or fig.get_dpi())
+
+    def write(tmp: Path) -> None:
+        if fmt == "png" and resolution == fig.get_dpi() and isinstance(fig.canvas, FigureCanvasAgg):
+            _write_png(fig.canvas, tmp)
+        else:
+            fig.savefig(tmp, format=fmt, dpi=resolution)
+
     try:
-        return atomic_write(
-            target, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi or fig.get_dpi(), **extra)
-        )
+        return atomic_write(target, write)
     except OSError as exc:
         raise RenderError(f"cannot write '{target}': {exc.strerror or exc}.") from exc

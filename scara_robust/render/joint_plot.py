@@ -139,8 +139,12 @@ def _draw_panel(
     ax.set_title(label, fontsize=10, y=1.0)
     ax.set_ylabel(f"q{j + 1} [{unit}]")
     # a few round ticks (each tick is a handful of artists, each label glyph is drawn apart)
-    fix_ticks(ax, MaxNLocator(nbins=4, steps=_TICK_STEPS), MaxNLocator(nbins=5, steps=_TICK_STEPS))
-    ax.grid(True, lw=0.3, alpha=0.5)
+    fix_ticks(
+        ax,
+        MaxNLocator(nbins=4, steps=_TICK_STEPS),
+        MaxNLocator(nbins=5, steps=_TICK_STEPS),
+        grid={"linewidths": 0.3, "colors": "#b0b0b0", "alpha": 0.5},
+    )
 
 
 def joint_family_figure(
