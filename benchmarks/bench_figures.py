@@ -1,44 +1,51 @@
 """Time to draw and save the three PNGs of ``reproduce`` (printed, never asserted).
 
 Target (issue 13): ``joints_without.png``, ``joints_with.png`` and ``cover.png`` in <= 0.6 s in
-total. The baseline is the 0.1 figure code (``_figures_baseline.py``: one ``LineCollection`` per
-panel, constrained layout), timed in the same process on the same data, interleaved with the
-new code, best of ``--repeat`` runs, wall clock and process CPU time (the CPU time is less
-sensitive to other load on the machine).
+total. Timed as ``reproduce`` writes them: ``plot_joint_family`` twice and
+``plot_cover_response`` one after the other ("sequential"), and with the cover drawn in a worker
+thread while the joint figures are drawn ("overlapped", what ``reproduce`` does). The baseline
+is the 0.1 figure code (``_figures_baseline.py``: one ``LineCollection`` per panel, constrained
+layout, ``savefig`` defaults), timed in the same process on the same data, interleaved with the
+new code; the median of ``--repeat`` runs is shown, wall clock and process CPU time (the CPU
+time is less sensitive to other load on the machine).
 
-The data have the reproduce shapes: 243 vertices x 20001 samples (20 s at 1 kHz) x 4 joints per
-family, and a cover response of 243 members x 300 frequencies x 4 joints. They are synthetic
+The data have the reproduce shapes: 243 vertices x 1001 samples (20 s at the 0.02 s output
+interval of ``SimulationSettings``) x 4 joints per family (``--samples 20001`` for a 1 kHz
+record), and a cover response of 243 members x 300 frequencies x 4 joints. They are synthetic
 (smooth responses of second-order loops with spread parameters), so that the benchmark takes
 seconds, not a reproduce run.
 
-Run: ``python benchmarks/bench_figures.py [--repeat 3] [--keep DIR]``.
+Run: ``python benchmarks/bench_figures.py [--repeat 3] [--samples 1001] [--keep DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from scara_robust.cover import CoverResponse
-from scara_robust.render.cover_plot import cover_figure
-from scara_robust.render.figures import save_figure
-from scara_robust.render.joint_plot import joint_family_figure
+from scara_robust.render.cover_plot import plot_cover_response
+from scara_robust.render.joint_plot import plot_joint_family
 from scara_robust.sim.core import SimulationResult
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _figures_baseline as baseline
 
 
-def synthetic_family(structure: str, spread: float, seed: int) -> SimulationResult:
-    """243 damped responses to ``sin t`` around ``M r``, ``(243, 20001, 4)``."""
+def synthetic_family(
+    structure: str, spread: float, seed: int, n_samples: int = 1001
+) -> SimulationResult:
+    """243 damped responses to ``sin t`` around ``M r``, ``(243, n_samples, 4)`` over 20 s."""
     rng = np.random.default_rng(seed)
-    t = np.linspace(0.0, 20.0, 20001)
+    t = np.linspace(0.0, 20.0, n_samples)
     n_vertices, n = 243, 4
     r = np.sin(t)[:, None] * np.ones(n)
     gain = rng.uniform(-spread, spread, (n_vertices, 1, n))
@@ -95,61 +102,72 @@ def timed(fn: Callable[[], object]) -> tuple[float, float]:
     return time.perf_counter() - w0, time.process_time() - c0
 
 
+def median(runs: list[tuple[float, float]]) -> tuple[float, float]:
+    """Median wall and CPU seconds of ``runs``."""
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="runs of each (best is shown)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each (median is shown)")
+    parser.add_argument("--samples", type=int, default=1001, help="samples per trajectory")
     parser.add_argument("--keep", type=Path, default=None, help="write the PNGs into this folder")
     args = parser.parse_args()
-    without = synthetic_family("without", 0.4, 0)
-    with_ = synthetic_family("two-dof", 0.05, 1)
+    without = synthetic_family("without", 0.4, 0, args.samples)
+    with_ = synthetic_family("two-dof", 0.05, 1, args.samples)
     ym = without.r
     cover = synthetic_cover()
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
+        jobs: dict[str, Callable[[], object]] = {
+            "joints_without.png": lambda: plot_joint_family(
+                without, ym, folder / "joints_without.png", title="without compensator"
+            ),
+            "joints_with.png": lambda: plot_joint_family(
+                with_, ym, folder / "joints_with.png", title="with the two-dof compensator"
+            ),
+            "cover.png": lambda: plot_cover_response(cover, folder / "cover.png"),
+        }
 
-        def new() -> None:
-            save_figure(joint_family_figure(without, ym), folder / "joints_without.png")
-            save_figure(joint_family_figure(with_, ym), folder / "joints_with.png")
-            save_figure(cover_figure(cover), folder / "cover.png")
+        def sequential() -> dict[str, tuple[float, float]]:
+            return {name: timed(job) for name, job in jobs.items()}
+
+        def overlapped() -> None:
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                done = pool.submit(jobs["cover.png"])
+                jobs["joints_without.png"]()
+                jobs["joints_with.png"]()
+                done.result()
 
         def old() -> None:
             baseline.joint_family_png(without, ym, folder / "old_joints_without.png", "without")
             baseline.joint_family_png(with_, ym, folder / "old_joints_with.png", "with")
             baseline.cover_png(cover, folder / "old_cover.png")
 
-        def parts() -> dict[str, tuple[float, float]]:
-            return {
-                "joints_without.png": timed(
-                    lambda: save_figure(joint_family_figure(without, ym), folder / "a.png")
-                ),
-                "joints_with.png": timed(
-                    lambda: save_figure(joint_family_figure(with_, ym), folder / "b.png")
-                ),
-                "cover.png": timed(lambda: save_figure(cover_figure(cover), folder / "c.png")),
-            }
-
-        new()  # warm-up: fonts, caches
-        runs_new, runs_old, runs_parts = [], [], []
+        sequential()  # warm-up: fonts, caches
+        runs_old, runs_seq, runs_ovl, parts = [], [], [], []
         for _ in range(max(1, args.repeat)):
             runs_old.append(timed(old))
-            runs_new.append(timed(new))
-            runs_parts.append(parts())
-    best_new = (min(r[0] for r in runs_new), min(r[1] for r in runs_new))
-    best_old = (min(r[0] for r in runs_old), min(r[1] for r in runs_old))
-    print("three PNGs of reproduce (243 vertices x 20001 samples x 4 joints; cover 243 x 300)")
-    for name in runs_parts[0]:
-        wall = min(p[name][0] for p in runs_parts)
-        cpu = min(p[name][1] for p in runs_parts)
-        print(f"  {name:20s} {wall:6.3f} s wall  {cpu:6.3f} s CPU")
-    verdict = "ok" if best_new[0] <= 0.6 else "OVER TARGET"
+            w0, c0 = time.perf_counter(), time.process_time()
+            parts.append(sequential())
+            runs_seq.append((time.perf_counter() - w0, time.process_time() - c0))
+            runs_ovl.append(timed(overlapped))
     print(
-        f"new (total)            {best_new[0]:6.3f} s wall  {best_new[1]:6.3f} s CPU  [{verdict}]"
+        f"three PNGs of reproduce (243 vertices x {args.samples} samples x 4 joints; "
+        f"cover 243 x 300), median of {len(runs_seq)} runs"
     )
-    print(f"baseline 0.1 (total)   {best_old[0]:6.3f} s wall  {best_old[1]:6.3f} s CPU")
+    for name in parts[0]:
+        wall, cpu = median([p[name] for p in parts])
+        print(f"  {name:20s} {wall:6.3f} s wall  {cpu:6.3f} s CPU")
+    seq, ovl, base = median(runs_seq), median(runs_ovl), median(runs_old)
+    verdict = "ok" if min(seq[0], ovl[0]) <= 0.6 else "OVER TARGET"
+    print(f"new, sequential       {seq[0]:6.3f} s wall  {seq[1]:6.3f} s CPU")
+    print(f"new, overlapped       {ovl[0]:6.3f} s wall  {ovl[1]:6.3f} s CPU  [{verdict}]")
+    print(f"baseline 0.1 (total)  {base[0]:6.3f} s wall  {base[1]:6.3f} s CPU")
     print(
-        f"speed-up               {best_old[0] / best_new[0]:6.1f}x wall  "
-        f"{best_old[1] / best_new[1]:6.1f}x CPU"
+        f"speed-up (sequential) {base[0] / seq[0]:6.1f}x wall  {base[1] / seq[1]:6.1f}x CPU; "
+        f"overlapped {base[0] / ovl[0]:.1f}x wall"
     )
 
 

@@ -44,12 +44,10 @@ def _decade_label(value: float, _pos: int | None = None) -> str:
     return "10" + str(exponent).translate(_SUPERSCRIPT)
 
 
-def _even_decade_label(value: float, _pos: int | None = None) -> str:
-    """:func:`_decade_label` on even decades, nothing on odd ones (a tick label costs a text
-    layout each; every decade keeps its tick and grid line)."""
-    if value > 0 and round(math.log10(value)) % 2:
-        return ""
-    return _decade_label(value)
+def _even_decade(value: float) -> bool:
+    """Whether ``value`` is an even power of ten: these get a tick and a label (a tick is a
+    handful of artists, a label a text layout); every decade keeps its grid line."""
+    return value > 0 and round(math.log10(value)) % 2 == 0
 
 
 @dataclass(frozen=True)
@@ -75,12 +73,16 @@ class CoverFigureSettings:
 
 
 def _decade_ticks(ax: Axes, y_log: bool) -> None:
-    """Decade ticks on the log axes of ``ax`` (limits set), no minor ticks (each tick is
-    costly to draw), plain-text labels; a linear y axis gets a few round ticks."""
+    """Grid lines at every decade of the log axes of ``ax`` (limits set), ticks and plain-text
+    labels at the even ones, no minor ticks; a linear y axis gets a few round ticks."""
     decades = LogLocator(base=10.0, numticks=8)
-    fix_ticks(ax, decades, decades if y_log else MaxNLocator(nbins=3, steps=[1, 5, 10]), grid=_GRID)
+    if y_log:
+        fix_ticks(ax, decades, decades, grid=_GRID, keep=(_even_decade, _even_decade))
+    else:
+        y = MaxNLocator(nbins=3, steps=[1, 5, 10])
+        fix_ticks(ax, decades, y, grid=_GRID, keep=(_even_decade, None))
     for axis in (ax.xaxis, ax.yaxis) if y_log else (ax.xaxis,):
-        axis.set_major_formatter(FuncFormatter(_even_decade_label))
+        axis.set_major_formatter(FuncFormatter(_decade_label))
         axis.set_minor_locator(NullLocator())
 
 

@@ -9,7 +9,7 @@ an Agg canvas (no ``pyplot`` state, no window), so they can be drawn from any th
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,9 @@ __all__ = ["axes_figure", "fix_ticks", "label_outer_x", "new_figure", "panel_gri
 
 #: File formats :func:`save_figure` writes (by suffix).
 FORMATS = ("png", "pdf", "svg")
+
+#: Which grid positions get a tick (:func:`fix_ticks`): position in data units -> keep it.
+TickFilter = Callable[[float], bool]
 
 #: zlib level of the PNG files: 1 encodes about twice as fast as Pillow's default 6, for files
 #: about a third larger (the figures are mostly flat colour either way).
@@ -80,7 +83,14 @@ def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
             ax.set_xlabel(label)
 
 
-def fix_ticks(ax: Axes, x: Locator, y: Locator, *, grid: Mapping[str, Any] | None = None) -> None:
+def fix_ticks(
+    ax: Axes,
+    x: Locator,
+    y: Locator,
+    *,
+    grid: Mapping[str, Any] | None = None,
+    keep: tuple[TickFilter | None, TickFilter | None] = (None, None),
+) -> None:
     """Freeze the major ticks of ``ax`` at what ``x`` and ``y`` place inside its current limits.
 
     A locator also returns ticks just outside the view, and the axis builds a tick (five
@@ -92,19 +102,24 @@ def fix_ticks(ax: Axes, x: Locator, y: Locator, *, grid: Mapping[str, Any] | Non
     ax
         The axes, scales and limits set.
     x, y
-        Where the ticks of each axis go.
+        Where the grid lines of each axis go (and its ticks, see ``keep``).
     grid
-        Draw grid lines at the ticks, as one ``LineCollection`` with these properties
+        Draw grid lines at those positions, as one ``LineCollection`` with these properties
         (``linewidths``, ``colors``, ``alpha``, ...) instead of a line artist per tick.
+    keep
+        Per axis, which of the positions also get a tick and its label (default: all); e.g.
+        every other decade labelled while every decade has its grid line.
     """
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     segments: list[list[tuple[float, float]]] = []
-    for axis, locator, (lo, hi) in ((ax.xaxis, x, (x0, x1)), (ax.yaxis, y, (y0, y1))):
+    for axis, locator, (lo, hi), chosen in zip(
+        (ax.xaxis, ax.yaxis), (x, y), ((x0, x1), (y0, y1)), keep, strict=True
+    ):
         lo, hi = sorted((float(lo), float(hi)))
         slack = 1e-9 * (hi - lo)
         values = np.asarray(locator.tick_values(lo, hi), dtype=float)
         inside = values[(values >= lo - slack) & (values <= hi + slack)].tolist()
-        axis.set_major_locator(FixedLocator(inside))
+        axis.set_major_locator(FixedLocator([v for v in inside if chosen is None or chosen(v)]))
         if axis is ax.xaxis:
             segments += [[(v, y0), (v, y1)] for v in inside]
         else:
