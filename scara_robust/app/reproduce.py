@@ -124,32 +124,34 @@ def _write_results(
     """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind.
 
     ``cover.png`` (its frequency responses, then the figure) is made in a worker thread while
-    this one writes the trajectories, the joint figures and the animation: the responses are
-    numpy work that releases the GIL, and each thread draws its own Agg figure. ``figures`` is
-    the joint figures' time plus the cover thread's own time, so with the overlap the kinds add
-    up to more than the stage took. The animation is built from the results in memory, not from
-    the file just written.
+    this one writes the trajectories and the joint figures: the responses are numpy work that
+    releases the GIL, and each thread draws its own Agg figure. ``figures`` is the wall time
+    from the trajectories written to the three PNGs written. The animation is built afterwards,
+    from the results in memory, not from the file just written.
     """
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
-        cover_s = pool.submit(_write_cover, stage / "cover.png", design)
+        cover = pool.submit(_write_cover, stage / "cover.png", design)
         files = write_simulation_files(
             stage, sims, r, y_model, figure_suffix=" (paper's figure {})"
         )
-        written = {"trajectories": files.trajectories, "figures": files.figures}
-        if animation:
-            t2 = time.perf_counter()
-            with_ = {k: v for k, v in sims.items() if k != "without"}
-            clip = animate.animate_results(design.robot, sims["without"], with_, y_model=y_model)
-            clip.save(stage / "animation.html")
-            written["animation"] = time.perf_counter() - t2
-        written["figures"] += cover_s.result()
+        t1 = time.perf_counter()
+        cover.result()
+        written = {
+            "trajectories": files.trajectories,
+            "figures": files.figures + time.perf_counter() - t1,
+        }
+    if animation:
+        t2 = time.perf_counter()
+        with_ = {k: v for k, v in sims.items() if k != "without"}
+        clip = animate.animate_results(design.robot, sims["without"], with_, y_model=y_model)
+        clip.save(stage / "animation.html")
+        written["animation"] = time.perf_counter() - t2
     return written
 
 
-def _write_cover(path: Path, design: DesignResult) -> float:
-    """``cover.png`` of the design's cover on its family (with the paper's weights); seconds."""
-    t0 = time.perf_counter()
-    cover_plot.plot_cover(
+def _write_cover(path: Path, design: DesignResult) -> Path:
+    """``cover.png`` of the design's cover on its family, with the paper's weights."""
+    return cover_plot.plot_cover(
         design.cover,
         design.family.G0,
         design.family.systems,
@@ -157,4 +159,3 @@ def _write_cover(path: Path, design: DesignResult) -> float:
         reference_w1=paper.PAPER_W1,
         reference_w2=paper.PAPER_W2,
     )
-    return time.perf_counter() - t0
