@@ -251,3 +251,24 @@ def test_png_is_what_savefig_writes(tmp_path):
     fig.patch.set_alpha(0.0)
     assert Image.open(save_figure(fig, tmp_path / "clear.png")).mode == "RGBA"
     assert Image.open(save_figure(fig, tmp_path / "half.png", dpi=60)).size[0] * 2 == ours.size[0]
+
+
+def test_family_image_drawn_as_is_matches_the_resampled_one(tmp_path):
+    from scara_robust.render.raster import FamilyImage
+
+    res = family(diverged=(3,))
+    fig = joint_family_figure(res, res.r)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    images = [image for ax in fig.axes for image in ax.images]
+    assert len(images) == 8 and all(isinstance(i, FamilyImage) for i in images)
+    for image in images:
+        fast, x, y, _ = image.make_image(renderer)
+        slow, x_slow, y_slow, _ = AxesImage.make_image(image, renderer)  # resampled
+        assert (x, y) == (x_slow, y_slow) and fast.shape == slow.shape
+        # the same pixels, up to the resampler's rounding of 8-bit colours
+        assert np.abs(fast.astype(int) - slow.astype(int)).max() <= 1
+    # at another resolution the image is resampled: still one panel per joint, coloured
+    half = save_figure(joint_family_figure(res, res.r), tmp_path / "half.png", dpi=60)
+    frames = panel_frames(half, min_px=60)
+    assert len(frames) == 4 and all(coloured_fraction(half, b) > 0.02 for b in frames)

@@ -10,16 +10,20 @@ axes exactly (``transAxes``), so it works on linear and logarithmic axes alike.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.image import AxesImage
+from matplotlib.transforms import Affine2D
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RenderError
 
 __all__ = [
+    "FamilyImage",
     "FamilyStyle",
     "axes_size_px",
     "column_extents",
@@ -270,10 +274,43 @@ def axes_size_px(ax: Axes, oversample: int = 1) -> tuple[int, int]:
     return max(1, round(bbox.width * width_in * dpi)), max(1, round(bbox.height * height_in * dpi))
 
 
+class FamilyImage(AxesImage):
+    """An ``AxesImage`` over the whole axes, made at the axes' size in pixels.
+
+    When the renderer's axes are exactly the image's size (the figure drawn at the dpi the image
+    was made for) its pixels are handed to the renderer as they are, without the resampling
+    pass an ``AxesImage`` makes (the pixel rounding of ``AxesImage`` is the same); any other
+    size (another dpi, a resized figure, a vector backend's unsampled image) is resampled as
+    usual.
+    """
+
+    def make_image(
+        self, renderer: Any, magnification: float = 1.0, unsampled: bool = False
+    ) -> tuple[Any, float, float, Any]:
+        """The RGBA image to draw and where (see ``AxesImage.make_image``)."""
+        data: Any = self.get_array()
+        box = self.get_window_extent(renderer)
+        # the rounding of AxesImage._make_image (round half up on x, half down on y)
+        x0, x1 = math.floor(box.x0 + 0.5), math.floor(box.x1 + 0.5 + 1e-8)
+        y0, y1 = math.ceil(box.y0 - 0.5 - 1e-8), math.ceil(box.y1 - 0.5)
+        as_is = (
+            not unsampled
+            and magnification == 1.0
+            and isinstance(data, np.ndarray)
+            and data.dtype == np.uint8
+            and data.shape[:2] == (y1 - y0, x1 - x0)
+            and self.get_clip_box() in (None, self.axes.bbox)
+        )
+        if not as_is:
+            return super().make_image(renderer, magnification, unsampled)
+        rows = data[::-1] if self.origin == "upper" else data  # draw_image: row 0 at the bottom
+        return np.ascontiguousarray(rows), float(x0), float(y0), Affine2D().translate(x0, y0)
+
+
 def place_image(ax: Axes, image: NDArray[np.float64], *, smooth: bool, zorder: float) -> AxesImage:
     """Put ``image`` over the whole of ``ax`` (axes coordinates) and freeze the limits."""
     ax.set_autoscale_on(False)
-    artist = AxesImage(
+    artist = FamilyImage(
         ax,
         origin="lower",
         interpolation="antialiased" if smooth else "nearest",
