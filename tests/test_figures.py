@@ -69,11 +69,15 @@ def test_column_extents_of_a_partial_and_a_broken_curve():
     np.testing.assert_allclose(lo_log[0, 2:6], lo[0, 2:6])
 
 
-def test_family_image_counts_overlaps():
+@pytest.mark.parametrize("n_outside", [0, 3])
+def test_family_image_counts_overlaps(n_outside):
     x = np.linspace(0.0, 1.0, 11)
-    # two horizontal lines at y = 0.25 (twice, red and blue) and one at y = 0.75 (green)
+    # two horizontal lines at y = 0.25 (twice, red and blue) and one at y = 0.75 (green); with
+    # curves above the image in other colours, more colours than are counted one by one
     curves = np.array([np.full(11, 0.25), np.full(11, 0.25), np.full(11, 0.75)])
     colors = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
+    curves = np.vstack([curves, np.full((n_outside, 11), 5.0)])
+    colors = np.vstack([colors, np.linspace(0.1, 0.9, 3 * n_outside).reshape(-1, 3)])
     img = family_image(
         x, curves, colors, size_px=(20, 8), xlim=(0, 1), ylim=(0, 1), style=FamilyStyle(0.5)
     )
@@ -85,7 +89,7 @@ def test_family_image_counts_overlaps():
     untouched = np.delete(np.arange(8), [2, 6])
     assert np.all(img[untouched, :, 3] == 0.0)
     thick = family_image(
-        x, curves[2:], colors[2:], size_px=(20, 8), xlim=(0, 1), ylim=(0, 1),
+        x, curves[2:3], colors[2:3], size_px=(20, 8), xlim=(0, 1), ylim=(0, 1),
         style=FamilyStyle(1.0, line_px=3),
     )  # fmt: skip
     assert np.flatnonzero(thick[:, 0, 3]).tolist() == [5, 6, 7]

@@ -59,6 +59,9 @@ class FamilyStyle:
             raise RenderError("line_px and oversample must be whole numbers >= 1.")
 
 
+#: Most distinct curve colours :func:`extents_image` counts one by one (else colour sums).
+_PALETTE_MAX = 4
+
 #: Longest run of samples per pixel column that :func:`_reduce_columns` gathers into a block.
 _GATHER_MAX = 6
 
@@ -209,15 +212,27 @@ def extents_image(
         d = np.bincount(starts, weights, cells) - np.bincount(ends, weights, cells)
         return np.cumsum(d.reshape(height + 1, width), axis=0)[:height]
 
-    count = accumulate(None).astype(float)
-    inverse = np.divide(1.0, count, out=np.zeros_like(count), where=count > 0.5)
     image = np.empty((height, width, 4))
-    for ch in range(3):
-        image[..., ch] = accumulate(rgb[v_idx, ch]) * inverse  # mean colour of the curves
+    palette, member = np.unique(rgb, axis=0, return_inverse=True)
+    if palette.shape[0] <= _PALETTE_MAX:
+        # few distinct colours (a grid's payload levels, one grey): a count per colour, and
+        # the mean colour from the counts (no colour-weighted sums)
+        layer = member.reshape(-1)[v_idx] * cells
+        n_cells = palette.shape[0] * cells
+        d = np.bincount(layer + starts, None, n_cells) - np.bincount(layer + ends, None, n_cells)
+        counts = np.cumsum(d.reshape(-1, height + 1, width), axis=1)[:, :height]
+        count = counts.sum(axis=0)
+        inverse = 1.0 / np.maximum(count, 1)
+        for ch in range(3):
+            total = sum((counts[g] * palette[g, ch] for g in range(palette.shape[0])), start=0.0)
+            np.multiply(total, inverse, out=image[..., ch])  # mean colour of the curves
+    else:
+        count = np.rint(accumulate(None)).astype(np.int64)
+        inverse = 1.0 / np.maximum(count, 1)
+        for ch in range(3):
+            image[..., ch] = accumulate(rgb[v_idx, ch]) * inverse  # mean colour of the curves
     # 1 - (1 - alpha)^count from a table of the possible counts
-    image[..., 3] = (
-        1.0 - np.power(1.0 - style.alpha, np.arange(n_curves + 1))[np.rint(count).astype(np.int64)]
-    )
+    image[..., 3] = 1.0 - np.power(1.0 - style.alpha, np.arange(n_curves + 1))[count]
     return image
 
 
