@@ -123,14 +123,20 @@ def _write_results(
 ) -> dict[str, float]:
     """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind.
 
-    ``cover.png`` (its frequency responses, then the figure) is made in a worker thread while
-    this one writes the trajectories and the joint figures: the responses are numpy work that
-    releases the GIL, and each thread draws its own Agg figure. ``figures`` is the wall time
-    from the trajectories written to the three PNGs written. The animation is built afterwards,
-    from the results in memory, not from the file just written.
+    ``cover.png`` (its frequency responses, then the figure) and then the animation are made in
+    a worker thread while this one writes the trajectories and the joint figures: the responses
+    are numpy work that releases the GIL, and each thread draws its own Agg figure. ``figures``
+    is the wall time from the trajectories written to the three PNGs written; ``animation`` the
+    worker's time for it. The animation is built from the results in memory, not from the file
+    just written.
     """
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
         cover = pool.submit(_write_cover, stage / "cover.png", design)
+        clip = (
+            pool.submit(_write_animation, stage / "animation.html", design, sims, y_model)
+            if animation
+            else None
+        )
         files = write_simulation_files(
             stage, sims, r, y_model, figure_suffix=" (paper's figure {})"
         )
@@ -140,13 +146,19 @@ def _write_results(
             "trajectories": files.trajectories,
             "figures": files.figures + time.perf_counter() - t1,
         }
-    if animation:
-        t2 = time.perf_counter()
-        with_ = {k: v for k, v in sims.items() if k != "without"}
-        clip = animate.animate_results(design.robot, sims["without"], with_, y_model=y_model)
-        clip.save(stage / "animation.html")
-        written["animation"] = time.perf_counter() - t2
+        if clip is not None:
+            written["animation"] = clip.result()
     return written
+
+
+def _write_animation(
+    path: Path, design: DesignResult, sims: Mapping[str, Any], y_model: NDArray[np.float64]
+) -> float:
+    """``animation.html`` of the simulated families; seconds."""
+    t0 = time.perf_counter()
+    with_ = {k: v for k, v in sims.items() if k != "without"}
+    animate.animate_results(design.robot, sims["without"], with_, y_model=y_model).save(path)
+    return time.perf_counter() - t0
 
 
 def _write_cover(path: Path, design: DesignResult) -> Path:
