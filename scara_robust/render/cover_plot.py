@@ -164,7 +164,6 @@ def cover_figure(
         fig = new_figure((w * cols, height), settings.dpi)
         margins = (0.08, 0.98, 0.5 / height, 1.0 - 0.6 / height)
         panels = panel_grid(fig, n + 1, cols, margins=margins)
-        label_outer_x(panels, cols, "ω [rad/s]")
     else:
         fig, panels = axes_figure(axes, n + 1, "cover_figure"), list(axes)
         for ax in panels:
@@ -173,6 +172,7 @@ def cover_figure(
         _joint_panel(panels[k], data, k, settings.family, legend=k == 0)
     _ratio_panel(panels[n], data)
     if axes is None:
+        label_outer_x(panels, settings.n_cols, "ω [rad/s]")
         fig.suptitle(
             "Uncertainty cover: diagonal relative errors of the family and fitted bound "
             "(the bound also covers the coupling terms)"

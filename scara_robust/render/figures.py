@@ -18,7 +18,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.ticker import FixedLocator, Locator
+from matplotlib.ticker import FixedLocator, Locator, NullLocator
 from PIL import Image
 
 from ..errors import RenderError
@@ -70,15 +70,17 @@ def panel_grid(
 
 
 def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
-    """Tick labels and the x label ``label`` only under the lowest panel of each column.
+    """The x ticks, their labels and the x label ``label`` only under the lowest panel of each
+    column.
 
     For panels of :func:`panel_grid` that share one abscissa range (the same time or frequency
-    axis): the others keep their ticks and grid lines, and skip the text (each glyph of a tick
-    label costs as much to draw as a whole family image).
+    axis), drawn: the others keep their grid lines (:func:`fix_ticks`) and lose the ticks (a
+    handful of artists each) and the text (a text layout per label).
     """
     for i, ax in enumerate(panels):
         if i + n_cols < len(panels):
-            ax.tick_params(axis="x", labelbottom=False)
+            ax.xaxis.set_major_locator(NullLocator())
+            ax.xaxis.set_minor_locator(NullLocator())
         else:
             ax.set_xlabel(label)
 

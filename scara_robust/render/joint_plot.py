@@ -193,7 +193,6 @@ def joint_family_figure(
         bottom = 0.62 / (h * rows + 0.9)
         top = 1.0 - 0.55 / (h * rows + 0.9)
         panels = panel_grid(fig, n, cols, margins=(0.07, 0.97, bottom + 0.05, top))
-        label_outer_x(panels, cols, "time [s]")
     else:
         fig, panels = axes_figure(axes, n, "joint_family_figure"), list(axes)
         for ax in panels:
@@ -214,6 +213,7 @@ def joint_family_figure(
     if result.n_diverged:
         handles.append(Line2D([], [], color="tab:red", lw=1.0, label="diverged (until divergence)"))
     if axes is None:
+        label_outer_x(panels, min(settings.n_cols, n), "time [s]")
         fig.legend(handles=handles, loc="lower center", ncols=len(handles), fontsize=8)
         head = title or _TITLES.get(result.structure, result.structure)
         sub = f"{V} vertices" + (f", {result.n_diverged} diverged" if result.n_diverged else "")
