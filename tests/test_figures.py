@@ -276,3 +276,28 @@ def test_family_image_drawn_as_is_matches_the_resampled_one(tmp_path):
     half = save_figure(joint_family_figure(res, res.r), tmp_path / "half.png", dpi=60)
     frames = panel_frames(half, min_px=60)
     assert len(frames) == 4 and all(coloured_fraction(half, b) > 0.02 for b in frames)
+
+
+def test_figures_drawn_in_threads_are_the_ones_drawn_in_turn(tmp_path):
+    # reproduce draws cover.png in a worker thread while the joint figures are drawn
+    from concurrent.futures import ThreadPoolExecutor
+
+    from PIL import Image
+
+    res = family(diverged=(3,))
+    jobs = {
+        "joints": lambda folder: plot_joint_family(res, res.r, folder / "joints.png"),
+        "cover": lambda folder: plot_cover_response(cover_data(4), folder / "cover.png"),
+    }
+    (tmp_path / "turn").mkdir()
+    (tmp_path / "threads").mkdir()
+    in_turn = {name: job(tmp_path / "turn") for name, job in jobs.items()}
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        futures = {name: pool.submit(job, tmp_path / "threads") for name, job in jobs.items()}
+        futures["again"] = pool.submit(jobs["joints"], tmp_path)  # two joint figures at once
+        threaded = {name: f.result() for name, f in futures.items()}
+    for name, path in in_turn.items():
+        assert (np.asarray(Image.open(threaded[name])) == np.asarray(Image.open(path))).all()
+    assert (
+        np.asarray(Image.open(threaded["again"])) == np.asarray(Image.open(in_turn["joints"]))
+    ).all()
