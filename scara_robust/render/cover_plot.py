@@ -163,7 +163,7 @@ def cover_figure(
         height = h * rows + 0.6
         fig = new_figure((w * cols, height), settings.dpi)
         margins = (0.08, 0.98, 0.5 / height, 1.0 - 0.6 / height)
-        panels = panel_grid(fig, n + 1, cols, margins=margins)
+        panels = panel_grid(fig, n + 1, cols, margins=margins, hspace=0.3)
     else:
         fig, panels = axes_figure(axes, n + 1, "cover_figure"), list(axes)
         for ax in panels:

@@ -45,14 +45,19 @@ def new_figure(size_in: tuple[float, float], dpi: float) -> Figure:
 
 
 def panel_grid(
-    fig: Figure, n_panels: int, n_cols: int, *, margins: tuple[float, float, float, float]
+    fig: Figure,
+    n_panels: int,
+    n_cols: int,
+    *,
+    margins: tuple[float, float, float, float],
+    hspace: float = 0.45,
 ) -> list[Axes]:
     """``n_panels`` axes on a grid of ``n_cols`` columns with fixed margins, row by row.
 
     Fixed margins (left, right, bottom, top as figure fractions) instead of a layout engine: the
     axes' size is known before anything is drawn (the family images are made to measure) and
     saving draws the figure once. Only the cells that hold a panel get axes (an axes costs its
-    ticks even when hidden).
+    ticks even when hidden). ``hspace`` is the gap between rows, a fraction of a panel's height.
     """
     rows = max(1, math.ceil(n_panels / n_cols))
     left, right, bottom, top = margins
@@ -64,7 +69,7 @@ def panel_grid(
         bottom=bottom,
         top=top,
         wspace=0.22,
-        hspace=0.45,
+        hspace=hspace,
     )
     return [fig.add_subplot(grid[i // n_cols, i % n_cols]) for i in range(n_panels)]
 

@@ -192,7 +192,7 @@ def joint_family_figure(
         fig = new_figure((w * cols, h * rows + 0.9), settings.dpi)
         bottom = 0.62 / (h * rows + 0.9)
         top = 1.0 - 0.55 / (h * rows + 0.9)
-        panels = panel_grid(fig, n, cols, margins=(0.07, 0.97, bottom + 0.05, top))
+        panels = panel_grid(fig, n, cols, margins=(0.07, 0.97, bottom + 0.05, top), hspace=0.25)
     else:
         fig, panels = axes_figure(axes, n, "joint_family_figure"), list(axes)
         for ax in panels:
