@@ -258,7 +258,7 @@ def test_png_is_what_savefig_writes(tmp_path):
 
 
 def test_family_image_drawn_as_is_matches_the_resampled_one(tmp_path):
-    from scara_robust.render.raster import FamilyImage
+    from scara_robust.render.raster import _FamilyImage as FamilyImage
 
     res = family(diverged=(3,))
     fig = joint_family_figure(res, res.r)

@@ -23,7 +23,6 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import RenderError
 
 __all__ = [
-    "FamilyImage",
     "FamilyStyle",
     "axes_size_px",
     "column_extents",
@@ -289,7 +288,7 @@ def axes_size_px(ax: Axes, oversample: int = 1) -> tuple[int, int]:
     return max(1, round(bbox.width * width_in * dpi)), max(1, round(bbox.height * height_in * dpi))
 
 
-class FamilyImage(AxesImage):
+class _FamilyImage(AxesImage):
     """An ``AxesImage`` over the whole axes, made at the axes' size in pixels.
 
     When the renderer's axes are exactly the image's size (the figure drawn at the dpi the image
@@ -325,7 +324,7 @@ class FamilyImage(AxesImage):
 def place_image(ax: Axes, image: NDArray[np.float64], *, smooth: bool, zorder: float) -> AxesImage:
     """Put ``image`` over the whole of ``ax`` (axes coordinates) and freeze the limits."""
     ax.set_autoscale_on(False)
-    artist = FamilyImage(
+    artist = _FamilyImage(
         ax,
         origin="lower",
         interpolation="antialiased" if smooth else "nearest",
