@@ -255,6 +255,13 @@ def test_png_is_what_savefig_writes(tmp_path):
     fig.patch.set_alpha(0.0)
     assert Image.open(save_figure(fig, tmp_path / "clear.png")).mode == "RGBA"
     assert Image.open(save_figure(fig, tmp_path / "half.png", dpi=60)).size[0] * 2 == ours.size[0]
+    # savefig settings the Agg canvas does not know of send it through savefig too
+    import matplotlib
+
+    fig.patch.set_alpha(1.0)
+    with matplotlib.rc_context({"savefig.facecolor": "red"}):
+        rgb = np.asarray(Image.open(save_figure(fig, tmp_path / "red.png")).convert("RGB"))
+    assert (rgb[0, 0] == [255, 0, 0]).all()
 
 
 def test_family_image_drawn_as_is_matches_the_resampled_one(tmp_path):

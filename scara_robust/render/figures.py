@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -79,8 +80,9 @@ def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
     column.
 
     For panels of :func:`panel_grid` that share one abscissa range (the same time or frequency
-    axis), drawn: the others keep their grid lines (:func:`fix_ticks`) and lose the ticks (a
-    handful of artists each) and the text (a text layout per label).
+    axis); call it once they are drawn (after :func:`fix_ticks`). The other panels keep their
+    grid lines and lose the x ticks (a handful of artists each) and their labels (a text layout
+    each).
     """
     for i, ax in enumerate(panels):
         if i + n_cols < len(panels):
@@ -147,6 +149,19 @@ def axes_figure(axes: Sequence[Axes], n_panels: int, what: str) -> Figure:
     return fig
 
 
+def _canvas_is_the_file(fig: Figure) -> bool:
+    """Whether the figure's Agg canvas is what ``savefig`` would write: an Agg canvas and the
+    default ``savefig.*`` settings (figure colours, not transparent, the whole figure)."""
+    rc = matplotlib.rcParams
+    return (
+        isinstance(fig.canvas, FigureCanvasAgg)
+        and rc["savefig.facecolor"] == "auto"
+        and rc["savefig.edgecolor"] == "auto"
+        and not rc["savefig.transparent"]
+        and rc["savefig.bbox"] in (None, "standard")
+    )
+
+
 def _write_png(canvas: FigureCanvasAgg, path: Path) -> None:
     """Draw ``canvas`` once and write it as a PNG (what ``savefig`` writes, faster).
 
@@ -193,12 +208,15 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: float | None = None) -> P
     if target.is_dir():
         raise RenderError(f"cannot save a figure to '{target}': it is a folder.")
     resolution = float(dpi or fig.get_dpi())
+    extra: dict[str, Any] = {}
+    if fmt == "png":
+        extra["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
 
     def write(tmp: Path) -> None:
-        if fmt == "png" and resolution == fig.get_dpi() and isinstance(fig.canvas, FigureCanvasAgg):
-            _write_png(fig.canvas, tmp)
+        if fmt == "png" and resolution == fig.get_dpi() and _canvas_is_the_file(fig):
+            _write_png(fig.canvas, tmp)  # type: ignore[arg-type]
         else:
-            fig.savefig(tmp, format=fmt, dpi=resolution)
+            fig.savefig(tmp, format=fmt, dpi=resolution, **extra)
 
     try:
         return atomic_write(target, write)
