@@ -760,9 +760,19 @@ def uncertain_loop(
         np.zeros((n, n)),
     )
     plant = _plant_matrices(Hn, ch, g)
-    mats = _close(plant, comp, _reference_model(reference_model, n), n)
+    A, Bw, Br, Cz, Dzw, Dzr, Cy, Dyw, Dyr = _close(
+        plant, comp, _reference_model(reference_model, n), n
+    )
     return UncertainLoop(
-        *mats,
+        A,
+        Bw,
+        Br,
+        Cz,
+        Dzw,
+        Dzr,
+        Cy,
+        Dyw,
+        Dyr,
         parameters=tuple(params),
         channel_param=np.array(ch.param, dtype=np.intp),
         channel_group=np.array(ch.group, dtype=np.intp),

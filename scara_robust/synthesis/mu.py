@@ -1,0 +1,745 @@
+"""``robstab``-grade robust stability of a real-parametric LFT: a bracket on the margin.
+
+The margin ``k`` has MATLAB's ``robstab`` meaning: the loop is stable for every parameter in the
+box scaled by ``k`` about the nominal (configuration parameters keep their fixed range: they are
+not scaled). Two bounds, each checked independently before it is returned:
+
+* **upper bound on μ** → ``k_lower = 1 / μ_upper`` (a proof, on the frequency grid with
+  refinement): per decoupled joint group, SLICOT ``ab13md`` with D–G scalings (repeated real
+  blocks relaxed to independent scalars, which is still an upper bound) or, where configuration
+  parameters make repeated real blocks essential, the D–G LMI with full Hermitian scalings per
+  repeated block (cvxpy with Clarabel, optional). The D, G returned by either are re-checked in
+  numpy: the bound reported is the one those scalings prove.
+* **destabilizing parameter** → ``k_upper``: rays from the nominal toward the corners of the box
+  (configuration parameters on a grid of their range), a bisection on the first scale with a
+  closed-loop pole on the imaginary axis; its crossing frequency joins the μ grid so the two
+  bounds are consistent.
+
+>>> from scara_robust.cases import sr60 as paper
+>>> from scara_robust.lti import lft
+>>> from scara_robust.synthesis import mu
+>>> loop = lft.uncertain_loop(paper.sr60_robot(), paper.table1_box())
+>>> res = mu.robstab(loop)
+>>> res.k_lower <= res.k_upper
+True
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+import scipy.optimize
+import scipy.sparse as sp
+import slycot
+from numpy.typing import NDArray
+
+from ..errors import ParameterError, VerificationError
+from ..lti.lft import UncertainLoop
+
+__all__ = [
+    "GroupMu",
+    "MuSettings",
+    "RayResult",
+    "RobstabResult",
+    "destabilizing_ray",
+    "mu_upper_dg",
+    "mu_upper_lmi",
+    "robstab",
+    "skewed_margin_lmi",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+Method = Literal["auto", "ab13md", "lmi"]
+
+
+@dataclass(frozen=True)
+class MuSettings:
+    """Knobs of :func:`robstab`.
+
+    Attributes
+    ----------
+    omega
+        Frequency grid [rad/s] (default ``geomspace(1e-2, 1e3, 61)``).
+    refine_peaks
+        Number of local maxima of the μ curve refined by a bounded search between neighbours.
+    k_tol
+        Relative tolerance of the bisections on the margin.
+    k_max
+        Largest scale the ray search tries (no destabilizing point below it: ``k_upper = inf``).
+    n_configurations
+        Configuration values per configuration parameter on the rays.
+    method
+        ``"auto"`` (``ab13md`` without configuration parameters, the LMI with them), ``"ab13md"``
+        (independent scalars everywhere) or ``"lmi"``.
+    lmi_margin
+        Strictness margin of the LMI, relative to ``‖M‖²``.
+    """
+
+    omega: tuple[float, ...] | None = None
+    refine_peaks: int = 2
+    k_tol: float = 1e-3
+    k_max: float = 20.0
+    n_configurations: int = 5
+    method: Method = "auto"
+    lmi_margin: float = 1e-7
+
+    @property
+    def lmi_grid(self) -> FloatArray:
+        """The LMI's frequency grid [rad/s]: every other point of :attr:`grid`."""
+        g = self.grid
+        return g[::2] if g.size > 8 else g
+
+    @property
+    def grid(self) -> FloatArray:
+        """The frequency grid [rad/s]."""
+        if self.omega is None:
+            return np.geomspace(1e-2, 1e3, 61)
+        w = np.asarray(self.omega, dtype=float)
+        if w.ndim != 1 or w.size == 0 or np.any(w <= 0) or not np.all(np.isfinite(w)):
+            raise ParameterError("omega must be a non-empty list of finite frequencies > 0 rad/s.")
+        return np.sort(w)
+
+
+# ------------------------------------------------------------------------------------------------
+# Upper bounds at one frequency
+# ------------------------------------------------------------------------------------------------
+
+
+def mu_upper_dg(M: ComplexArray) -> float:
+    """Upper bound of real μ of ``M`` for independent real scalars (SLICOT ``ab13md``), verified.
+
+    The D, G scalings ``ab13md`` returns are re-checked: the bound reported is
+    ``sqrt(λmax(D⁻¹ (Mᴴ D² M + j(G M − Mᴴ G)) D⁻¹))``, the smallest the scalings prove.
+
+    Parameters
+    ----------
+    M
+        Square complex matrix, one row/column per real scalar.
+    """
+    M = np.asarray(M, complex)
+    n = M.shape[0]
+    if n == 0:
+        return 0.0
+    if n == 1:
+        z = complex(M[0, 0])
+        return abs(z) if abs(z.imag) <= 1e-12 * max(abs(z), 1e-300) else 0.0
+    if not np.any(M):
+        return 0.0
+    _, d, g, _ = slycot.ab13md(M, np.ones(n, dtype=np.int64), np.ones(n, dtype=np.int64))
+    d = np.asarray(d, float)
+    if not np.all(np.isfinite(d)) or np.any(d <= 0):
+        raise VerificationError("ab13md returned non-positive D scalings.")
+    G = np.diag(np.asarray(g, float))
+    D2 = np.diag(d**2)
+    X = M.conj().T @ D2 @ M + 1j * (G @ M - M.conj().T @ G)
+    Y = X / np.outer(d, d)
+    lam = float(np.linalg.eigvalsh(0.5 * (Y + Y.conj().T)).max())
+    return math.sqrt(max(lam, 0.0))
+
+
+def _svec(S: FloatArray) -> FloatArray:
+    """Clarabel's ``PSDTriangleConeT`` vector of a symmetric matrix (upper triangle by
+    columns, off-diagonals times sqrt(2))."""
+    iu = np.triu_indices(S.shape[0])
+    w = np.where(iu[0] == iu[1], 1.0, math.sqrt(2.0))
+    order = np.lexsort((iu[0], iu[1]))
+    return np.asarray((S[iu] * w)[order], float)
+
+
+def _realify(H: ComplexArray) -> FloatArray:
+    """``[[Re, -Im], [Im, Re]]``: PSD exactly when the Hermitian ``H`` is."""
+    return np.block([[H.real, -H.imag], [H.imag, H.real]])
+
+
+def _hermitian_basis(idx: NDArray[np.intp], n: int) -> list[ComplexArray]:
+    """A real basis of the Hermitian matrices supported on ``idx x idx``."""
+    out = []
+    for a, i in enumerate(idx):
+        E = np.zeros((n, n), complex)
+        E[i, i] = 1.0
+        out.append(E)
+        for j in idx[a + 1 :]:
+            R = np.zeros((n, n), complex)
+            R[i, j] = R[j, i] = 1.0
+            J = np.zeros((n, n), complex)
+            J[i, j], J[j, i] = 1j, -1j
+            out += [R, J]
+    return out
+
+
+def _lmi_cache(
+    channel_param: NDArray[np.intp], scaled: NDArray[np.bool_], margin: float
+) -> dict[str, Any]:
+    """The block structure of the D–G LMI: a basis of D and G per repeated block."""
+    n = channel_param.size
+    blocks = [np.flatnonzero(channel_param == p) for p in np.unique(channel_param)]
+    return {
+        "n": n,
+        "blocks": blocks,
+        "D": [_hermitian_basis(b, n) for b in blocks],
+        "scaled": scaled,
+        "margin": margin,
+    }
+
+
+def _lmi_q(
+    cache: dict[str, Any], M: ComplexArray, tau: float, D: ComplexArray, G: ComplexArray
+) -> ComplexArray:
+    """``diag(D_fixed, τ D_scaled) − Mᴴ D M − j(G M − Mᴴ G)`` (Hermitian part)."""
+    weight = np.where(cache["scaled"], tau, 1.0)
+    Q = weight[:, None] * D - M.conj().T @ D @ M - 1j * (G @ M - M.conj().T @ G)
+    return np.asarray(0.5 * (Q + Q.conj().T), complex)
+
+
+def dg_proves(
+    cache: dict[str, Any], M: ComplexArray, tau: float, DG: tuple[ComplexArray, ComplexArray]
+) -> bool:
+    """Whether given scalings prove ``det(I − M Δ) ≠ 0`` at ``τ = 1/k²`` (numpy check).
+
+    ``D ≻ 0`` and ``diag(D_fixed, τ D_scaled) − Mᴴ D M − j(G M − Mᴴ G) ⪰ 0`` with ``D, G``
+    commuting with the structure (block diagonal by construction).
+    """
+    D, G = DG
+    if np.linalg.eigvalsh(0.5 * (D + D.conj().T)).min() <= 0:
+        return False
+    return bool(np.linalg.eigvalsh(_lmi_q(cache, M, tau, D, G)).min() >= 0.0)
+
+
+def _lmi_solve(
+    cache: dict[str, Any], M: ComplexArray, tau: float
+) -> tuple[ComplexArray, ComplexArray] | None:
+    """D, G of the D–G LMI at ``τ`` with ``D_b ⪰ I`` and a strictness margin (Clarabel), or
+    ``None`` when it is not solved (infeasible or failed: both count as not proven)."""
+    try:
+        import clarabel
+    except ImportError as exc:  # pragma: no cover - optional dependency
+        raise ParameterError(
+            "the repeated-real D–G bound needs clarabel: pip install 'scara-robust[lmi]' (or "
+            "analyse frozen configurations with method='ab13md')."
+        ) from exc
+    n = cache["n"]
+    weight = np.where(cache["scaled"], tau, 1.0)
+    basis = [E for Bs in cache["D"] for E in Bs]
+    nb = len(basis)
+    cols = [_svec(_realify(weight[:, None] * E - M.conj().T @ E @ M)) for E in basis]
+    cols += [_svec(_realify(-1j * (E @ M - M.conj().T @ E))) for E in basis]
+    rows_a = [-np.column_stack(cols)]
+    rows_b = [_svec(_realify(-cache["margin"] * np.eye(n, dtype=complex)))]
+    cones = [clarabel.PSDTriangleConeT(2 * n)]
+    col = 0
+    for idx, Bs in zip(cache["blocks"], cache["D"], strict=True):
+        sub = np.ix_(np.r_[idx, idx + n], np.r_[idx, idx + n])
+        Ablk = np.zeros((len(idx) * (2 * len(idx) + 1), 2 * nb))
+        Ablk[:, col : col + len(Bs)] = -np.column_stack([_svec(_realify(E)[sub]) for E in Bs])
+        rows_a.append(Ablk)
+        rows_b.append(-_svec(np.eye(2 * len(idx))))
+        cones.append(clarabel.PSDTriangleConeT(2 * len(idx)))
+        col += len(Bs)
+    x = _clarabel_solve(np.vstack(rows_a), np.concatenate(rows_b), cones, np.zeros(2 * nb))
+    if x is None:
+        return None
+    D = sum((x[k] * basis[k] for k in range(nb)), np.zeros((n, n), complex))
+    G = sum((x[nb + k] * basis[k] for k in range(nb)), np.zeros((n, n), complex))
+    return D, G
+
+
+def _lmi_feasible(cache: dict[str, Any], M: ComplexArray, tau: float) -> bool:
+    """Solve the D–G LMI at ``τ`` and re-check its scalings in numpy (cached on success)."""
+    DG = _lmi_solve(cache, M, tau)
+    if DG is None or not dg_proves(cache, M, tau, DG):
+        return False
+    cache["last"] = DG
+    return True
+
+
+def _clarabel_solve(
+    A: FloatArray, b: FloatArray, cones: list[Any], q: FloatArray
+) -> FloatArray | None:
+    """``min qᵀx`` s.t. ``b − A x ∈ cones`` with Clarabel; the point, or ``None``."""
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_iter = 100
+    settings.max_threads = 1
+    settings.chordal_decomposition_enable = False
+    settings.presolve_enable = False
+    nvar = q.size
+    P = sp.csc_matrix((nvar, nvar))
+    solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, cones, settings)
+    sol = solver.solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        return None
+    return np.asarray(sol.x, float)
+
+
+def mu_upper_lmi(
+    M: ComplexArray,
+    channel_param: NDArray[np.intp],
+    *,
+    k_tol: float = 1e-4,
+    margin: float = 1e-7,
+) -> float:
+    """Upper bound of real μ with repeated real blocks (full D, G per block), by bisection.
+
+    Every channel is scaled (the standard μ); see :func:`skewed_margin_lmi` for fixed blocks.
+    """
+    scaled = np.ones(channel_param.size, dtype=bool)
+    k = skewed_margin_lmi(M, channel_param, scaled, k_tol=k_tol, margin=margin)
+    return math.inf if k == 0 else 1.0 / k
+
+
+def skewed_margin_lmi(
+    M: ComplexArray,
+    channel_param: NDArray[np.intp],
+    scaled: NDArray[np.bool_],
+    *,
+    k_hint: float | None = None,
+    k_tol: float = 1e-4,
+    margin: float = 1e-7,
+    cache: dict[str, Any] | None = None,
+) -> float:
+    """Largest ``k`` the D–G LMI proves at one frequency: ``det(I − M Δ) ≠ 0`` for every
+    ``Δ = diag(δ_p)`` with ``|δ| ≤ k`` on scaled channels and ``|δ| ≤ 1`` on the others.
+
+    A verified lower bound of the skewed margin at this frequency (``inf`` when ``M`` = 0 on the
+    scaled part). ``k_hint``: when the LMI is feasible there, it is returned at once (a sweep only
+    needs the frequencies that lower the margin).
+    """
+    c = cache if cache is not None else _lmi_cache(channel_param, scaled, margin)
+
+    def ok(k: float) -> bool:
+        return _lmi_feasible(c, M, 1.0 / k**2)
+
+    if k_hint is not None and ok(k_hint):
+        return k_hint
+    hi = k_hint if k_hint is not None else 1.0
+    lo = 0.0
+    if k_hint is None:
+        while ok(hi):
+            lo, hi = hi, 2 * hi
+            if hi > 1e6:
+                return math.inf
+    if lo == 0.0:  # a lower bracket close below hi first: the margin rarely drops far
+        for f in (0.99, 0.95, 0.8, 0.5, 0.2, 0.05):
+            if ok(f * hi):
+                lo = f * hi
+                break
+            hi = f * hi
+        else:
+            return 0.0
+    while hi - lo > k_tol * hi:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+# ------------------------------------------------------------------------------------------------
+# Frequency sweep per joint group
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GroupMu:
+    """The μ sweep of one decoupled joint group.
+
+    Attributes
+    ----------
+    joints
+        Joint names of the group.
+    method
+        ``"ab13md"`` or ``"lmi"``.
+    omega, k
+        Frequencies [rad/s] (grid and refinement, sorted) and the margin proven at each.
+    k_lower, omega_peak
+        The smallest margin and where [rad/s].
+    """
+
+    joints: tuple[str, ...]
+    method: str
+    omega: FloatArray
+    k: FloatArray
+    k_lower: float
+    omega_peak: float
+
+    @property
+    def mu_upper(self) -> FloatArray:
+        """``1 / k`` per frequency (the skewed μ upper bound)."""
+        with np.errstate(divide="ignore"):
+            return np.where(np.isinf(self.k), 0.0, 1.0 / self.k)
+
+
+def _group_evaluator(
+    loop: UncertainLoop, g: int, method: str, settings: MuSettings
+) -> Callable[[float, float | None], float]:
+    idx = loop.group_channels(g)
+    cp_ = loop.channel_param[idx]
+    scaled = np.array([loop.parameters[p].scaled for p in cp_], dtype=bool)
+    cache = _lmi_cache(cp_, scaled, settings.lmi_margin) if method == "lmi" else None
+
+    def k_at(w: float, hint: float | None) -> float:
+        M = loop.freqresp([w])[0][np.ix_(idx, idx)]
+        if method == "lmi":
+            return skewed_margin_lmi(M, cp_, scaled, k_hint=hint, k_tol=settings.k_tol, cache=cache)
+        mu = mu_upper_dg(M[np.ix_(scaled, scaled)]) if scaled.all() else math.nan
+        if math.isnan(mu):
+            raise ParameterError("ab13md cannot fix configuration blocks; use method='lmi'.")
+        return math.inf if mu == 0 else 1.0 / mu
+
+    return k_at
+
+
+def _sweep(
+    k_at: Callable[[float, float | None], float], grid: FloatArray, settings: MuSettings
+) -> tuple[FloatArray, FloatArray]:
+    """``k(ω)`` on the grid, then refinement between the neighbours of the lowest points."""
+    ks = np.array([k_at(float(w), None) for w in grid])
+    w_all, k_all = list(grid), list(ks)
+    last = grid.size - 1
+    interior = [
+        i for i in range(grid.size) if ks[i] <= ks[max(i - 1, 0)] and ks[i] <= ks[min(i + 1, last)]
+    ]
+    for i in sorted(interior, key=lambda i: ks[i])[: settings.refine_peaks]:
+        lo, hi = np.log(grid[max(i - 1, 0)]), np.log(grid[min(i + 1, last)])
+        if hi <= lo:
+            continue
+        res = scipy.optimize.minimize_scalar(
+            lambda x: min(k_at(float(np.exp(x)), None), 1e9),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-3, "maxiter": 25},
+        )
+        w = float(np.exp(res.x))
+        w_all.append(w)
+        k_all.append(k_at(w, None))
+    order = np.argsort(w_all)
+    return np.asarray(w_all)[order], np.asarray(k_all)[order]
+
+
+def _lmi_step(
+    state: dict[str, Any], M: ComplexArray, dg: tuple[ComplexArray, ComplexArray] | None
+) -> tuple[float, tuple[ComplexArray, ComplexArray] | None, bool]:
+    """Prove the current margin at one frequency: ``(k, D–G used, whether k was lowered)``."""
+    cache, k_cur = state["cache"], state["k"]
+    tau = 1.0 / k_cur**2
+    if dg is not None and dg_proves(cache, M, tau, dg):
+        return k_cur, dg, False
+    if _lmi_feasible(cache, M, tau):
+        return k_cur, cache["last"], False
+    k = skewed_margin_lmi(
+        M, state["cp"], state["scaled"], k_hint=k_cur, k_tol=state["k_tol"], cache=cache
+    )
+    state["k"] = k
+    return k, cache.get("last"), True
+
+
+def _lmi_sweep(
+    loop: UncertainLoop, g: int, grid: FloatArray, start: tuple[float, float], settings: MuSettings
+) -> tuple[FloatArray, FloatArray, float]:
+    """The LMI margin over the grid: a bisection at ``start = (ω, k upper bound)`` (the ray's
+    crossing), then outward, each frequency proven by its neighbour's D, G when they suffice
+    (numpy check), else by a new LMI at the current margin, else by a bisection that lowers it;
+    then log-midpoints around the binding frequency.
+
+    Lowering ``k`` only enlarges the LMI's right-hand side, so every frequency proven earlier
+    stays proven; ``k`` per frequency is the margin proven there (a lower bound).
+    """
+    idx = loop.group_channels(g)
+    cp_ = loop.channel_param[idx]
+    scaled = np.array([loop.parameters[p].scaled for p in cp_], dtype=bool)
+    cache = _lmi_cache(cp_, scaled, settings.lmi_margin)
+    state: dict[str, Any] = {"cache": cache, "cp": cp_, "scaled": scaled, "k_tol": settings.k_tol}
+    grid = np.unique(np.append(grid, start[0]))
+    Ms = loop.freqresp(grid)[:, idx][:, :, idx]
+    i0 = int(np.searchsorted(grid, start[0]))
+    hint = start[1] if math.isfinite(start[1]) else None
+    state["k"] = skewed_margin_lmi(
+        Ms[i0], cp_, scaled, k_hint=hint, k_tol=settings.k_tol, cache=cache
+    )
+    ks = np.full(grid.size, state["k"])
+    bind, dg0 = i0, cache.get("last")
+    for step in (1, -1):
+        dg, i = dg0, i0 + step
+        while 0 <= i < grid.size:
+            ks[i], dg, lowered = _lmi_step(state, Ms[i], dg)
+            bind = i if lowered else bind
+            i += step
+    w_all, k_all = list(grid), list(ks)
+    for _ in range(settings.refine_peaks):
+        wb = grid[bind]
+        for nb in (max(bind - 1, 0), min(bind + 1, grid.size - 1)):
+            if nb == bind:
+                continue
+            w = float(np.sqrt(wb * grid[nb]))
+            k, _, lowered = _lmi_step(state, loop.freqresp([w])[0][np.ix_(idx, idx)], dg0)
+            w_all.append(w)
+            k_all.append(k)
+            if lowered:
+                wb = w
+        bind = int(np.argmin(np.abs(grid - wb)))
+    k_final = state["k"]
+    order = np.argsort(w_all)
+    w_out = np.asarray(w_all)[order]
+    k_out = np.minimum(np.asarray(k_all)[order], np.inf)
+    k_out = np.maximum(k_out, k_final)  # every point is proven at the final margin
+    return w_out, k_out, float(grid[bind])
+
+
+# ------------------------------------------------------------------------------------------------
+# Lower bound: destabilizing parameters on rays
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RayResult:
+    """A destabilizing parameter found on a ray from the nominal.
+
+    Attributes
+    ----------
+    k
+        Scale of the box at which the loop first has a pole on the imaginary axis (``inf``:
+        none up to ``k_max``).
+    delta
+        The normalized parameter vector there (configurations at their fixed value).
+    pole
+        The closed-loop pole with the largest real part there.
+    omega
+        ``|Im pole|`` [rad/s]: the crossing frequency.
+    rays
+        Rays searched.
+    """
+
+    k: float
+    delta: FloatArray
+    pole: complex
+    omega: float
+    rays: int
+
+
+def _alphas(loop: UncertainLoop, deltas: FloatArray) -> tuple[FloatArray, ComplexArray]:
+    """Largest pole real part and that pole for a stack of normalized vectors ``(R, P)``
+    (``inf`` where the LFT is not well posed)."""
+    R = deltas.shape[0]
+    nw = loop.n_channels
+    D = deltas[:, loop.channel_param]  # (R, nw)
+    W = np.eye(nw)[None] - loop.Dzw[None] * D[:, None, :]
+    ok = np.linalg.cond(W) < 1e12
+    X = np.zeros((R, nw, loop.A.shape[0]))
+    X[ok] = D[ok, :, None] * np.linalg.solve(
+        W[ok], np.broadcast_to(loop.Cz, (int(ok.sum()), *loop.Cz.shape))
+    )
+    A = loop.A[None] + loop.Bw[None] @ X
+    poles = np.linalg.eigvals(A)
+    j = np.argmax(poles.real, axis=1)
+    top = poles[np.arange(R), j]
+    alpha = np.where(ok, top.real, np.inf)
+    return alpha, top
+
+
+def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:
+    """Per joint group, the directions toward the corners of the parameters acting on it
+    (physical widths, so the box's asymmetry is kept) with the configuration parameters on a
+    grid of their range: rows ``[d; c]`` of shape ``(R, 2, P)``."""
+    params = loop.parameters
+    levels = np.linspace(-1.0, 1.0, n_config) if n_config > 1 else np.zeros(1)
+    out = {}
+    for g in range(len(loop.groups)):
+        used = sorted(set(loop.channel_param[loop.group_channels(g)].tolist()))
+        scaled = [i for i in used if params[i].scaled]
+        fixed = [i for i in used if not params[i].scaled]
+        for signs in itertools.product((-1.0, 1.0), repeat=len(scaled)):
+            d = np.zeros(len(params))
+            for i, sg in zip(scaled, signs, strict=True):
+                p = params[i]
+                width = (p.high - p.nominal) if sg > 0 else (p.nominal - p.low)
+                d[i] = sg * width / p.scale if p.scale > 0 else 0.0
+            for cfg in itertools.product(levels, repeat=len(fixed)):
+                c = np.zeros(len(params))
+                c[fixed] = cfg
+                out[(tuple(d), tuple(c))] = np.stack([d, c])
+    return np.array(list(out.values())).reshape(-1, 2, len(params))
+
+
+def destabilizing_ray(
+    loop: UncertainLoop,
+    *,
+    k_max: float = 20.0,
+    n_configurations: int = 5,
+    k_tol: float = 1e-6,
+    n_scan: int = 24,
+    max_bisect: int = 64,
+) -> RayResult:
+    """Smallest destabilizing scale on the rays toward the box corners (a verified point).
+
+    Each ray ``δ(k) = k d + c`` (``d`` toward a corner in physical units, ``c`` fixed
+    configuration values) is scanned on a geometric grid of ``n_scan`` scales up to ``k_max``;
+    the ``max_bisect`` rays whose first unstable scale is within one grid step of the best
+    (closest to instability first) are bisected to
+    ``k_tol`` on the first crossing. The point returned is unstable (largest pole real part
+    ``>= 0``), checked.
+    """
+    rays = _ray_directions(loop, n_configurations)
+    ks = np.geomspace(0.05, k_max, n_scan)
+    pts = ks[None, :, None] * rays[:, None, 0, :] + rays[:, None, 1, :]
+    alpha, _ = _alphas(loop, pts.reshape(-1, pts.shape[-1]))
+    unstable = alpha.reshape(len(rays), ks.size) >= 0
+    hit = np.where(unstable.any(axis=1), unstable.argmax(axis=1), ks.size)
+    P = len(loop.parameters)
+    best = RayResult(math.inf, np.zeros(P), complex(math.nan), math.nan, len(rays))
+    if hit.min() >= ks.size:
+        return best
+    prev = alpha.reshape(len(rays), ks.size)[np.arange(len(rays)), np.maximum(hit - 1, 0)]
+    near = np.flatnonzero(hit <= hit.min() + 1)
+    cand = near[np.lexsort((-prev[near], hit[near]))][:max_bisect]  # nearest to unstable first
+    lo = np.where(hit[cand] > 0, ks[np.maximum(hit[cand] - 1, 0)], 0.0)
+    hi = ks[np.minimum(hit[cand], ks.size - 1)]
+    cand, lo = cand[hit[cand] < ks.size], lo[hit[cand] < ks.size]
+    hi = hi[: cand.size] if hi.size != cand.size else hi
+    d, c = rays[cand, 0], rays[cand, 1]
+    while np.any(hi - lo > k_tol * hi):
+        mid = 0.5 * (lo + hi)
+        a, _ = _alphas(loop, mid[:, None] * d + c)
+        hi = np.where(a >= 0, mid, hi)
+        lo = np.where(a >= 0, lo, mid)
+    r = int(np.argmin(hi))
+    delta = hi[r] * d[r] + c[r]
+    a, pole = _alphas(loop, delta[None])
+    if a[0] < 0:
+        raise VerificationError("the destabilizing point is not unstable on re-check.")
+    return RayResult(float(hi[r]), delta, complex(pole[0]), abs(float(pole[0].imag)), len(rays))
+
+
+# ------------------------------------------------------------------------------------------------
+# robstab
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RobstabResult:
+    """A bracket on the robust stability margin ``k`` (``robstab`` semantics).
+
+    Attributes
+    ----------
+    k_lower, k_upper
+        Proven margin (``1 / μ_upper`` on the grid with refinement) and the scale of a
+        destabilizing parameter (``inf``: none found up to ``k_max``).
+    mu_upper, mu_lower
+        ``1 / k_lower`` and ``1 / k_upper``.
+    omega_peak
+        Frequency of the smallest proven margin [rad/s].
+    destabilizing
+        The destabilizing point (:class:`RayResult`).
+    destabilizing_parameters
+        Its physical values (name -> value; configurations as ``q_<joint>`` [rad]).
+    groups
+        Per decoupled joint group, the sweep (:class:`GroupMu`).
+    parameters_included
+        Names of the parameters in the analysis.
+    configuration_range
+        Joint name -> ``(low, high)`` [rad] for the configuration parameters (not scaled by k).
+    structure
+        The loop's structure.
+    timings
+        Seconds per stage.
+    """
+
+    k_lower: float
+    k_upper: float
+    mu_upper: float
+    mu_lower: float
+    omega_peak: float
+    destabilizing: RayResult
+    destabilizing_parameters: dict[str, float]
+    groups: tuple[GroupMu, ...]
+    parameters_included: tuple[str, ...]
+    configuration_range: dict[str, tuple[float, float]]
+    structure: str
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def _group_method(loop: UncertainLoop, g: int, method: Method) -> str:
+    idx = loop.group_channels(g)
+    fixed = any(not loop.parameters[p].scaled for p in loop.channel_param[idx])
+    if method == "auto":
+        return "lmi" if fixed else "ab13md"
+    if method == "ab13md" and fixed:
+        raise ParameterError(
+            "method='ab13md' cannot keep configuration parameters at their fixed range; use "
+            "method='lmi' or a frozen-configuration loop (configuration=False)."
+        )
+    return method
+
+
+def robstab(
+    loop: UncertainLoop, settings: MuSettings | None = None, **overrides: Any
+) -> RobstabResult:
+    """Robust stability margin of an :class:`~scara_robust.lti.lft.UncertainLoop` as a bracket.
+
+    Raises
+    ------
+    VerificationError
+        The nominal loop is unstable, or the two bounds contradict each other.
+    """
+    s = replace(settings or MuSettings(), **overrides)
+    t0 = time.perf_counter()
+    a_nom = float(np.linalg.eigvals(loop.A).real.max())
+    if a_nom >= 0:
+        raise VerificationError(
+            f"the nominal closed loop is unstable (pole real part {a_nom:.3g}); no margin exists."
+        )
+    ray = destabilizing_ray(loop, k_max=s.k_max, n_configurations=s.n_configurations)
+    t1 = time.perf_counter()
+    grid = s.grid
+    if math.isfinite(ray.omega) and ray.omega > 0:
+        grid = np.unique(np.append(grid, ray.omega))
+    groups = []
+    for g, joints in enumerate(loop.groups):
+        if loop.group_channels(g).size == 0:
+            continue
+        method = _group_method(loop, g, s.method)
+        if method == "lmi":
+            w0 = ray.omega if math.isfinite(ray.omega) and ray.omega > 0 else 10.0
+            w, k, w_peak = _lmi_sweep(loop, g, s.lmi_grid, (w0, ray.k), s)
+        else:
+            w, k = _sweep(_group_evaluator(loop, g, method, s), grid, s)
+            w_peak = float(w[int(np.argmin(k))])
+        names = tuple(loop.joint_names[j] for j in joints)
+        groups.append(GroupMu(names, method, w, k, float(k.min()), w_peak))
+    t2 = time.perf_counter()
+    worst = min(groups, key=lambda gm: gm.k_lower) if groups else None
+    k_lower = worst.k_lower if worst is not None else math.inf
+    if k_lower > ray.k * (1 + 10 * s.k_tol):
+        raise VerificationError(
+            f"μ upper bound proves k = {k_lower:.6g} but a destabilizing point exists at "
+            f"k = {ray.k:.6g}: the frequency grid missed the peak; refine omega."
+        )
+    k_lower = min(k_lower, ray.k)
+    cfg = {
+        loop.joint_names[p.joint]: p.joint_range
+        for p in loop.parameters
+        if p.kind == "configuration" and p.joint is not None and p.joint_range is not None
+    }
+    return RobstabResult(
+        k_lower=k_lower,
+        k_upper=ray.k,
+        mu_upper=0.0 if math.isinf(k_lower) else 1.0 / k_lower,
+        mu_lower=0.0 if math.isinf(ray.k) else 1.0 / ray.k,
+        omega_peak=worst.omega_peak if worst is not None else math.nan,
+        destabilizing=ray,
+        destabilizing_parameters=loop.physical(ray.delta) if math.isfinite(ray.k) else {},
+        groups=tuple(groups),
+        parameters_included=loop.names,
+        configuration_range=cfg,
+        structure=loop.structure,
+        timings={"rays_s": t1 - t0, "mu_s": t2 - t1},
+    )
