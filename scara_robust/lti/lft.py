@@ -544,6 +544,24 @@ class UncertainLoop:
         """Closed-loop poles at normalized ``δ``."""
         return np.asarray(np.linalg.eigvals(self.sample(delta)[0]), complex)
 
+    def max_real_poles(
+        self, deltas: Sequence[Sequence[float]] | FloatArray
+    ) -> tuple[FloatArray, NDArray[np.complex128]]:
+        """Largest pole real part and that pole for a stack of normalized vectors ``(R, P)``,
+        batched (``inf`` where the LFT is not well posed)."""
+        d = np.atleast_2d(np.asarray(deltas, dtype=float))
+        R, nw = d.shape[0], self.n_channels
+        Dl = d[:, self.channel_param]
+        W = np.eye(nw)[None] - self.Dzw[None] * Dl[:, None, :]
+        ok = np.linalg.cond(W) < 1e12 if nw else np.ones(R, dtype=bool)
+        X = np.zeros((R, nw, self.A.shape[0]))
+        if nw and ok.any():
+            rhs = np.broadcast_to(self.Cz, (int(ok.sum()), *self.Cz.shape))
+            X[ok] = Dl[ok, :, None] * np.linalg.solve(W[ok], rhs)
+        poles = np.linalg.eigvals(self.A[None] + self.Bw[None] @ X)
+        top = poles[np.arange(R), np.argmax(poles.real, axis=1)]
+        return np.where(ok, top.real, np.inf), top
+
     def physical(self, delta: Sequence[float] | FloatArray) -> dict[str, float]:
         """Physical values (name -> value) of a normalized vector; configurations as
         ``q_<joint>`` [rad] (the angle in the joint's range with that ``cos``/``sin``)."""
@@ -578,6 +596,18 @@ class UncertainLoop:
         out = np.empty((w.size, self.n_channels, self.n_channels), complex)
         for k, wk in enumerate(w):
             out[k] = self.Cz @ np.linalg.solve(1j * wk * eye - self.A, self.Bw) + self.Dzw
+        return out
+
+    def transfer(self, omega: Sequence[float] | FloatArray) -> NDArray[np.complex128]:
+        """``N(jω)`` from ``[w; r]`` to ``[z; y]`` on a grid, shape ``(k, nz + ny, nw + nr)``."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        B = np.hstack([self.Bw, self.Br])
+        C = np.vstack([self.Cz, self.Cy])
+        D = np.block([[self.Dzw, self.Dzr], [self.Dyw, self.Dyr]])
+        eye = np.eye(self.A.shape[0])
+        out = np.empty((w.size, *D.shape), complex)
+        for k, wk in enumerate(w):
+            out[k] = C @ np.linalg.solve(1j * wk * eye - self.A, B) + D
         return out
 
     def group_channels(self, g: int) -> NDArray[np.intp]:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -112,7 +112,9 @@ class MuSettings:
 # ------------------------------------------------------------------------------------------------
 
 
-def mu_upper_dg(M: ComplexArray) -> float:
+def mu_upper_dg(
+    M: ComplexArray, nblock: Sequence[int] | None = None, itype: Sequence[int] | None = None
+) -> float:
     """Upper bound of real μ of ``M`` for independent real scalars (SLICOT ``ab13md``), verified.
 
     The D, G scalings ``ab13md`` returns are re-checked: the bound reported is
@@ -121,18 +123,25 @@ def mu_upper_dg(M: ComplexArray) -> float:
     Parameters
     ----------
     M
-        Square complex matrix, one row/column per real scalar.
+        Square complex matrix.
+    nblock, itype
+        SLICOT's block sizes and types (1 real scalar, 2 full complex); default: one real
+        scalar per row.
     """
     M = np.asarray(M, complex)
     n = M.shape[0]
     if n == 0:
         return 0.0
-    if n == 1:
+    nb = np.ones(n, dtype=np.int64) if nblock is None else np.asarray(nblock, dtype=np.int64)
+    it = np.ones(n, dtype=np.int64) if itype is None else np.asarray(itype, dtype=np.int64)
+    if nb.size == 1:
+        if it[0] == 2:
+            return float(np.linalg.norm(M, 2))
         z = complex(M[0, 0])
         return abs(z) if abs(z.imag) <= 1e-12 * max(abs(z), 1e-300) else 0.0
     if not np.any(M):
         return 0.0
-    _, d, g, _ = slycot.ab13md(M, np.ones(n, dtype=np.int64), np.ones(n, dtype=np.int64))
+    _, d, g, _ = slycot.ab13md(M, nb, it)
     d = np.asarray(d, float)
     if not np.all(np.isfinite(d)) or np.any(d <= 0):
         raise VerificationError("ab13md returned non-positive D scalings.")
@@ -527,23 +536,7 @@ class RayResult:
 
 
 def _alphas(loop: UncertainLoop, deltas: FloatArray) -> tuple[FloatArray, ComplexArray]:
-    """Largest pole real part and that pole for a stack of normalized vectors ``(R, P)``
-    (``inf`` where the LFT is not well posed)."""
-    R = deltas.shape[0]
-    nw = loop.n_channels
-    D = deltas[:, loop.channel_param]  # (R, nw)
-    W = np.eye(nw)[None] - loop.Dzw[None] * D[:, None, :]
-    ok = np.linalg.cond(W) < 1e12
-    X = np.zeros((R, nw, loop.A.shape[0]))
-    X[ok] = D[ok, :, None] * np.linalg.solve(
-        W[ok], np.broadcast_to(loop.Cz, (int(ok.sum()), *loop.Cz.shape))
-    )
-    A = loop.A[None] + loop.Bw[None] @ X
-    poles = np.linalg.eigvals(A)
-    j = np.argmax(poles.real, axis=1)
-    top = poles[np.arange(R), j]
-    alpha = np.where(ok, top.real, np.inf)
-    return alpha, top
+    return loop.max_real_poles(deltas)
 
 
 def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:

@@ -1,0 +1,272 @@
+"""A robust-stability certificate: the bracket, what it proves, and its independent check.
+
+:func:`certify` runs :func:`~scara_robust.synthesis.mu.robstab` on an
+:class:`~scara_robust.lti.lft.UncertainLoop` and :func:`verify_certificate` contradicts it if it
+can: thousands of parameters inside ``k_lower`` times the box (every corner, points on every
+edge, random interior points; configurations over their whole range) must give stable loops,
+and the destabilizing point must have a pole on or right of the imaginary axis.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ParameterError
+from ..lti.lft import UncertainLoop
+from .mu import MuSettings, RobstabResult, robstab
+
+__all__ = ["Certificate", "CertificateCheck", "certify", "verify_certificate"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CertificateCheck:
+    """The sampled contradiction test of a certificate.
+
+    Attributes
+    ----------
+    samples
+        Parameter vectors checked inside ``k_lower`` times the box.
+    unstable
+        How many of them gave a closed loop with a pole at or right of the axis.
+    max_real_pole
+        Largest pole real part over the samples [1/s].
+    destabilizing_real_part
+        Largest pole real part at the destabilizing point [1/s] (``nan`` without one).
+    pole_tol
+        A pole counts as on the axis above ``-pole_tol`` [1/s].
+    """
+
+    samples: int
+    unstable: int
+    max_real_pole: float
+    destabilizing_real_part: float
+    pole_tol: float
+
+    @property
+    def passed(self) -> bool:
+        """No sample unstable, and the destabilizing point (if any) unstable."""
+        dest = math.isnan(self.destabilizing_real_part) or (
+            self.destabilizing_real_part >= -self.pole_tol
+        )
+        return self.unstable == 0 and dest
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """What a robust stability analysis proves, for ``summary.json``.
+
+    Attributes
+    ----------
+    structure
+        ``"without"``, ``"prefilter"`` or ``"two-dof"``.
+    k_lower, k_upper
+        The bracket on the margin (``robstab`` semantics; ``k_upper = inf``: no destabilizing
+        point up to the search limit).
+    frequency
+        Crossing frequency of the destabilizing point [rad/s].
+    mu_peak_frequency
+        Where the μ upper bound peaks [rad/s].
+    destabilizing_parameters
+        Name -> physical value (configurations as ``q_<joint>`` [rad]).
+    parameters_included
+        The parameters of the analysis (configuration parameters as ``cos_q_<joint>``).
+    configuration_range
+        Joint name -> ``(low, high)`` [rad] of frozen configurations covered (not scaled by k).
+    operating_point
+        Joint name -> ``q0`` [rad or m].
+    proven, not_proven
+        Statements.
+    check
+        The sampled contradiction test.
+    result
+        The full analysis.
+    """
+
+    structure: str
+    k_lower: float
+    k_upper: float
+    frequency: float
+    mu_peak_frequency: float
+    destabilizing_parameters: dict[str, float]
+    parameters_included: tuple[str, ...]
+    configuration_range: dict[str, tuple[float, float]]
+    operating_point: dict[str, float]
+    proven: tuple[str, ...]
+    not_proven: tuple[str, ...]
+    check: CertificateCheck
+    result: RobstabResult = field(repr=False)
+
+    @property
+    def passed(self) -> bool:
+        """Whether the certificate survived its check."""
+        return self.check.passed
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (``summary.json``; ``inf`` as ``null``)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "k_lower": num(self.k_lower),
+            "k_upper": num(self.k_upper),
+            "frequency": num(self.frequency),
+            "mu_peak_frequency": num(self.mu_peak_frequency),
+            "mu_upper": num(self.result.mu_upper),
+            "mu_lower": num(self.result.mu_lower),
+            "destabilizing_parameters": {
+                k: float(v) for k, v in self.destabilizing_parameters.items()
+            },
+            "parameters_included": list(self.parameters_included),
+            "configuration_range": {
+                k: [lo, hi] for k, (lo, hi) in self.configuration_range.items()
+            },
+            "operating_point": dict(self.operating_point),
+            "groups": [
+                {
+                    "joints": list(g.joints),
+                    "method": g.method,
+                    "mu_upper": num(1.0 / g.k_lower) if g.k_lower > 0 else None,
+                    "frequency": num(g.omega_peak),
+                }
+                for g in self.result.groups
+            ],
+            "proven": list(self.proven),
+            "not_proven": list(self.not_proven),
+            "verification": {
+                "samples": self.check.samples,
+                "unstable": self.check.unstable,
+                "max_real_pole": self.check.max_real_pole,
+                "destabilizing_real_part": num(self.check.destabilizing_real_part),
+                "passed": self.check.passed,
+            },
+        }
+
+
+def _sample_points(loop: UncertainLoop, k: float, n: int, seed: int) -> FloatArray:
+    """Corners, edge points and random points of ``k`` times the box (normalized), with every
+    configuration parameter over its whole range."""
+    params = loop.parameters
+    lo = np.array([-(p.nominal - p.low) / p.scale if p.scale > 0 else 0.0 for p in params])
+    hi = np.array([(p.high - p.nominal) / p.scale if p.scale > 0 else 0.0 for p in params])
+    scaled = np.array([p.scaled for p in params])
+    lo = np.where(scaled, k * lo, -1.0)
+    hi = np.where(scaled, k * hi, 1.0)
+    P = len(params)
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=P)))
+    pts = [lo + corners * (hi - lo)]
+    t = np.linspace(0.0, 1.0, 7)[1:-1]
+    for i in range(P):  # points on every edge: one coordinate moves, the others at a corner
+        base = corners[corners[:, i] == 0]
+        for ti in t:
+            e = base.copy()
+            e[:, i] = ti
+            pts.append(lo + e * (hi - lo))
+    used = sum(len(x) for x in pts)
+    rng = np.random.default_rng(seed)
+    pts.append(lo + rng.random((max(n - used, 0), P)) * (hi - lo))
+    return np.vstack(pts)
+
+
+def verify_certificate(
+    loop: UncertainLoop,
+    result: RobstabResult,
+    *,
+    n_samples: int = 3000,
+    seed: int = 0,
+    pole_tol: float = 1e-6,
+) -> CertificateCheck:
+    """Try to contradict a bracket: sample inside ``k_lower`` times the box, and re-check the
+    destabilizing point."""
+    if not math.isfinite(result.k_lower):
+        raise ParameterError("k_lower is infinite: there is no finite box to sample.")
+    pts = _sample_points(loop, result.k_lower, n_samples, seed)
+    alpha = np.concatenate(
+        [loop.max_real_poles(pts[i : i + 500])[0] for i in range(0, len(pts), 500)]
+    )
+    dest = math.nan
+    if math.isfinite(result.k_upper):
+        dest = float(loop.max_real_poles(result.destabilizing.delta[None])[0][0])
+    return CertificateCheck(
+        samples=len(pts),
+        unstable=int(np.sum(alpha >= 0)),
+        max_real_pole=float(alpha.max()),
+        destabilizing_real_part=dest,
+        pole_tol=pole_tol,
+    )
+
+
+def _statements(
+    loop: UncertainLoop, res: RobstabResult, n_omega: int
+) -> tuple[list[str], list[str]]:
+    names = ", ".join(p.name for p in loop.parameters if p.scaled)
+    q0 = ", ".join(f"{j}={v:.4g}" for j, v in zip(loop.joint_names, loop.q0, strict=True))
+    cfg = "; ".join(
+        f"{j} in [{lo:.4g}, {hi:.4g}] rad" for j, (lo, hi) in res.configuration_range.items()
+    )
+    w = np.concatenate([g.omega for g in res.groups]) if res.groups else np.zeros(1)
+    where = f"the linearized closed loop at q0 = ({q0}), qd = 0"
+    if cfg:
+        where += f", with the configuration frozen anywhere in {cfg},"
+    proven = [
+        f"For every constant parameter vector in {res.k_lower:.4g} times the box about the "
+        f"nominal ({names}), {where} is stable: the μ upper bound (D–G scalings, re-checked) "
+        f"is at most {res.mu_upper:.4g} on {n_omega} frequencies from {w.min():.3g} to "
+        f"{w.max():.3g} rad/s, refined at the peak and at the crossing frequency.",
+    ]
+    if math.isfinite(res.k_upper):
+        proven.append(
+            f"The parameter vector {res.destabilizing_parameters} ({res.k_upper:.4g} times the "
+            f"box) destabilizes it (a pole at {res.destabilizing.pole:.4g}): the margin is at "
+            f"most {res.k_upper:.4g}."
+        )
+    not_proven = [
+        "Between the frequency grid points the bound is computed, not proven (grid with "
+        "refinement at the peaks and at the crossing).",
+        "Time-varying configuration (the arm moving along a trajectory): only frozen "
+        "configurations are covered; that needs an LPV or IQC analysis (future work).",
+        "The nonlinear plant away from qd = 0: Coriolis terms and the gravity offset are not in "
+        "the linearization.",
+        "Beyond k = 1 the scaled box may contain unphysical values (negative friction), as in "
+        "MATLAB's robstab.",
+    ]
+    if not cfg:
+        not_proven.append("Configurations other than q0.")
+    return proven, not_proven
+
+
+def certify(
+    loop: UncertainLoop,
+    settings: MuSettings | None = None,
+    *,
+    n_samples: int = 3000,
+    seed: int = 0,
+) -> Certificate:
+    """Robust stability bracket of ``loop``, its statements and its sampled check."""
+    res = robstab(loop, settings)
+    check = verify_certificate(loop, res, n_samples=n_samples, seed=seed)
+    n_omega = int(sum(g.omega.size for g in res.groups))
+    proven, not_proven = _statements(loop, res, n_omega)
+    return Certificate(
+        structure=loop.structure,
+        k_lower=res.k_lower,
+        k_upper=res.k_upper,
+        frequency=res.destabilizing.omega,
+        mu_peak_frequency=res.omega_peak,
+        destabilizing_parameters=res.destabilizing_parameters,
+        parameters_included=res.parameters_included,
+        configuration_range=res.configuration_range,
+        operating_point={j: float(v) for j, v in zip(loop.joint_names, loop.q0, strict=True)},
+        proven=tuple(proven),
+        not_proven=tuple(not_proven),
+        check=check,
+        result=res,
+    )
