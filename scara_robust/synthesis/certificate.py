@@ -229,8 +229,8 @@ def _statements(
             f"most {res.k_upper:.4g}."
         )
     not_proven = [
-        "Between the frequency grid points the bound is computed, not proven (grid with "
-        "refinement at the peaks and at the crossing).",
+        "Between the frequency grid points and above the last one the bound is computed, not "
+        "proven (grid with refinement at the peaks and at the crossing, plus ω = 0).",
         "Time-varying configuration (the arm moving along a trajectory): only frozen "
         "configurations are covered; that needs an LPV or IQC analysis (future work).",
         "The nonlinear plant away from qd = 0: Coriolis terms and the gravity offset are not in "

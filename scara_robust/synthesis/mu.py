@@ -431,6 +431,8 @@ def _sweep(
         w = float(np.exp(res.x))
         w_all.append(w)
         k_all.append(k_at(w, None))
+    w_all.append(0.0)  # the static gain: real-pole crossings
+    k_all.append(k_at(0.0, None))
     order = np.argsort(w_all)
     return np.asarray(w_all)[order], np.asarray(k_all)[order]
 
@@ -484,24 +486,26 @@ def _lmi_sweep(
             bind = i if lowered else bind
             i += step
     w_all, k_all = list(grid), list(ks)
-    for _ in range(settings.refine_peaks):
-        wb = grid[bind]
-        for nb in (max(bind - 1, 0), min(bind + 1, grid.size - 1)):
-            if nb == bind:
-                continue
-            w = float(np.sqrt(wb * grid[nb]))
+    k0, _, low0 = _lmi_step(state, loop.freqresp([0.0])[0][np.ix_(idx, idx)], dg0)
+    w_all.append(0.0)  # the static gain: real-pole crossings
+    k_all.append(k0)
+    w_peak = 0.0 if low0 else float(grid[bind])
+    left, right = grid[max(bind - 1, 0)], grid[min(bind + 1, grid.size - 1)]
+    for _ in range(2 * settings.refine_peaks if w_peak > 0 else 0):
+        wb = w_peak
+        for w in (math.sqrt(left * wb), math.sqrt(wb * right)):
             k, _, lowered = _lmi_step(state, loop.freqresp([w])[0][np.ix_(idx, idx)], dg0)
             w_all.append(w)
             k_all.append(k)
             if lowered:
-                wb = w
-        bind = int(np.argmin(np.abs(grid - wb)))
+                w_peak = w
+        left, right = math.sqrt(left * w_peak), math.sqrt(w_peak * right)
     k_final = state["k"]
     order = np.argsort(w_all)
     w_out = np.asarray(w_all)[order]
     k_out = np.minimum(np.asarray(k_all)[order], np.inf)
     k_out = np.maximum(k_out, k_final)  # every point is proven at the final margin
-    return w_out, k_out, float(grid[bind])
+    return w_out, k_out, w_peak
 
 
 # ------------------------------------------------------------------------------------------------
