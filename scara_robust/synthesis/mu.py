@@ -437,6 +437,39 @@ def _sweep(
     return np.asarray(w_all)[order], np.asarray(k_all)[order]
 
 
+def _tighten(
+    loop: UncertainLoop, g: int, w: FloatArray, k: FloatArray, k_up: float, settings: MuSettings
+) -> FloatArray:
+    """Raise ``ab13md``'s margins where they sit below the destabilizing scale ``k_up`` with
+    the D–G LMI (full scalings per repeated block; exact where ``ab13md``'s iteration stops
+    short). Skipped without clarabel; every value kept is still a proven one."""
+    if not _have_clarabel():
+        return k
+    idx = loop.group_channels(g)
+    cp_ = loop.channel_param[idx]
+    scaled = np.ones(idx.size, dtype=bool)
+    cache = _lmi_cache(cp_, scaled, settings.lmi_margin)
+    out = np.asarray(k, float).copy()
+    target = k_up * (1 - 0.5 * settings.k_tol)
+    best = target
+    for i in np.argsort(out):
+        if out[i] >= target:
+            break
+        M = loop.freqresp([w[i]])[0][np.ix_(idx, idx)]
+        kl = skewed_margin_lmi(M, cp_, scaled, k_hint=best, k_tol=settings.k_tol, cache=cache)
+        out[i] = max(out[i], kl)
+        best = min(best, out[i])
+    return out
+
+
+def _have_clarabel() -> bool:
+    try:
+        import clarabel  # noqa: F401
+    except ImportError:  # pragma: no cover - optional dependency
+        return False
+    return True
+
+
 def _lmi_step(
     state: dict[str, Any], M: ComplexArray, dg: tuple[ComplexArray, ComplexArray] | None
 ) -> tuple[float, tuple[ComplexArray, ComplexArray] | None, bool]:
@@ -709,6 +742,10 @@ def robstab(
             w, k, w_peak = _lmi_sweep(loop, g, s.lmi_grid, (w0, ray.k), s)
         else:
             w, k = _sweep(_group_evaluator(loop, g, method, s), grid, s)
+            if s.method == "auto" and math.isfinite(ray.k):
+                tight = _tighten(loop, g, w, k, ray.k, s)
+                method = "ab13md+lmi" if np.any(tight > k) else method
+                k = tight
             w_peak = float(w[int(np.argmin(k))])
         names = tuple(loop.joint_names[j] for j in joints)
         groups.append(GroupMu(names, method, w, k, float(k.min()), w_peak))

@@ -1,0 +1,170 @@
+"""Real-parametric μ and the robstab bracket (scara_robust.synthesis.mu) against closed forms."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from scara_robust.errors import ParameterError
+from scara_robust.lti import lft, linearize
+from scara_robust.synthesis import mu
+
+
+def _loop(A, Bw, Cz, Dzw, params, channel_param):
+    """A hand-built LFT ``x' = A x + Bw w, z = Cz x + Dzw w, w = Δ z`` (no r, no y)."""
+    A, Bw = np.asarray(A, float), np.asarray(Bw, float)
+    nx, nw = A.shape[0], Bw.shape[1]
+    z = np.zeros
+    form = lft.InertiaForm(z((1, 1)), z((1, 1)), (), math.nan, 0.0)
+    return lft.UncertainLoop(
+        np.asarray(A, float),
+        np.asarray(Bw, float),
+        z((nx, 1)),
+        np.asarray(Cz, float),
+        np.asarray(Dzw, float),
+        z((nw, 1)),
+        z((1, nx)),
+        z((1, nw)),
+        z((1, 1)),
+        parameters=tuple(params),
+        channel_param=np.asarray(channel_param, dtype=np.intp),
+        channel_group=np.zeros(nw, dtype=np.intp),
+        groups=((0,),),
+        structure="without",
+        q0=np.zeros(1),
+        joint_names=("x",),
+        form=form,
+    )
+
+
+def _par(name, nominal, scale, scaled=True):
+    return lft.UncertainParameter(
+        name, "friction", nominal, scale, nominal - scale, nominal + scale, 0, scaled=scaled
+    )
+
+
+def _oscillator(c0, wc, k0, wk, scaled_k=True):
+    """``x'' + (c0 + wc δ1) x' + (k0 + wk δ2) x = 0``: stable iff damping and stiffness > 0."""
+    A = [[0.0, 1.0], [-k0, -c0]]
+    Bw = [[0.0, 0.0], [-wc, -wk]]
+    Cz = [[0.0, 1.0], [1.0, 0.0]]
+    params = [_par("c", c0, wc), _par("k", k0, wk, scaled_k)]
+    return _loop(A, Bw, Cz, np.zeros((2, 2)), params, [0, 1])
+
+
+def test_damping_loss_is_found_with_its_crossing_frequency():
+    """c0/wc = 1.6 < k0/wk = 2: the margin is 1.6, the damping vanishes and the poles cross
+    at ±j sqrt(k) with k the stiffness of the destabilizing point."""
+    loop = _oscillator(0.4, 0.25, 4.0, 2.0)
+    res = mu.robstab(loop)
+    assert res.k_lower == pytest.approx(1.6, rel=1e-3)
+    assert res.k_upper == pytest.approx(1.6, rel=1e-3)
+    assert res.k_lower <= res.k_upper
+    p = res.destabilizing_parameters
+    assert p["c"] == pytest.approx(0.0, abs=1e-3)
+    assert res.destabilizing.omega == pytest.approx(math.sqrt(p["k"]), rel=1e-3)
+    g = res.groups[0]
+    at_crossing = g.mu_upper[np.argmin(np.abs(g.omega - res.destabilizing.omega))]
+    assert at_crossing == pytest.approx(1 / 1.6, rel=1e-3)
+
+
+def test_stiffness_loss_crosses_at_zero_frequency():
+    """k0/wk = 1.6 < c0/wc = 4: a real pole crosses at s = 0, the μ peak is static."""
+    loop = _oscillator(1.0, 0.25, 4.0, 2.5)
+    res = mu.robstab(loop)
+    assert res.k_lower == pytest.approx(1.6, rel=1e-3)
+    assert res.k_upper == pytest.approx(1.6, rel=1e-3)
+    assert res.destabilizing.omega == pytest.approx(0.0, abs=1e-3)
+    assert res.destabilizing_parameters["k"] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_repeated_real_block_lmi_is_exact_where_the_relaxation_is_not():
+    """``x'' + (c0 + w δ) x' + (k0 + b w² δ²) x``: δ is repeated three times. The repeated
+    parameter only destabilizes through the damping (margin c0/w = 4); treating the copies as
+    independent lets δ2 = -δ3 kill the stiffness at sqrt(k0/b)/w = 2."""
+    c0, w, k0, b = 1.0, 0.25, 1.0, 4.0
+    A = [[0.0, 1.0], [-k0, -c0]]
+    Bw = [[0.0, 0.0, 0.0], [-w, 0.0, -b * w * w]]
+    Cz = [[0.0, 1.0], [1.0, 0.0], [0.0, 0.0]]
+    Dzw = np.zeros((3, 3))
+    Dzw[2, 1] = 1.0
+    loop = _loop(A, Bw, Cz, Dzw, [_par("d", 0.0, 1.0)], [0, 0, 0])
+    exact = mu.robstab(loop, method="lmi")
+    assert exact.k_lower == pytest.approx(c0 / w, rel=1e-3)
+    assert exact.k_upper == pytest.approx(c0 / w, rel=1e-3)
+    relaxed = mu.robstab(loop, method="ab13md")
+    assert relaxed.k_lower <= math.sqrt(k0 / b) / w * (1 + 1e-3)
+    assert relaxed.k_upper == pytest.approx(c0 / w, rel=1e-3)
+
+
+def test_fixed_parameter_is_not_scaled():
+    """Skewed margin: the stiffness keeps its unit range (it stays > 0 there), so only the
+    damping limits k: c0/wc = 3, although scaling both would stop at k0/wk = 1.5."""
+    loop = _oscillator(0.75, 0.25, 3.0, 2.0, scaled_k=False)
+    res = mu.robstab(loop)
+    assert res.groups[0].method == "lmi"
+    assert res.k_lower == pytest.approx(3.0, rel=1e-3)
+    assert res.k_upper == pytest.approx(3.0, rel=1e-3)
+    both = mu.robstab(_oscillator(0.75, 0.25, 3.0, 2.0))
+    assert both.k_upper == pytest.approx(1.5, rel=1e-3)
+    with pytest.raises(ParameterError, match="cannot keep configuration"):
+        mu.robstab(loop, method="ab13md")
+
+
+def _real_mu_lower(M, channel_param=None):
+    """Real-μ lower bound of a real matrix: a real eigenvalue λ of M diag(s), s in {±1}^n
+    (equal on the channels of one repeated parameter), gives the destabilizing Δ = diag(s)/λ."""
+    cp = np.arange(M.shape[0]) if channel_param is None else np.asarray(channel_param)
+    best = 0.0
+    for sp in itertools.product((-1.0, 1.0), repeat=int(cp.max()) + 1):
+        s = np.asarray(sp)[cp]
+        lam = np.linalg.eigvals(M * np.array(s))
+        real = lam[np.abs(lam.imag) < 1e-9].real
+        if real.size:
+            best = max(best, float(np.abs(real).max()))
+    return best
+
+
+def test_upper_bound_is_never_below_a_lower_bound_nor_above_sigma():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        M = rng.standard_normal((4, 4))
+        ub = mu.mu_upper_dg(M.astype(complex))
+        assert ub >= _real_mu_lower(M) * (1 - 1e-6)
+        assert ub <= np.linalg.norm(M, 2) * (1 + 1e-6)
+    for _ in range(5):  # LMI with full scalings on a repeated pair: between the same bounds
+        M = rng.standard_normal((3, 3))
+        ub = mu.mu_upper_lmi(M.astype(complex), np.array([0, 0, 1]))
+        assert ub >= _real_mu_lower(M, [0, 0, 1]) * (1 - 2e-3)
+        assert ub <= mu.mu_upper_dg(M.astype(complex)) * (1 + 2e-3)
+
+
+def test_ab13md_scalings_are_rechecked():
+    """The bound reported is the one the returned D, G prove; a rank-one complex matrix has
+    real μ = 0 for one scalar and the closed form for two."""
+    assert mu.mu_upper_dg(np.array([[2.0 + 1.0j]])) == 0.0
+    assert mu.mu_upper_dg(np.array([[-3.0 + 0.0j]])) == pytest.approx(3.0)
+    a = np.array([1.0, 2.0])
+    M = np.outer(a, [1.0, -0.5]).astype(complex)  # real rank one: μ = |trace| on the worst signs
+    assert mu.mu_upper_dg(M) == pytest.approx(_real_mu_lower(M.real), rel=1e-3)
+
+
+def test_sr60_frozen_computed_torque_bracket(sr60, box):
+    loop = lft.uncertain_loop(sr60, box)
+    res = mu.robstab(loop)
+    assert res.mu_upper >= res.mu_lower
+    assert 1.0 < res.k_lower <= res.k_upper < 2.0
+    assert (res.k_upper - res.k_lower) / res.k_upper < 0.05
+    assert [g.joints for g in res.groups] == [("joint1", "joint2", "joint4"), ("joint3",)]
+    # the destabilizing point really is unstable, by Pinocchio's linearization
+    p = res.destabilizing_parameters
+    G = linearize.linearize_vertex(sr60, box, [p[n] for n in box.names])
+    assert np.linalg.eigvals(G.A).real.max() >= -1e-6
+
+
+def test_settings_are_checked():
+    with pytest.raises(ParameterError, match="omega"):
+        _ = mu.MuSettings(omega=(-1.0, 2.0)).grid
