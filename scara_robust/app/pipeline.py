@@ -34,6 +34,7 @@ from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings
+from ..synthesis import certificate as cert_mod
 from .setting import resolve_setting
 
 __all__ = [
@@ -130,7 +131,16 @@ class DesignSettings:
         every grid vertex is stable. The interior samples stay an independent check. Both
         factors are reported.
     worst_case_starts
-        Local worst-case searches over the continuous box, started at the worst vertices.
+        Local searches for the largest closed-loop pole over the continuous box, started at
+        the worst vertices (default none: superseded by the certificate, which proves what
+        such a search can only fail to disprove).
+    certificate
+        The robust-stability certificate of every structure (and of computed torque alone):
+        ``"frozen"`` (default) over the box at the operating point (SLICOT ``ab13md``, about
+        2 s per structure), ``"configuration"`` over the box and every frozen configuration the
+        inertia depends on, within the joints' limits (the repeated-real D–G LMI: about 10 s
+        per structure on a loaded two-core machine), or ``"off"``
+        (:func:`~scara_robust.synthesis.certificate.certify_design`).
     parallel
         Where the linearization's chunks run (:class:`~scara_robust.parallel.ParallelSettings`:
         a Dask scheduler or ``local:N``); default in this process. Bit-identical either way.
@@ -152,8 +162,9 @@ class DesignSettings:
     disturbance: str | None = "residual"
     emphasis_growth: float = 2.0
     emphasis_steps: int = 8
-    worst_case_starts: int = 3
+    worst_case_starts: int = 0
     parallel: ParallelSettings | None = None
+    certificate: str = "frozen"
 
     def __post_init__(self) -> None:
         levels = self.levels
@@ -178,6 +189,10 @@ class DesignSettings:
         if isinstance(self.gains, str) and self.gains != "auto":
             raise ParameterError(
                 f"gains must be TrackingGains, 'auto' or None, got {self.gains!r}."
+            )
+        if self.certificate not in ("configuration", "frozen", "off"):
+            raise ParameterError(
+                f"unknown certificate '{self.certificate}'; use 'configuration', 'frozen' or 'off'."
             )
         if self.disturbance not in (None, "residual", "offset"):
             raise ParameterError(
@@ -222,7 +237,8 @@ class DesignResult:
     robust_stability_validation
         Per structure: the compensator against every validation point.
     worst_case
-        Per structure: local search for the largest closed-loop pole over the continuous box.
+        Per structure: local search for the largest closed-loop pole over the continuous box
+        (empty unless ``worst_case_starts`` asks for it).
     mu
         Per structure: structured singular value bounds (robust stability / performance).
     verifications
@@ -239,6 +255,9 @@ class DesignResult:
         The case that supplied the defaults (:mod:`scara_robust.cases`).
     notes
         One sentence per default the run chose (case, box, gains, ``M``).
+    certificates
+        The robust-stability certificates and worst-case gains
+        (:class:`~scara_robust.synthesis.certificate.DesignCertificates`; ``None``: off).
     """
 
     robot: Robot
@@ -262,6 +281,7 @@ class DesignResult:
     timings: Mapping[str, float] = field(default_factory=dict)
     case: Case | None = None
     notes: tuple[str, ...] = ()
+    certificates: cert_mod.DesignCertificates | None = None
 
     @property
     def passed(self) -> bool:
@@ -436,6 +456,7 @@ class _Robustness:
     validation: dict[str, syn.RobustStabilityResult]
     worst_case: dict[str, list[Any]]
     mu: dict[str, Any]
+    certificates: cert_mod.DesignCertificates | None = None
 
 
 def run_design(
@@ -486,7 +507,7 @@ def run_design(
             cov = _cover_step(lin, settings)
         syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
         with clock.stage("robustness"):
-            robust = _robustness_step(robot, box, gains, lin, syn_step.results, settings)
+            robust = _robustness_step(robot, box, gains, lin, syn_step.results, weights, settings)
     finally:
         clock.close()
     checks = (
@@ -518,6 +539,7 @@ def run_design(
         timings=clock.timings,
         case=setting.case,
         notes=setting.notes,
+        certificates=robust.certificates,
     )
 
 
@@ -645,10 +667,22 @@ def _robustness_step(
     gains: TrackingGains,
     lin: _Linearized,
     results: Mapping[str, syn.SynthesisResult],
+    weights: syn.PerformanceWeights,
     settings: DesignSettings,
 ) -> _Robustness:
-    """Each compensator against every vertex and sample, μ bounds, the worst-case search."""
-    out = _Robustness({}, {}, {}, {})
+    """Each compensator against every vertex and sample, μ bounds, the certificates."""
+    certs = None
+    if settings.certificate != "off" and results:
+        certs = cert_mod.certify_design(
+            robot,
+            box,
+            {s: res.K for s, res in results.items()},
+            gains=gains,
+            reference_model=weights.M,
+            q0=lin.family.q0[0],
+            configuration=settings.certificate == "configuration",
+        )
+    out = _Robustness({}, {}, {}, {}, certs)
     for s, res in results.items():
         out.vertices[s] = syn.robust_stability(res, lin.family.systems, s)
         if lin.validation is not None:
@@ -736,7 +770,30 @@ def _robustness_checks(robust: _Robustness) -> list[Verification]:
                     f"{top.max_real_pole:.4g} at {np.round(top.p, 4).tolist()}",
                 )
             )
-    return checks
+    return checks + _certificate_checks(robust.certificates)
+
+
+def _certificate_checks(certs: cert_mod.DesignCertificates | None) -> list[Verification]:
+    """Each structure's certificate survives its sampled check and covers the box (k >= 1)."""
+    if certs is None:
+        return []
+    if certs.skipped:
+        return [Verification("certificate", False, f"no certificate: {certs.skipped}")]
+    out = []
+    for s, c in certs.certificates.items():
+        if s == "without":
+            continue
+        chk = c.check
+        out.append(
+            Verification(
+                f"certificate_{s}",
+                bool(chk.passed and c.k_lower >= 1.0),
+                f"{s}: stable for {c.k_lower:.4g}x the box (destabilized at {c.k_upper:.4g}x, "
+                f"{c.frequency:.3g} rad/s); {chk.samples} samples inside, {chk.unstable} "
+                f"unstable; destabilizing point real part {chk.destabilizing_real_part:.2g}",
+            )
+        )
+    return out
 
 
 # Design logic of the synthesis and robustness steps -------------------------------------------

@@ -115,6 +115,7 @@ def summary_document(
             "timing_s": dict(timings),
         }
     )
+    doc.update(_certificate_sections(design))
     if metrics is not None:
         doc["simulation"] = simulate.simulation_summary(metrics)
         if sims is not None:
@@ -186,6 +187,35 @@ def _robust_stability_section(design: DesignResult, structure: str) -> dict[str,
             {"max_real_pole": w.max_real_pole, "params": list(map(float, w.p))}
             for w in design.worst_case.get(structure, [])
         ],
+    }
+
+
+def _certificate_sections(design: DesignResult) -> dict[str, Any]:
+    """``certificate`` (per family) and ``worst_case_gain`` (per family), when computed."""
+    certs = design.certificates
+    if certs is None:
+        return {}
+    if certs.skipped:
+        return {"certificate": {"skipped": certs.skipped}}
+
+    def num(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None
+
+    gains = {
+        s: {
+            "lower": num(g.lower),
+            "upper": num(g.upper),
+            "nominal": num(g.nominal),
+            "frequency": num(g.omega_upper),
+            "worst_parameters": g.worst_parameters,
+            "channel": "r -> M r - q",
+            "operating_point": dict(certs.certificates[s].operating_point),
+        }
+        for s, g in certs.worst_case_gain.items()
+    }
+    return {
+        "certificate": {s: c.to_dict() for s, c in certs.certificates.items()},
+        "worst_case_gain": gains,
     }
 
 

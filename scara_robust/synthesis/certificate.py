@@ -11,17 +11,31 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ParameterError
+from ..errors import ParameterError, VerificationError
+from ..lti import lft
 from ..lti.lft import UncertainLoop
+from ..model.ctc import TrackingGains
+from ..model.robot import Robot
+from ..model.uncertainty import UncertaintyBox
 from .mu import MuSettings, RobstabResult, robstab
+from .wcgain import WorstCaseGain, worst_case_gain
 
-__all__ = ["Certificate", "CertificateCheck", "certify", "verify_certificate"]
+__all__ = [
+    "Certificate",
+    "CertificateCheck",
+    "DesignCertificates",
+    "certify",
+    "certify_design",
+    "verify_certificate",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -270,3 +284,90 @@ def certify(
         check=check,
         result=res,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class DesignCertificates:
+    """The certificates of a design: per family (``"without"`` and each structure).
+
+    Attributes
+    ----------
+    certificates
+        Family -> :class:`Certificate` (empty when skipped).
+    worst_case_gain
+        Family -> :class:`~scara_robust.synthesis.wcgain.WorstCaseGain` of ``r -> M r - q``
+        (frozen configuration ``q0``).
+    lft_error
+        Largest relative error of the LFT against Pinocchio's linearization.
+    configuration
+        Whether configuration parameters are included.
+    skipped
+        Why no certificate was made (``""`` when made).
+    timings
+        Seconds per family.
+    """
+
+    certificates: dict[str, Certificate]
+    worst_case_gain: dict[str, WorstCaseGain]
+    lft_error: float
+    configuration: bool
+    skipped: str = ""
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def certify_design(
+    robot: Robot,
+    box: UncertaintyBox,
+    compensators: Mapping[str, Any],
+    *,
+    gains: TrackingGains | None = None,
+    reference_model: Any = None,
+    q0: Sequence[float] | None = None,
+    configuration: bool = True,
+    lft_tol: float = 1e-9,
+) -> DesignCertificates:
+    """Certificates of computed torque alone and of every compensator of a design.
+
+    Parameters
+    ----------
+    robot, box, gains
+        The arm, its box and the tracking gains.
+    compensators
+        Structure -> ``control.StateSpace`` (``"without"`` is added).
+    reference_model
+        ``M`` for the worst-case gain of ``r -> M r - q`` (``None``: no gain).
+    q0
+        Operating point (default zero) [rad or m].
+    configuration
+        Include the configuration terms the inertia shows (over the joints' limits); an arm
+        whose inertia has no exact such form falls back to the frozen ``q0``.
+    lft_tol
+        Accepted error of the LFT against Pinocchio's linearization; above it no certificate is
+        made (``skipped`` says why).
+    """
+    base = lft.uncertain_loop(robot, box, gains=gains, q0=q0)
+    err = lft.check_against_linearization(robot, box, base, gains=gains).max_error
+    if not err <= lft_tol:
+        return DesignCertificates(
+            {}, {}, err, False, f"the LFT misses the linearization by {err:.3g} (> {lft_tol:g})"
+        )
+    try:
+        with_cfg = lft.uncertain_loop(robot, box, gains=gains, q0=q0, configuration=configuration)
+        if configuration:
+            err = max(
+                err, lft.check_against_linearization(robot, box, with_cfg, gains=gains).max_error
+            )
+        use_cfg = configuration and err <= lft_tol
+    except VerificationError:
+        use_cfg = False
+    certs, gainsd, times = {}, {}, {}
+    for s, K in {"without": None, **dict(compensators)}.items():
+        t0 = time.perf_counter()
+        kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
+        loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
+        certs[s] = certify(loop)
+        if reference_model is not None:
+            frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
+            gainsd[s] = worst_case_gain(frozen)
+        times[s] = time.perf_counter() - t0
+    return DesignCertificates(certs, gainsd, err, use_cfg, "", times)

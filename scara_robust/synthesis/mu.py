@@ -577,9 +577,10 @@ def _alphas(loop: UncertainLoop, deltas: FloatArray) -> tuple[FloatArray, Comple
 
 
 def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:
-    """Per joint group, the directions toward the corners of the parameters acting on it
-    (physical widths, so the box's asymmetry is kept) with the configuration parameters on a
-    grid of their range: rows ``[d; c]`` of shape ``(R, 2, P)``."""
+    """Per joint group, the directions toward the corners, edge midpoints and face centres of
+    the parameters acting on it (``{-1, 0, 1}`` per parameter, physical widths so the box's
+    asymmetry is kept) with the configuration parameters on a grid of their range: rows
+    ``[d; c]`` of shape ``(R, 2, P)``."""
     params = loop.parameters
     levels = np.linspace(-1.0, 1.0, n_config) if n_config > 1 else np.zeros(1)
     out = {}
@@ -587,7 +588,9 @@ def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:
         used = sorted(set(loop.channel_param[loop.group_channels(g)].tolist()))
         scaled = [i for i in used if params[i].scaled]
         fixed = [i for i in used if not params[i].scaled]
-        for signs in itertools.product((-1.0, 1.0), repeat=len(scaled)):
+        for signs in itertools.product((-1.0, 0.0, 1.0), repeat=len(scaled)):
+            if not any(signs):
+                continue
             d = np.zeros(len(params))
             for i, sg in zip(scaled, signs, strict=True):
                 p = params[i]
@@ -606,10 +609,11 @@ def destabilizing_ray(
     k_max: float = 20.0,
     n_configurations: int = 5,
     k_tol: float = 1e-6,
-    n_scan: int = 24,
+    n_scan: int = 20,
     max_bisect: int = 64,
 ) -> RayResult:
-    """Smallest destabilizing scale on the rays toward the box corners (a verified point).
+    """Smallest destabilizing scale on rays toward the box's corners, edge midpoints and face
+    centres (a verified point).
 
     Each ray ``δ(k) = k d + c`` (``d`` toward a corner in physical units, ``c`` fixed
     configuration values) is scanned on a geometric grid of ``n_scan`` scales up to ``k_max``;

@@ -213,7 +213,7 @@ def worst_case_gain(
     t1 = time.perf_counter()
     upper, w_peak, curve = _upper(loop, w, tol)
     t2 = time.perf_counter()
-    if upper < lower * (1 - 1e-3) and omega is None:
+    if upper < lower and omega is None:
         # the grid missed the worst loop's peak: add it and bound again
         A, B, C, D = loop.sample(delta)
         w = np.unique(np.append(w, _peak_frequency(A, B, C, D, len(loop.joint_names))))
