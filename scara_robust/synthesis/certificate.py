@@ -325,6 +325,7 @@ def certify_design(
     q0: Sequence[float] | None = None,
     configuration: bool = True,
     lft_tol: float = 1e-9,
+    n_samples: int = 2000,
 ) -> DesignCertificates:
     """Certificates of computed torque alone and of every compensator of a design.
 
@@ -344,6 +345,8 @@ def certify_design(
     lft_tol
         Accepted error of the LFT against Pinocchio's linearization; above it no certificate is
         made (``skipped`` says why).
+    n_samples
+        Parameter vectors of each certificate's contradiction test.
     """
     base = lft.uncertain_loop(robot, box, gains=gains, q0=q0)
     err = lft.check_against_linearization(robot, box, base, gains=gains).max_error
@@ -365,9 +368,9 @@ def certify_design(
         t0 = time.perf_counter()
         kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
         loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
-        certs[s] = certify(loop)
+        certs[s] = certify(loop, n_samples=n_samples)
         if reference_model is not None:
             frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
-            gainsd[s] = worst_case_gain(frozen)
+            gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
         times[s] = time.perf_counter() - t0
     return DesignCertificates(certs, gainsd, err, use_cfg, "", times)

@@ -79,7 +79,10 @@ class MuSettings:
         ``"auto"`` (``ab13md`` without configuration parameters, the LMI with them), ``"ab13md"``
         (independent scalars everywhere) or ``"lmi"``.
     lmi_margin
-        Strictness margin of the LMI, relative to ``‖M‖²``.
+        Strictness margin of the LMI.
+    tighten
+        With ``method="auto"``, how many of the lowest ``ab13md`` points are re-proven with the
+        LMI (full scalings per repeated block) when they sit below the destabilizing scale.
     """
 
     omega: tuple[float, ...] | None = None
@@ -89,6 +92,7 @@ class MuSettings:
     n_configurations: int = 5
     method: Method = "auto"
     lmi_margin: float = 1e-7
+    tighten: int = 4
 
     @property
     def lmi_grid(self) -> FloatArray:
@@ -452,7 +456,7 @@ def _tighten(
     out = np.asarray(k, float).copy()
     target = k_up * (1 - 0.5 * settings.k_tol)
     best = target
-    for i in np.argsort(out):
+    for i in np.argsort(out)[: settings.tighten]:
         if out[i] >= target:
             break
         M = loop.freqresp([w[i]])[0][np.ix_(idx, idx)]

@@ -1,0 +1,131 @@
+"""The robust-stability certificate, its contradiction test, and the SR 60 reference figures."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from scara_robust.app import pipeline
+from scara_robust.errors import ParameterError
+from scara_robust.lti import lft, linearize
+from scara_robust.model.ctc import TrackingGains
+from scara_robust.synthesis import certificate as cert
+from scara_robust.synthesis import mu, wcgain
+
+
+@pytest.fixture(scope="module")
+def ctc(sr60, box):
+    """Computed torque alone at q = 0: its certificate."""
+    loop = lft.uncertain_loop(sr60, box)
+    return loop, cert.certify(loop)
+
+
+def test_certificate_survives_its_check(ctc):
+    loop, c = ctc
+    assert c.passed
+    assert c.check.samples >= 3000 and c.check.unstable == 0
+    assert c.check.max_real_pole < 0
+    assert c.k_lower <= c.k_upper
+    assert c.check.destabilizing_real_part >= -1e-6  # on or right of the imaginary axis
+
+
+def test_samples_include_every_corner_and_edges(ctc):
+    loop, c = ctc
+    pts = cert._sample_points(loop, c.k_lower, 3000, 0)
+    P = len(loop.parameters)
+    k = c.k_lower
+    corners = {tuple(np.round(np.sign(p), 6)) for p in pts if np.allclose(np.abs(p), k)}
+    assert len(corners) == 2**P
+    on_edge = [p for p in pts if np.sum(~np.isclose(np.abs(p), k)) == 1]
+    assert len(on_edge) >= P * 2 ** (P - 1) * 5
+    assert np.all(np.abs(pts) <= k + 1e-12)
+
+
+def test_an_inflated_certificate_is_contradicted(ctc):
+    """The check can fail: claiming 1.05 times the destabilizing scale finds unstable loops."""
+    loop, c = ctc
+    bad = replace(c.result, k_lower=1.05 * c.k_upper)
+    check = cert.verify_certificate(loop, bad)
+    assert check.unstable > 0 and not check.passed
+
+
+def test_a_stable_destabilizing_point_is_contradicted(ctc):
+    loop, c = ctc
+    fake = replace(c.result.destabilizing, delta=np.zeros(len(loop.parameters)))
+    check = cert.verify_certificate(loop, replace(c.result, destabilizing=fake))
+    assert check.destabilizing_real_part < -1e-6 and not check.passed
+
+
+def test_destabilizing_point_is_unstable_by_pinocchio(sr60, box, ctc):
+    _, c = ctc
+    p = c.destabilizing_parameters
+    G = linearize.linearize_vertex(sr60, box, [p[n] for n in box.names])
+    assert np.linalg.eigvals(G.A).real.max() >= -1e-6
+    # ... and the frequency is that pole's
+    w = np.linalg.eigvals(G.A)
+    top = w[np.argmax(w.real)]
+    assert abs(top.imag) == pytest.approx(c.frequency, rel=1e-4)
+
+
+def test_to_dict_is_plain_json(sr60, box):
+    loop = lft.uncertain_loop(sr60, box, configuration=True)
+    c = cert.certify(loop, mu.MuSettings(omega=tuple(np.geomspace(0.1, 100, 13))), n_samples=500)
+    doc = json.loads(json.dumps(c.to_dict()))
+    assert doc["configuration_range"] == {"joint2": [-2.618, 2.618]}  # not scaled by k
+    assert doc["parameters_included"][-1] == "cos_q_joint2"
+    assert "q_joint2" in doc["destabilizing_parameters"]
+    assert doc["verification"]["passed"] is True
+    assert any("Time-varying configuration" in s for s in doc["not_proven"])
+    assert doc["k_lower"] <= doc["k_upper"]
+
+
+def test_infinite_margin_cannot_be_sampled(ctc):
+    loop, c = ctc
+    with pytest.raises(ParameterError, match="infinite"):
+        cert.verify_certificate(loop, replace(c.result, k_lower=math.inf))
+
+
+def test_worst_case_gain_bracket_of_computed_torque(sr60, box):
+    """With M = G0 computed torque alone tracks the nominal model exactly: nominal gain 0; over
+    the box the bracket holds the gain of a real loop."""
+    G0 = linearize.g0(TrackingGains.uniform(4))
+    loop = lft.uncertain_loop(sr60, box, reference_model=G0)
+    g = wcgain.worst_case_gain(loop, n_random=8, maxfev=20)
+    assert g.nominal < 1e-9
+    assert 0 < g.lower <= g.upper * (1 + 1e-9)
+    # the worst parameters, closed by Pinocchio's linearization, give that gain
+    p = g.worst_parameters
+    G = linearize.linearize_vertex(sr60, box, [p[n] for n in box.names])
+    w = np.geomspace(0.05, 50, 400)
+    E = np.asarray(G0(1j * w)) - np.asarray(G(1j * w))
+    peak = max(np.linalg.norm(E[:, :, k], 2) for k in range(w.size))
+    assert 0.97 * g.lower <= peak <= g.lower * (1 + 1e-6)
+    with pytest.raises(ParameterError, match="reference_model"):
+        wcgain.worst_case_gain(lft.uncertain_loop(sr60, box))
+
+
+@pytest.mark.slow
+def test_sr60_default_design_reference_figures(sr60):
+    """The default design's certificates against the independently measured figures."""
+    design = pipeline.run_design(sr60, n_validation=0)
+    certs = design.certificates
+    two = certs.certificates["two-dof"]
+    groups = {g.joints: g for g in two.result.groups}
+    assert 1 / groups[("joint1", "joint2", "joint4")].k_lower == pytest.approx(0.5748, rel=0.02)
+    assert groups[("joint1", "joint2", "joint4")].omega_peak == pytest.approx(11.7, rel=0.05)
+    assert two.k_upper == pytest.approx(1.7424, rel=0.01)
+    assert 1 / groups[("joint3",)].k_lower == pytest.approx(0.213, rel=0.03)
+    assert certs.worst_case_gain["two-dof"].lower == pytest.approx(0.172, rel=0.03)
+    assert certs.worst_case_gain["without"].lower == pytest.approx(1.61, rel=0.03)
+    assert all(v.passed for v in design.verifications if v.name.startswith("certificate"))
+    # frozen joint-2 sweep: the μ peak stays within the measured 0.540-0.575
+    K = design.synthesis["two-dof"].K
+    peaks = []
+    for q2 in np.linspace(-2.618, 2.618, 7):
+        loop = lft.uncertain_loop(sr60, design.box, K=K, q0=[0, q2, 0, 0], gains=design.gains)
+        peaks.append(mu.robstab(loop).mu_upper)
+    assert 0.53 <= min(peaks) and max(peaks) <= 0.585
