@@ -32,7 +32,10 @@ TARGET_S = 2.0
 def _grid_stable(robot, box, K, gains, k, levels, q2s) -> bool:
     """Every grid point of k times the box, at every joint-2 configuration, stable with K."""
     nom, lo, hi = box.nominal, box.low, box.high
-    axes = [np.linspace(n - k * (n - a), n + k * (b - n), levels) for n, a, b in zip(nom, lo, hi)]
+    axes = [
+        np.linspace(n - k * (n - a), n + k * (b - n), levels)
+        for n, a, b in zip(nom, lo, hi, strict=True)
+    ]
     pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(nom), -1).T
     nominal = robot.plant(box)
     for q2 in q2s:

@@ -25,7 +25,7 @@ def ctc(sr60, box):
 
 
 def test_certificate_survives_its_check(ctc):
-    loop, c = ctc
+    _, c = ctc
     assert c.passed
     assert c.check.samples >= 3000 and c.check.unstable == 0
     assert c.check.max_real_pole < 0
