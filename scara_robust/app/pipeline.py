@@ -779,7 +779,11 @@ def _certificate_checks(certs: cert_mod.DesignCertificates | None) -> list[Verif
         return []
     if certs.skipped:
         return [Verification("certificate", False, f"no certificate: {certs.skipped}")]
-    out = []
+    out = [
+        Verification(f"certificate_{s}", False, f"{s}: no certificate: {why}")
+        for s, why in certs.failures.items()
+        if s != "without"
+    ]
     for s, c in certs.certificates.items():
         if s == "without":
             continue

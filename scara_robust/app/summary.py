@@ -213,10 +213,9 @@ def _certificate_sections(design: DesignResult) -> dict[str, Any]:
         }
         for s, g in certs.worst_case_gain.items()
     }
-    return {
-        "certificate": {s: c.to_dict() for s, c in certs.certificates.items()},
-        "worst_case_gain": gains,
-    }
+    section: dict[str, Any] = {s: c.to_dict() for s, c in certs.certificates.items()}
+    section.update(certs.failures)
+    return {"certificate": section, "worst_case_gain": gains}
 
 
 def _mu_section(mu: Any) -> dict[str, float] | None:

@@ -590,11 +590,15 @@ class UncertainLoop:
         return out
 
     def freqresp(self, omega: Sequence[float] | FloatArray) -> NDArray[np.complex128]:
-        """``M(jω) = Cz (jωI - A)^-1 Bw + Dzw`` on a grid, shape ``(k, nz, nw)``."""
+        """``M(jω) = Cz (jωI - A)^-1 Bw + Dzw`` on a grid, shape ``(k, nz, nw)`` (``Dzw`` at
+        ``ω = inf``)."""
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         eye = np.eye(self.A.shape[0])
         out = np.empty((w.size, self.n_channels, self.n_channels), complex)
         for k, wk in enumerate(w):
+            if np.isinf(wk):
+                out[k] = self.Dzw
+                continue
             out[k] = self.Cz @ np.linalg.solve(1j * wk * eye - self.A, self.Bw) + self.Dzw
         return out
 
@@ -613,6 +617,43 @@ class UncertainLoop:
     def group_channels(self, g: int) -> NDArray[np.intp]:
         """Indices of the Δ channels of joint group ``g``."""
         return np.flatnonzero(self.channel_group == g)
+
+    def group_loop(self, g: int, tol: float = 1e-13) -> UncertainLoop:
+        """The loop restricted to group ``g``'s channels and the states connected to them.
+
+        The states kept are the connected component (through ``A``, undirected, entries above
+        ``tol`` times the largest) of those the group's channels drive or see; the others are
+        not coupled to them, so the Δ-dependent poles of the group are the sub-loop's and the
+        rest are fixed nominal poles. Exact when the loop decouples (zeros up to ``tol``).
+        """
+        ch = self.group_channels(g)
+        scale = max(1.0, float(np.abs(self.A).max()))
+        adj = (np.abs(self.A) > tol * scale) | (np.abs(self.A.T) > tol * scale)
+        seed = (np.abs(self.Bw[:, ch]).max(axis=1, initial=0.0) > tol * scale) | (
+            np.abs(self.Cz[ch]).max(axis=0, initial=0.0) > tol * scale
+        )
+        _, labels = connected_components(adj, directed=False)
+        keep = np.isin(labels, np.unique(labels[seed]))
+        idx = np.flatnonzero(keep)
+        return UncertainLoop(
+            self.A[np.ix_(idx, idx)],
+            self.Bw[np.ix_(idx, ch)],
+            self.Br[idx],
+            self.Cz[np.ix_(ch, idx)],
+            self.Dzw[np.ix_(ch, ch)],
+            self.Dzr[ch],
+            self.Cy[:, idx],
+            self.Dyw[:, ch],
+            self.Dyr,
+            parameters=self.parameters,
+            channel_param=self.channel_param[ch],
+            channel_group=np.zeros(ch.size, dtype=np.intp),
+            groups=(self.groups[g],),
+            structure=self.structure,
+            q0=self.q0,
+            joint_names=self.joint_names,
+            form=self.form,
+        )
 
     def to_statespace(self, delta: Sequence[float] | FloatArray | None = None) -> Any:
         """``control.StateSpace`` of ``r -> [q; e]`` at ``δ`` (nominal by default)."""

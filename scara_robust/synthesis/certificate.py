@@ -227,6 +227,7 @@ def _statements(
         f"{j} in [{lo:.4g}, {hi:.4g}] rad" for j, (lo, hi) in res.configuration_range.items()
     )
     w = np.concatenate([g.omega for g in res.groups]) if res.groups else np.zeros(1)
+    w = w[(w > 0) & np.isfinite(w)]
     where = f"the linearized closed loop at q0 = ({q0}), qd = 0"
     if cfg:
         where += f", with the configuration frozen anywhere in {cfg},"
@@ -234,7 +235,8 @@ def _statements(
         f"For every constant parameter vector in {res.k_lower:.4g} times the box about the "
         f"nominal ({names}), {where} is stable: the μ upper bound (D–G scalings, re-checked) "
         f"is at most {res.mu_upper:.4g} on {n_omega} frequencies from {w.min():.3g} to "
-        f"{w.max():.3g} rad/s, refined at the peak and at the crossing frequency.",
+        f"{w.max():.3g} rad/s and at ω = 0 and ∞, refined at the peak and at the crossing "
+        "frequency.",
     ]
     if math.isfinite(res.k_upper):
         proven.append(
@@ -267,7 +269,7 @@ def certify(
     """Robust stability bracket of ``loop``, its statements and its sampled check."""
     res = robstab(loop, settings)
     check = verify_certificate(loop, res, n_samples=n_samples, seed=seed)
-    n_omega = int(sum(g.omega.size for g in res.groups))
+    n_omega = int(sum(np.sum(np.isfinite(g.omega) & (g.omega > 0)) for g in res.groups))
     proven, not_proven = _statements(loop, res, n_omega)
     return Certificate(
         structure=loop.structure,
@@ -303,6 +305,9 @@ class DesignCertificates:
         Whether configuration parameters are included.
     skipped
         Why no certificate was made (``""`` when made).
+    failures
+        Family -> why its certificate or worst-case gain could not be made (an unstable
+        nominal loop, contradicting bounds, an unstable loop in the box).
     timings
         Seconds per family.
     """
@@ -312,6 +317,7 @@ class DesignCertificates:
     lft_error: float
     configuration: bool
     skipped: str = ""
+    failures: dict[str, str] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -361,16 +367,19 @@ def certify_design(
                 err, lft.check_against_linearization(robot, box, with_cfg, gains=gains).max_error
             )
         use_cfg = configuration and err <= lft_tol
-    except VerificationError:
+    except (ParameterError, VerificationError):  # no exact configuration form: frozen q0
         use_cfg = False
-    certs, gainsd, times = {}, {}, {}
+    certs, gainsd, failures, times = {}, {}, {}, {}
     for s, K in {"without": None, **dict(compensators)}.items():
         t0 = time.perf_counter()
         kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
-        loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
-        certs[s] = certify(loop, n_samples=n_samples)
-        if reference_model is not None:
-            frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
-            gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
+        try:
+            loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
+            certs[s] = certify(loop, n_samples=n_samples)
+            if reference_model is not None:
+                frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
+                gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
+        except VerificationError as exc:
+            failures[s] = str(exc)
         times[s] = time.perf_counter() - t0
-    return DesignCertificates(certs, gainsd, err, use_cfg, "", times)
+    return DesignCertificates(certs, gainsd, err, use_cfg, "", failures, times)

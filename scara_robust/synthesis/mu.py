@@ -435,8 +435,9 @@ def _sweep(
         w = float(np.exp(res.x))
         w_all.append(w)
         k_all.append(k_at(w, None))
-    w_all.append(0.0)  # the static gain: real-pole crossings
-    k_all.append(k_at(0.0, None))
+    for w_end in (0.0, math.inf):  # real-pole crossings; well-posedness (poles through infinity)
+        w_all.append(w_end)
+        k_all.append(k_at(w_end, None))
     order = np.argsort(w_all)
     return np.asarray(w_all)[order], np.asarray(k_all)[order]
 
@@ -526,9 +527,12 @@ def _lmi_sweep(
     k0, _, low0 = _lmi_step(state, loop.freqresp([0.0])[0][np.ix_(idx, idx)], dg0)
     w_all.append(0.0)  # the static gain: real-pole crossings
     k_all.append(k0)
-    w_peak = 0.0 if low0 else float(grid[bind])
+    k_inf, _, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)], dg0)
+    w_all.append(math.inf)  # well-posedness: poles through infinity
+    k_all.append(k_inf)
+    w_peak = math.inf if low_inf else (0.0 if low0 else float(grid[bind]))
     left, right = grid[max(bind - 1, 0)], grid[min(bind + 1, grid.size - 1)]
-    for _ in range(2 * settings.refine_peaks if w_peak > 0 else 0):
+    for _ in range(2 * settings.refine_peaks if 0 < w_peak < math.inf else 0):
         wb = w_peak
         for w in (math.sqrt(left * wb), math.sqrt(wb * right)):
             k, _, lowered = _lmi_step(state, loop.freqresp([w])[0][np.ix_(idx, idx)], dg0)
@@ -580,14 +584,14 @@ def _alphas(loop: UncertainLoop, deltas: FloatArray) -> tuple[FloatArray, Comple
     return loop.max_real_poles(deltas)
 
 
-def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:
+def _ray_directions(loop: UncertainLoop, n_config: int) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Per joint group, the directions toward the corners, edge midpoints and face centres of
     the parameters acting on it (``{-1, 0, 1}`` per parameter, physical widths so the box's
     asymmetry is kept) with the configuration parameters on a grid of their range: rows
-    ``[d; c]`` of shape ``(R, 2, P)``."""
+    ``[d; c]`` of shape ``(R, 2, P)``, and which rays go to a corner."""
     params = loop.parameters
     levels = np.linspace(-1.0, 1.0, n_config) if n_config > 1 else np.zeros(1)
-    out = {}
+    out: dict[tuple[Any, ...], tuple[FloatArray, bool]] = {}
     for g in range(len(loop.groups)):
         used = sorted(set(loop.channel_param[loop.group_channels(g)].tolist()))
         scaled = [i for i in used if params[i].scaled]
@@ -603,8 +607,38 @@ def _ray_directions(loop: UncertainLoop, n_config: int) -> FloatArray:
             for cfg in itertools.product(levels, repeat=len(fixed)):
                 c = np.zeros(len(params))
                 c[fixed] = cfg
-                out[(tuple(d), tuple(c))] = np.stack([d, c])
-    return np.array(list(out.values())).reshape(-1, 2, len(params))
+                key = (tuple(d), tuple(c))
+                out[key] = (np.stack([d, c]), all(signs) or out.get(key, (None, False))[1])
+    rays = np.array([v[0] for v in out.values()]).reshape(-1, 2, len(params))
+    return rays, np.array([v[1] for v in out.values()], dtype=bool)
+
+
+def _scan_bisect(
+    loop: UncertainLoop, rays: FloatArray, ks: FloatArray, k_tol: float, max_bisect: int
+) -> tuple[float, FloatArray | None]:
+    """First unstable scale of ``rays`` on the grid ``ks``, bisected to ``k_tol`` for the
+    ``max_bisect`` best rays (within one grid step of the best, closest to instability first):
+    ``(k, δ)`` or ``(inf, None)``."""
+    pts = ks[None, :, None] * rays[:, None, 0, :] + rays[:, None, 1, :]
+    alpha = _alphas(loop, pts.reshape(-1, pts.shape[-1]))[0].reshape(len(rays), ks.size)
+    unstable = alpha >= 0
+    hit = np.where(unstable.any(axis=1), unstable.argmax(axis=1), ks.size)
+    if hit.min() >= ks.size:
+        return math.inf, None
+    prev = alpha[np.arange(len(rays)), np.maximum(hit - 1, 0)]
+    near = np.flatnonzero(hit <= hit.min() + 1)
+    near = near[hit[near] < ks.size]
+    cand = near[np.lexsort((-prev[near], hit[near]))][:max_bisect]
+    lo = np.where(hit[cand] > 0, ks[np.maximum(hit[cand] - 1, 0)], 0.0)
+    hi = ks[hit[cand]]
+    d, c = rays[cand, 0], rays[cand, 1]
+    while np.any(hi - lo > k_tol * hi):
+        mid = 0.5 * (lo + hi)
+        a = _alphas(loop, mid[:, None] * d + c)[0]
+        hi = np.where(a >= 0, mid, hi)
+        lo = np.where(a >= 0, lo, mid)
+    r = int(np.argmin(hi))
+    return float(hi[r]), hi[r] * d[r] + c[r]
 
 
 def destabilizing_ray(
@@ -613,48 +647,35 @@ def destabilizing_ray(
     k_max: float = 20.0,
     n_configurations: int = 5,
     k_tol: float = 1e-6,
-    n_scan: int = 20,
-    max_bisect: int = 64,
+    n_scan: int = 16,
+    max_bisect: int = 16,
 ) -> RayResult:
     """Smallest destabilizing scale on rays toward the box's corners, edge midpoints and face
     centres (a verified point).
 
-    Each ray ``δ(k) = k d + c`` (``d`` toward a corner in physical units, ``c`` fixed
-    configuration values) is scanned on a geometric grid of ``n_scan`` scales up to ``k_max``;
-    the ``max_bisect`` rays whose first unstable scale is within one grid step of the best
-    (closest to instability first) are bisected to
-    ``k_tol`` on the first crossing. The point returned is unstable (largest pole real part
-    ``>= 0``), checked.
+    Each ray ``δ(k) = k d + c`` (``d`` in physical units, ``c`` fixed configuration values).
+    The corner rays are scanned on a geometric grid of ``n_scan`` scales up to ``k_max``; the
+    other rays only below the best corner scale (8 points from 0.3 times it), where they can
+    improve on it. The ``max_bisect`` best rays are bisected to ``k_tol`` on their first
+    crossing. The point returned is unstable (largest pole real part ``>= 0``), checked.
     """
-    rays = _ray_directions(loop, n_configurations)
-    ks = np.geomspace(0.05, k_max, n_scan)
-    pts = ks[None, :, None] * rays[:, None, 0, :] + rays[:, None, 1, :]
-    alpha, _ = _alphas(loop, pts.reshape(-1, pts.shape[-1]))
-    unstable = alpha.reshape(len(rays), ks.size) >= 0
-    hit = np.where(unstable.any(axis=1), unstable.argmax(axis=1), ks.size)
+    rays, is_corner = _ray_directions(loop, n_configurations)
+    k1, d1 = _scan_bisect(
+        loop, rays[is_corner], np.geomspace(0.05, k_max, n_scan), k_tol, max_bisect
+    )
+    others = rays[~is_corner]
+    if math.isfinite(k1):
+        k2, d2 = _scan_bisect(loop, others, k1 * np.linspace(0.3, 1.0, 8), k_tol, max_bisect)
+    else:
+        k2, d2 = _scan_bisect(loop, others, np.geomspace(0.05, k_max, n_scan), k_tol, max_bisect)
+    k, delta = (k2, d2) if k2 < k1 else (k1, d1)
     P = len(loop.parameters)
-    best = RayResult(math.inf, np.zeros(P), complex(math.nan), math.nan, len(rays))
-    if hit.min() >= ks.size:
-        return best
-    prev = alpha.reshape(len(rays), ks.size)[np.arange(len(rays)), np.maximum(hit - 1, 0)]
-    near = np.flatnonzero(hit <= hit.min() + 1)
-    cand = near[np.lexsort((-prev[near], hit[near]))][:max_bisect]  # nearest to unstable first
-    lo = np.where(hit[cand] > 0, ks[np.maximum(hit[cand] - 1, 0)], 0.0)
-    hi = ks[np.minimum(hit[cand], ks.size - 1)]
-    cand, lo = cand[hit[cand] < ks.size], lo[hit[cand] < ks.size]
-    hi = hi[: cand.size] if hi.size != cand.size else hi
-    d, c = rays[cand, 0], rays[cand, 1]
-    while np.any(hi - lo > k_tol * hi):
-        mid = 0.5 * (lo + hi)
-        a, _ = _alphas(loop, mid[:, None] * d + c)
-        hi = np.where(a >= 0, mid, hi)
-        lo = np.where(a >= 0, lo, mid)
-    r = int(np.argmin(hi))
-    delta = hi[r] * d[r] + c[r]
+    if delta is None:
+        return RayResult(math.inf, np.zeros(P), complex(math.nan), math.nan, len(rays))
     a, pole = _alphas(loop, delta[None])
     if a[0] < 0:
         raise VerificationError("the destabilizing point is not unstable on re-check.")
-    return RayResult(float(hi[r]), delta, complex(pole[0]), abs(float(pole[0].imag)), len(rays))
+    return RayResult(k, delta, complex(pole[0]), abs(float(pole[0].imag)), len(rays))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -718,6 +739,26 @@ def _group_method(loop: UncertainLoop, g: int, method: Method) -> str:
     return method
 
 
+def _group_sweep(sub: UncertainLoop, ray: RayResult, s: MuSettings) -> GroupMu:
+    """The μ sweep of a one-group loop, started from (and refined at) its ray's crossing."""
+    method = _group_method(sub, 0, s.method)
+    grid = s.grid
+    if math.isfinite(ray.omega) and ray.omega > 0:
+        grid = np.unique(np.append(grid, ray.omega))
+    if method == "lmi":
+        w0 = ray.omega if math.isfinite(ray.omega) and ray.omega > 0 else 10.0
+        w, k, w_peak = _lmi_sweep(sub, 0, s.lmi_grid, (w0, ray.k), s)
+    else:
+        w, k = _sweep(_group_evaluator(sub, 0, method, s), grid, s)
+        if s.method == "auto" and math.isfinite(ray.k):
+            tight = _tighten(sub, 0, w, k, ray.k, s)
+            method = "ab13md+lmi" if np.any(tight > k) else method
+            k = tight
+        w_peak = float(w[int(np.argmin(k))])
+    names = tuple(sub.joint_names[j] for j in sub.groups[0])
+    return GroupMu(names, method, w, k, float(k.min()), w_peak)
+
+
 def robstab(
     loop: UncertainLoop, settings: MuSettings | None = None, **overrides: Any
 ) -> RobstabResult:
@@ -735,36 +776,25 @@ def robstab(
         raise VerificationError(
             f"the nominal closed loop is unstable (pole real part {a_nom:.3g}); no margin exists."
         )
-    ray = destabilizing_ray(loop, k_max=s.k_max, n_configurations=s.n_configurations)
+    subs = [loop.group_loop(g) for g in range(len(loop.groups)) if loop.group_channels(g).size]
+    rays = [
+        destabilizing_ray(sub, k_max=s.k_max, n_configurations=s.n_configurations) for sub in subs
+    ]
+    ray = min(rays, key=lambda r: r.k) if rays else destabilizing_ray(loop, k_max=s.k_max)
+    if math.isfinite(ray.k) and loop.max_real_poles(ray.delta[None])[0][0] < 0:
+        raise VerificationError("the destabilizing point is stable on the whole loop.")
     t1 = time.perf_counter()
-    grid = s.grid
-    if math.isfinite(ray.omega) and ray.omega > 0:
-        grid = np.unique(np.append(grid, ray.omega))
-    groups = []
-    for g, joints in enumerate(loop.groups):
-        if loop.group_channels(g).size == 0:
-            continue
-        method = _group_method(loop, g, s.method)
-        if method == "lmi":
-            w0 = ray.omega if math.isfinite(ray.omega) and ray.omega > 0 else 10.0
-            w, k, w_peak = _lmi_sweep(loop, g, s.lmi_grid, (w0, ray.k), s)
-        else:
-            w, k = _sweep(_group_evaluator(loop, g, method, s), grid, s)
-            if s.method == "auto" and math.isfinite(ray.k):
-                tight = _tighten(loop, g, w, k, ray.k, s)
-                method = "ab13md+lmi" if np.any(tight > k) else method
-                k = tight
-            w_peak = float(w[int(np.argmin(k))])
-        names = tuple(loop.joint_names[j] for j in joints)
-        groups.append(GroupMu(names, method, w, k, float(k.min()), w_peak))
+    groups = [_group_sweep(sub, r, s) for sub, r in zip(subs, rays, strict=True)]
     t2 = time.perf_counter()
     worst = min(groups, key=lambda gm: gm.k_lower) if groups else None
     k_lower = worst.k_lower if worst is not None else math.inf
-    if k_lower > ray.k * (1 + 10 * s.k_tol):
-        raise VerificationError(
-            f"μ upper bound proves k = {k_lower:.6g} but a destabilizing point exists at "
-            f"k = {ray.k:.6g}: the frequency grid missed the peak; refine omega."
-        )
+    for gm, r in zip(groups, rays, strict=True):
+        if gm.k_lower > r.k * (1 + 10 * s.k_tol):
+            raise VerificationError(
+                f"μ upper bound proves k = {gm.k_lower:.6g} on joints {', '.join(gm.joints)} but "
+                f"a destabilizing point exists at k = {r.k:.6g}: the frequency grid missed the "
+                "peak; refine omega."
+            )
     k_lower = min(k_lower, ray.k)
     cfg = {
         loop.joint_names[p.joint]: p.joint_range
