@@ -92,7 +92,7 @@ class MuSettings:
     n_configurations: int = 5
     method: Method = "auto"
     lmi_margin: float = 1e-7
-    tighten: int = 4
+    tighten: int = 12
 
     @property
     def lmi_grid(self) -> FloatArray:
@@ -527,7 +527,7 @@ def _lmi_sweep(
     k0, _, low0 = _lmi_step(state, loop.freqresp([0.0])[0][np.ix_(idx, idx)], dg0)
     w_all.append(0.0)  # the static gain: real-pole crossings
     k_all.append(k0)
-    k_inf, _, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)], dg0)
+    k_inf, _, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)].astype(complex), dg0)
     w_all.append(math.inf)  # well-posedness: poles through infinity
     k_all.append(k_inf)
     w_peak = math.inf if low_inf else (0.0 if low0 else float(grid[bind]))
@@ -619,6 +619,8 @@ def _scan_bisect(
     """First unstable scale of ``rays`` on the grid ``ks``, bisected to ``k_tol`` for the
     ``max_bisect`` best rays (within one grid step of the best, closest to instability first):
     ``(k, δ)`` or ``(inf, None)``."""
+    if len(rays) == 0:
+        return math.inf, None
     pts = ks[None, :, None] * rays[:, None, 0, :] + rays[:, None, 1, :]
     alpha = _alphas(loop, pts.reshape(-1, pts.shape[-1]))[0].reshape(len(rays), ks.size)
     unstable = alpha >= 0
