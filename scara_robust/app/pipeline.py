@@ -680,7 +680,9 @@ def _robustness_step(
             gains=gains,
             reference_model=weights.M,
             q0=lin.family.q0[0],
-            configuration=settings.certificate == "configuration",
+            settings=cert_mod.CertifySettings(
+                configuration=settings.certificate == "configuration"
+            ),
         )
     out = _Robustness({}, {}, {}, {}, certs)
     for s, res in results.items():

@@ -31,6 +31,7 @@ from .wcgain import WorstCaseGain, worst_case_gain
 __all__ = [
     "Certificate",
     "CertificateCheck",
+    "CertifySettings",
     "DesignCertificates",
     "certify",
     "certify_design",
@@ -288,6 +289,30 @@ def certify(
     )
 
 
+@dataclass(frozen=True)
+class CertifySettings:
+    """Knobs of :func:`certify_design`.
+
+    Attributes
+    ----------
+    configuration
+        Include the configuration terms the inertia shows (over the joints' limits); an arm
+        whose inertia has no exact such form falls back to the frozen ``q0``.
+    lft_tol
+        Accepted relative error of the LFT against Pinocchio's linearization; above it no
+        certificate is made (``skipped`` says why).
+    n_samples
+        Parameter vectors of each certificate's contradiction test.
+    mu
+        Settings of :func:`~scara_robust.synthesis.mu.robstab`.
+    """
+
+    configuration: bool = True
+    lft_tol: float = 1e-9
+    n_samples: int = 2000
+    mu: MuSettings = field(default_factory=MuSettings)
+
+
 @dataclass(frozen=True, eq=False)
 class DesignCertificates:
     """The certificates of a design: per family (``"without"`` and each structure).
@@ -329,9 +354,7 @@ def certify_design(
     gains: TrackingGains | None = None,
     reference_model: Any = None,
     q0: Sequence[float] | None = None,
-    configuration: bool = True,
-    lft_tol: float = 1e-9,
-    n_samples: int = 2000,
+    settings: CertifySettings | None = None,
 ) -> DesignCertificates:
     """Certificates of computed torque alone and of every compensator of a design.
 
@@ -345,15 +368,11 @@ def certify_design(
         ``M`` for the worst-case gain of ``r -> M r - q`` (``None``: no gain).
     q0
         Operating point (default zero) [rad or m].
-    configuration
-        Include the configuration terms the inertia shows (over the joints' limits); an arm
-        whose inertia has no exact such form falls back to the frozen ``q0``.
-    lft_tol
-        Accepted error of the LFT against Pinocchio's linearization; above it no certificate is
-        made (``skipped`` says why).
-    n_samples
-        Parameter vectors of each certificate's contradiction test.
+    settings
+        Configuration, tolerances and samples (:class:`CertifySettings`).
     """
+    cs = settings or CertifySettings()
+    configuration, lft_tol = cs.configuration, cs.lft_tol
     base = lft.uncertain_loop(robot, box, gains=gains, q0=q0)
     err = lft.check_against_linearization(robot, box, base, gains=gains).max_error
     if not err <= lft_tol:
@@ -375,7 +394,7 @@ def certify_design(
         kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
         try:
             loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
-            certs[s] = certify(loop, n_samples=n_samples)
+            certs[s] = certify(loop, cs.mu, n_samples=cs.n_samples)
             if reference_model is not None:
                 frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
                 gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
