@@ -478,17 +478,29 @@ def _have_clarabel() -> bool:
 def _lmi_step(
     state: dict[str, Any], M: ComplexArray, dg: tuple[ComplexArray, ComplexArray] | None
 ) -> tuple[float, tuple[ComplexArray, ComplexArray] | None, bool]:
-    """Prove the current margin at one frequency: ``(k, D–G used, whether k was lowered)``."""
+    """Prove the current margin at one frequency: ``(k, D–G used, whether k was lowered)``.
+
+    Scalings already found (``dg``, then the last few solved) are tried first in numpy; an LMI
+    is solved only when none of them proves the margin here.
+    """
     cache, k_cur = state["cache"], state["k"]
     tau = 1.0 / k_cur**2
-    if dg is not None and dg_proves(cache, M, tau, dg):
-        return k_cur, dg, False
+    pool = state.setdefault("pool", [])
+    for cand in ([dg] if dg is not None else []) + pool[::-1]:
+        if dg_proves(cache, M, tau, cand):
+            return k_cur, cand, False
+    state["solves"] = state.get("solves", 0) + 1
     if _lmi_feasible(cache, M, tau):
+        pool.append(cache["last"])
+        del pool[:-4]
         return k_cur, cache["last"], False
     k = skewed_margin_lmi(
         M, state["cp"], state["scaled"], k_hint=k_cur, k_tol=state["k_tol"], cache=cache
     )
     state["k"] = k
+    if cache.get("last") is not None:
+        pool.append(cache["last"])
+        del pool[:-4]
     return k, cache.get("last"), True
 
 
