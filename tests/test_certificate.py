@@ -129,3 +129,21 @@ def test_sr60_default_design_reference_figures(sr60):
         loop = lft.uncertain_loop(sr60, design.box, K=K, q0=[0, q2, 0, 0], gains=design.gains)
         peaks.append(mu.robstab(loop).mu_upper)
     assert 0.53 <= min(peaks) and max(peaks) <= 0.585
+
+
+def test_certify_design_refuses_an_inexact_lft(sr60, box):
+    """Above the LFT tolerance no certificate is made, and the design's check fails."""
+    out = cert.certify_design(
+        sr60, box, {}, settings=cert.CertifySettings(configuration=False, lft_tol=0.0)
+    )
+    assert out.certificates == {} and "misses the linearization" in out.skipped
+    (check,) = pipeline._certificate_checks(out)
+    assert check.passed is False and "no certificate" in check.detail
+
+
+def test_certify_design_of_computed_torque(sr60, box):
+    out = cert.certify_design(sr60, box, {}, settings=cert.CertifySettings(configuration=False))
+    assert out.skipped == "" and out.lft_error <= 1e-9 and not out.configuration
+    c = out.certificates["without"]
+    assert c.passed and c.k_lower == pytest.approx(1.4262, rel=2e-3)
+    assert pipeline._certificate_checks(out) == []  # computed torque alone is reported only
