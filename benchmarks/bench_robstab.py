@@ -21,10 +21,11 @@ import time
 
 import numpy as np
 
+from scara_robust import synthesis as syn
 from scara_robust.app import pipeline
 from scara_robust.cases import sr60 as paper
 from scara_robust.lti import lft, linearize
-from scara_robust.synthesis import core, mu
+from scara_robust.synthesis import mu
 
 TARGET_S = 2.0
 
@@ -46,7 +47,7 @@ def _grid_stable(robot, box, K, gains, k, levels, q2s) -> bool:
                 plant, nominal.model, nominal.friction, gains, q0
             )
             G = linearize.to_statespace(A, B)
-            if core.closed_loop_poles(K, G, "two-dof").real.max() >= 0:
+            if syn.closed_loop_poles(K, G, "two-dof").real.max() >= 0:
                 return False
     return True
 

@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from scara_robust import synthesis as syn
 from scara_robust.errors import ParameterError
 from scara_robust.lti import lft, linearize
 from scara_robust.model.ctc import TrackingGains
-from scara_robust.synthesis import core
 
 
 def _crba(model, q):
@@ -115,7 +115,7 @@ def test_closed_loop_with_compensator_matches_the_vertex_loop(sr60, box):
         delta = rng.uniform(-1, 1, len(loop.parameters))
         phys = [p.physical(d) for p, d in zip(loop.parameters, delta, strict=True)]
         G = linearize.linearize_vertex(sr60, box, phys)
-        ref = np.sort_complex(core.closed_loop_poles(K, G, "two-dof"))
+        ref = np.sort_complex(syn.closed_loop_poles(K, G, "two-dof"))
         got = np.sort_complex(loop.poles(delta))
         np.testing.assert_allclose(got, ref, atol=1e-8 * np.abs(ref).max())
 
