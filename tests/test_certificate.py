@@ -6,6 +6,7 @@ import json
 import math
 from dataclasses import replace
 
+import control
 import numpy as np
 import pytest
 
@@ -147,3 +148,26 @@ def test_certify_design_of_computed_torque(sr60, box):
     c = out.certificates["without"]
     assert c.passed and c.k_lower == pytest.approx(1.4262, rel=2e-3)
     assert pipeline._certificate_checks(out) == []  # computed torque alone is reported only
+
+
+def test_a_stable_prefilter_keeps_computed_torques_bracket(sr60, box):
+    """The feedforward shortcut against a direct analysis of the prefilter loop.
+
+    A stable prefilter ``y_r = K r`` adds its own poles to the loop and changes no other: the
+    bracket of computed torque alone must carry over, and ``robstab`` run directly on the
+    prefilter loop (the second method) must find the same margin.
+    """
+    n = sr60.n
+    K = control.ss(-2.0 * np.eye(n), 2.0 * np.eye(n), np.eye(n), np.zeros((n, n)))
+    out = cert.certify_design(
+        sr60, box, {"prefilter": K}, settings=cert.CertifySettings(configuration=False)
+    )
+    short, base = out.certificates["prefilter"], out.certificates["without"]
+    assert short.passed and short.k_lower == base.k_lower and short.k_upper == base.k_upper
+    assert any("feedforward" in s for s in short.proven)
+    loop = lft.uncertain_loop(sr60, box, K=K, structure="prefilter")
+    direct = mu.robstab(loop)
+    assert direct.k_lower == pytest.approx(base.k_lower, rel=2e-3)
+    assert direct.k_upper == pytest.approx(base.k_upper, rel=2e-3)
+    # an unstable "prefilter" is not a stable feedforward filter: no shortcut
+    assert not cert._stable(control.ss(np.eye(n), np.eye(n), np.eye(n), np.zeros((n, n))))

@@ -151,6 +151,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--validation", type=int, default=200, help="random interior samples for the checks"
     )
+    p.add_argument(
+        "--certificate",
+        choices=["configuration", "frozen", "off"],
+        default="configuration",
+        help="robust-stability certificate: over the box and the configurations the inertia "
+        "depends on (default), over the box at the operating point only, or none",
+    )
     p.add_argument("--summary", metavar="FILE", help="also write a summary.json beside the design")
     p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

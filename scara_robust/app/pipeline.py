@@ -136,10 +136,11 @@ class DesignSettings:
         such a search can only fail to disprove).
     certificate
         The robust-stability certificate of every structure (and of computed torque alone):
-        ``"frozen"`` (default) over the box at the operating point (SLICOT ``ab13md``, about
-        2 s per structure), ``"configuration"`` over the box and every frozen configuration the
-        inertia depends on, within the joints' limits (the repeated-real D–G LMI: about 10 s
-        per structure on a loaded two-core machine), or ``"off"``
+        ``"configuration"`` (default) over the box and every frozen configuration the inertia
+        depends on, within the joints' limits (the repeated-real D–G LMI: about 10 s per
+        structure on a loaded two-core machine; the prefilter, a stable feedforward filter,
+        reuses computed torque's bracket), ``"frozen"`` over the box at the operating point
+        only (SLICOT ``ab13md``, about 2 s per structure), or ``"off"``
         (:func:`~scara_robust.synthesis.certificate.certify_design`).
     parallel
         Where the linearization's chunks run (:class:`~scara_robust.parallel.ParallelSettings`:
@@ -164,7 +165,7 @@ class DesignSettings:
     emphasis_steps: int = 8
     worst_case_starts: int = 0
     parallel: ParallelSettings | None = None
-    certificate: str = "frozen"
+    certificate: str = "configuration"
 
     def __post_init__(self) -> None:
         levels = self.levels

@@ -266,12 +266,24 @@ def certify(
     *,
     n_samples: int = 3000,
     seed: int = 0,
+    feedforward_of: RobstabResult | None = None,
 ) -> Certificate:
-    """Robust stability bracket of ``loop``, its statements and its sampled check."""
-    res = robstab(loop, settings)
+    """Robust stability bracket of ``loop``, its statements and its sampled check.
+
+    ``feedforward_of``: the bracket of the same loop without its compensator, when the
+    compensator is a stable feedforward filter (the prefilter). The closed loop is then block
+    triangular, its poles are those of the loop without the filter and the filter's own, so the
+    bracket carries over exactly; the sampled check still runs on ``loop`` itself.
+    """
+    res = robstab(loop, settings) if feedforward_of is None else feedforward_of
     check = verify_certificate(loop, res, n_samples=n_samples, seed=seed)
     n_omega = int(sum(np.sum(np.isfinite(g.omega) & (g.omega > 0)) for g in res.groups))
     proven, not_proven = _statements(loop, res, n_omega)
+    if feedforward_of is not None:
+        proven.append(
+            "the compensator is a stable feedforward filter: the closed-loop poles are those of "
+            "computed torque alone and the filter's, so computed torque's bracket holds exactly"
+        )
     return Certificate(
         structure=loop.structure,
         k_lower=res.k_lower,
@@ -346,6 +358,12 @@ class DesignCertificates:
     timings: dict[str, float] = field(default_factory=dict)
 
 
+def _stable(K: Any) -> bool:
+    """A compensator given as a state space whose every pole is in the open left half plane."""
+    A = np.asarray(getattr(K, "A", np.zeros((0, 0))), dtype=float)
+    return A.size == 0 or bool(np.all(np.linalg.eigvals(A).real < 0))
+
+
 def certify_design(
     robot: Robot,
     box: UncertaintyBox,
@@ -388,13 +406,18 @@ def certify_design(
         use_cfg = configuration and err <= lft_tol
     except (ParameterError, VerificationError):  # no exact configuration form: frozen q0
         use_cfg = False
-    certs, gainsd, failures, times = {}, {}, {}, {}
+    certs: dict[str, Certificate] = {}
+    gainsd: dict[str, WorstCaseGain] = {}
+    failures: dict[str, str] = {}
+    times: dict[str, float] = {}
     for s, K in {"without": None, **dict(compensators)}.items():
         t0 = time.perf_counter()
         kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
         try:
             loop = lft.uncertain_loop(robot, box, configuration=use_cfg, **kw)
-            certs[s] = certify(loop, cs.mu, n_samples=cs.n_samples)
+            base_cert = certs.get("without")
+            ff = base_cert.result if s == "prefilter" and _stable(K) and base_cert else None
+            certs[s] = certify(loop, cs.mu, n_samples=cs.n_samples, feedforward_of=ff)
             if reference_model is not None:
                 frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
                 gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
