@@ -112,8 +112,9 @@ def test_worst_case_gain_bracket_of_computed_torque(sr60, box):
 @pytest.mark.slow
 def test_sr60_default_design_reference_figures(sr60):
     """The default design's certificates against the independently measured figures."""
-    design = pipeline.run_design(sr60, n_validation=0)
+    design = pipeline.run_design(sr60, n_validation=0, certificate="frozen")
     certs = design.certificates
+    assert not certs.configuration
     two = certs.certificates["two-dof"]
     groups = {g.joints: g for g in two.result.groups}
     assert 1 / groups[("joint1", "joint2", "joint4")].k_lower == pytest.approx(0.5748, rel=0.02)
@@ -130,6 +131,14 @@ def test_sr60_default_design_reference_figures(sr60):
         loop = lft.uncertain_loop(sr60, design.box, K=K, q0=[0, q2, 0, 0], gains=design.gains)
         peaks.append(mu.robstab(loop).mu_upper)
     assert 0.53 <= min(peaks) and max(peaks) <= 0.585
+    # over the joint-2 range too (the default): the margin the issue asks for, >= 1.5
+    over = cert.certify_design(
+        sr60, design.box, {"two-dof": K}, gains=design.gains, q0=[0, 0, 0, 0]
+    )
+    c = over.certificates["two-dof"]
+    assert over.configuration and c.passed
+    assert "joint2" in c.configuration_range and c.k_lower >= 1.5
+    assert c.k_lower <= two.k_lower * (1 + 1e-9)  # more configurations cannot widen it
 
 
 def test_certify_design_refuses_an_inexact_lft(sr60, box):
