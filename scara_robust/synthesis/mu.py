@@ -234,7 +234,8 @@ def _lmi_solve(
         import clarabel
     except ImportError as exc:  # pragma: no cover - optional dependency
         raise ParameterError(
-            "the repeated-real D–G bound needs clarabel: pip install 'scara-robust[lmi]' (or "
+            "the repeated-real D–G bound needs clarabel (a dependency of scara-robust): pip "
+            "install clarabel (or "
             "analyse frozen configurations with method='ab13md')."
         ) from exc
     n = cache["n"]
