@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from ..model.ctc import TorqueJacobians
 from ..model.structure import Compensator
+from ..parallel import limit_blas_threads
 
 __all__ = [
     "DiskMargin",
@@ -829,6 +830,16 @@ def family_margins(
     if len(loops) == 0:
         raise ParameterError("the family is empty.")
     settings = settings or MarginSettings()
+    with limit_blas_threads(1):  # many small matrices: BLAS threads only contend
+        return _family_margins(loops, nominal, params, settings)
+
+
+def _family_margins(
+    loops: Sequence[TorqueLoop],
+    nominal: TorqueLoop,
+    params: FloatArray,
+    settings: MarginSettings,
+) -> FamilyMargins:
     t0 = time.perf_counter()
     sig, lat = _screen(loops, settings.grid)
     order = np.argsort(-sig)

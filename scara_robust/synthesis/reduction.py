@@ -1,0 +1,397 @@
+"""A compensator fit for a real loop: minimal, balanced, reduced, and checked on every vertex.
+
+The synthesized ``K`` is a stack of per-joint controllers, each carrying the states of its
+augmented plant: it is not minimal and badly conditioned (``hsvd`` of the whole realization
+returns NaN). :func:`reduce_compensator`
+
+1. splits ``K`` into its decoupled blocks (connected components of the graph of states,
+   inputs and outputs: one per joint for a per-joint design),
+2. makes each block minimal (SLICOT ``tb01pd`` through ``control.minreal``), re-checked:
+   the minimal block's frequency response equals the original's,
+3. truncates each block's balanced realization (``control.balred``, SLICOT ``ab09ad``/``ab09md``)
+   to the lowest order whose relative error ``max_ω σ̄(K − K_r) / max_ω σ̄(K)``, measured on a
+   frequency grid, is at most ``rel_tol``,
+4. checks the assembled controller on every vertex of the family: closed-loop stability and
+   the tracking peak ``max_v max_ω σ̄(M − T_v)`` (``T_v`` from ``r`` to ``q``), which may grow by
+   at most ``max_tracking_loss``; while a check fails, the block with the largest error gets
+   one more state.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+from numpy.typing import NDArray
+
+from ..errors import ParameterError
+from ..lti.linearize import Family
+from ..model.structure import Compensator
+from .core import closed_loop_poles
+
+__all__ = [
+    "ReductionResult",
+    "ReductionSettings",
+    "decoupled_blocks",
+    "reduce_compensator",
+    "tracking_peak",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+Matrices = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+@dataclass(frozen=True)
+class ReductionSettings:
+    """Knobs of :func:`reduce_compensator`.
+
+    Attributes
+    ----------
+    rel_tol
+        Largest relative error ``max_ω σ̄(K − K_r) / max_ω σ̄(K)`` of each block.
+    max_tracking_loss
+        Largest relative growth of the worst-vertex tracking peak ``σ̄(M − T)``.
+    omega
+        Frequency grid [rad/s] of both measures (default 300 points, 1e-3 … 1e4 rad/s).
+    minreal_check
+        The minimal block's response must match the original's to this relative accuracy
+        (else the block is kept as it is).
+    stability_tol
+        A closed loop is stable when every pole real part is below ``-stability_tol`` [1/s].
+    """
+
+    rel_tol: float = 0.01
+    max_tracking_loss: float = 0.05
+    omega: FloatArray | None = None
+    minreal_check: float = 1e-6
+    stability_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if not (0 < self.rel_tol < 1) or not (0 <= self.max_tracking_loss < 1):
+            raise ParameterError(
+                f"need 0 < rel_tol < 1 and 0 <= max_tracking_loss < 1, got {self.rel_tol} and "
+                f"{self.max_tracking_loss}."
+            )
+
+    @property
+    def grid(self) -> FloatArray:
+        """The frequency grid [rad/s]."""
+        if self.omega is None:
+            return np.geomspace(1e-3, 1e4, 300)
+        return np.asarray(self.omega, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class ReductionResult:
+    """The reduced compensator and what it cost.
+
+    Attributes
+    ----------
+    compensator
+        The reduced compensator, split by input like the original.
+    order_before, order_minimal, order_after
+        Number of states of the original, of its minimal realization, of the result.
+    block_orders
+        Per decoupled block: ``(before, minimal, after)``.
+    relative_error
+        Per block: ``max_ω σ̄(K − K_r) / max_ω σ̄(K)`` on the grid.
+    cond_before, cond_after
+        Condition numbers of the state matrices.
+    fastest_pole_before, fastest_pole_after
+        Largest ``|pole|`` of the compensator [rad/s].
+    tracking_peak_before, tracking_peak_after
+        ``max_v max_ω σ̄(M − T_v)`` over the family with each compensator.
+    stable_vertices, vertices
+        Vertices whose closed loop with the reduced compensator is stable.
+    timings
+        Seconds spent.
+    """
+
+    compensator: Compensator
+    order_before: int
+    order_minimal: int
+    order_after: int
+    block_orders: tuple[tuple[int, int, int], ...]
+    relative_error: tuple[float, ...]
+    cond_before: float
+    cond_after: float
+    fastest_pole_before: float
+    fastest_pole_after: float
+    tracking_peak_before: float
+    tracking_peak_after: float
+    stable_vertices: int
+    vertices: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def tracking_loss(self) -> float:
+        """Relative growth of the worst tracking peak (negative: an improvement)."""
+        return self.tracking_peak_after / self.tracking_peak_before - 1.0
+
+    @property
+    def all_stable(self) -> bool:
+        """Whether every vertex is stable with the reduced compensator."""
+        return self.stable_vertices == self.vertices
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record of ``summary.json`` (``controller_order``) and ``design.json``."""
+        return {
+            "before": self.order_before,
+            "minimal": self.order_minimal,
+            "after": self.order_after,
+            "blocks": [list(b) for b in self.block_orders],
+            "relative_error": [float(e) for e in self.relative_error],
+            "cond_before": float(self.cond_before),
+            "cond_after": float(self.cond_after),
+            "fastest_pole_before": float(self.fastest_pole_before),
+            "fastest_pole_after": float(self.fastest_pole_after),
+            "tracking_peak_before": float(self.tracking_peak_before),
+            "tracking_peak_after": float(self.tracking_peak_after),
+            "tracking_loss": float(self.tracking_loss),
+            "stable_vertices": int(self.stable_vertices),
+            "vertices": int(self.vertices),
+        }
+
+
+def _matrices(c: Compensator) -> Matrices:
+    B = np.hstack([c.B_r, c.B_q]) if c.structure == "two-dof" else c.B_r
+    D = np.hstack([c.D_r, c.D_q]) if c.structure == "two-dof" else c.D_r
+    return c.A, B, c.C, D
+
+
+def decoupled_blocks(
+    A: FloatArray, B: FloatArray, C: FloatArray, D: FloatArray
+) -> list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]]:
+    """``(states, inputs, outputs)`` of each decoupled block of ``(A, B, C, D)``.
+
+    Two signals are in one block when an exactly nonzero entry links them (a state to a state
+    through ``A``, an input to a state through ``B``, a state or an input to an output through
+    ``C`` or ``D``). Inputs and outputs that touch no state form blocks without states.
+    """
+    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    N = nx + nu + ny
+    G = np.zeros((N, N), dtype=bool)
+    G[:nx, :nx] = A != 0
+    G[:nx, nx : nx + nu] = B != 0
+    G[nx + nu :, :nx] = C != 0
+    G[nx + nu :, nx : nx + nu] = D != 0
+    _, labels = scipy.sparse.csgraph.connected_components(
+        scipy.sparse.csr_matrix(G | G.T), directed=False
+    )
+    out = []
+    for lab in np.unique(labels):
+        idx = np.flatnonzero(labels == lab)
+        states = idx[idx < nx]
+        inputs = idx[(idx >= nx) & (idx < nx + nu)] - nx
+        outputs = idx[idx >= nx + nu] - nx - nu
+        if outputs.size:
+            out.append((states, inputs, outputs))
+    return out
+
+
+def _response(m: Matrices, omega: FloatArray) -> ComplexArray:
+    A, B, C, D = m
+    if A.shape[0] == 0:
+        return np.broadcast_to(D.astype(complex), (omega.size, *D.shape)).copy()
+    X = np.linalg.solve(1j * omega[:, None, None] * np.eye(A.shape[0]) - A, B.astype(complex))
+    return np.asarray(C @ X + D, dtype=complex)
+
+
+def _peak(F: ComplexArray) -> float:
+    return float(np.linalg.norm(F, 2, axis=(-2, -1)).max()) if F.size else 0.0
+
+
+def _ss(m: Matrices) -> Matrices:
+    return tuple(np.asarray(x, dtype=float) for x in m)  # type: ignore[return-value]
+
+
+def _minimal(m: Matrices, omega: FloatArray, check: float) -> Matrices:
+    """Minimal realization of one block, kept only if its response matches."""
+    if m[0].shape[0] == 0:
+        return m
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mm = control.minreal(control.ss(*m), verbose=False)
+    cand = _ss((mm.A, mm.B, mm.C, mm.D))
+    ref = _response(m, omega)
+    err = _peak(_response(cand, omega) - ref) / max(_peak(ref), 1e-300)
+    return cand if err <= check else m
+
+
+def _balanced(m: Matrices, order: int) -> Matrices | None:
+    """Balanced truncation of one block to ``order`` states (``None`` if SLICOT refuses)."""
+    if order >= m[0].shape[0] and order > 0:
+        order = m[0].shape[0]
+    if order == 0:
+        return (np.zeros((0, 0)), np.zeros((0, m[1].shape[1])), np.zeros((m[2].shape[0], 0)), m[3])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            r = control.balred(control.ss(*m), order, method="truncate")
+    except Exception:  # slycot's errors (ill-conditioned Gramians): not reducible that far
+        return None
+    out = _ss((r.A, r.B, r.C, r.D))
+    if not np.all([np.all(np.isfinite(x)) for x in out]):
+        return None
+    return out
+
+
+def _candidates(m: Matrices, omega: FloatArray) -> list[tuple[Matrices, float]]:
+    """Balanced truncations of every order ``0 … n`` with their relative errors."""
+    ref = _response(m, omega)
+    scale = max(_peak(ref), 1e-300)
+    out: list[tuple[Matrices, float]] = []
+    for r in range(m[0].shape[0] + 1):
+        cand = _balanced(m, r)
+        if cand is None:
+            continue
+        out.append((cand, _peak(_response(cand, omega) - ref) / scale))
+    if not out or out[-1][0][0].shape[0] < m[0].shape[0]:
+        out.append((m, 0.0))
+    return out
+
+
+def _assemble(
+    blocks: Sequence[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]],
+    parts: Sequence[Matrices],
+    nu: int,
+    ny: int,
+) -> Matrices:
+    n = sum(p[0].shape[0] for p in parts)
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, nu)), np.zeros((ny, n)), np.zeros((ny, nu))
+    k = 0
+    for (_, ins, outs), (a, b, c, d) in zip(blocks, parts, strict=True):
+        o = a.shape[0]
+        A[k : k + o, k : k + o] = a
+        B[np.ix_(np.arange(k, k + o), ins)] = b
+        C[np.ix_(outs, np.arange(k, k + o))] = c
+        D[np.ix_(outs, ins)] = d
+        k += o
+    return A, B, C, D
+
+
+def tracking_peak(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    omega: FloatArray,
+) -> float:
+    """``max_v max_ω σ̄(M(jω) − T_v(jω))``, ``T_v`` the closed loop from ``r`` to ``q``.
+
+    ``q = G_v y_r``, ``y_r = K_r r + K_q q``: ``T_v = (I − G_v K_q)⁻¹ G_v K_r``.
+    """
+    w = np.asarray(omega, dtype=float)
+    n = compensator.n
+    c = compensator
+    Kr = _response((c.A, c.B_r, c.C, c.D_r), w)
+    Kq = _response((c.A, c.B_q, c.C, c.D_q), w)
+    Mw = np.zeros((w.size, n, n), complex)
+    for j, m in enumerate(M):
+        Mw[:, j, j] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
+    s = 1j * w[:, None, None] * np.eye(2 * n)
+    eye = np.eye(n)
+    worst = 0.0
+    for A, B in zip(family.A, family.B, strict=True):
+        G = np.linalg.solve(s - A, B.astype(complex))[:, :n]
+        T = np.linalg.solve(eye - G @ Kq, G @ Kr)
+        worst = max(worst, _peak(Mw - T))
+    return worst
+
+
+def _stable_count(c: Compensator, family: Family, tol: float) -> int:
+    K = control.ss(*_matrices(c)) if c.order else control.ss([], [], [], _matrices(c)[3])
+    return sum(int(closed_loop_poles(K, G, c.structure).real.max() < -tol) for G in family.systems)
+
+
+def _cond_and_fastest(A: FloatArray) -> tuple[float, float]:
+    if A.shape[0] == 0:
+        return 1.0, 0.0
+    return float(np.linalg.cond(A)), float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def reduce_compensator(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    settings: ReductionSettings | None = None,
+) -> ReductionResult:
+    """Minimal, balanced, reduced compensator that keeps every vertex stable and the tracking.
+
+    Parameters
+    ----------
+    compensator
+        The continuous-time compensator (``"prefilter"`` or ``"two-dof"``).
+    family
+        The vertex family it must stabilize (``y_r → q`` linearizations).
+    M
+        The reference model per joint (SISO, what the tracking error is measured against).
+    settings
+        :class:`ReductionSettings`.
+
+    Raises
+    ------
+    ParameterError
+        A compensator without structure, or sizes that do not fit.
+    """
+    if compensator.structure not in ("prefilter", "two-dof"):
+        raise ParameterError("only a 'prefilter' or 'two-dof' compensator can be reduced.")
+    if len(M) != compensator.n:
+        raise ParameterError(f"M has {len(M)} entries, the compensator {compensator.n} joints.")
+    settings = settings or ReductionSettings()
+    t0 = time.perf_counter()
+    w = settings.grid
+    full = _matrices(compensator)
+    blocks = decoupled_blocks(*full)
+    originals = [
+        (full[0][np.ix_(s, s)], full[1][np.ix_(s, i)], full[2][np.ix_(o, s)], full[3][np.ix_(o, i)])
+        for s, i, o in blocks
+    ]
+    minimal = [_minimal(m, w, settings.minreal_check) for m in originals]
+    cands = [_candidates(m, w) for m in minimal]
+    pick = [next(k for k, (_, e) in enumerate(c) if e <= settings.rel_tol) for c in cands]
+    nu, ny = full[1].shape[1], full[2].shape[0]
+    base_peak = tracking_peak(compensator, family, M, w)
+    t1 = time.perf_counter()
+    while True:
+        red = Compensator.from_matrices(
+            compensator.structure,
+            *_assemble(blocks, [c[k][0] for c, k in zip(cands, pick, strict=True)], nu, ny),
+        )
+        stable = _stable_count(red, family, settings.stability_tol)
+        peak = tracking_peak(red, family, M, w)
+        ok = stable == len(family) and peak <= base_peak * (1 + settings.max_tracking_loss)
+        growable = [j for j, (c, k) in enumerate(zip(cands, pick, strict=True)) if k + 1 < len(c)]
+        if ok or not growable:
+            break
+        j = max(growable, key=lambda j: cands[j][pick[j]][1])
+        pick[j] += 1
+    cb, fb = _cond_and_fastest(full[0])
+    ca, fa = _cond_and_fastest(red.A)
+    return ReductionResult(
+        compensator=red,
+        order_before=compensator.order,
+        order_minimal=sum(m[0].shape[0] for m in minimal),
+        order_after=red.order,
+        block_orders=tuple(
+            (o[0].shape[0], m[0].shape[0], c[k][0][0].shape[0])
+            for o, m, c, k in zip(originals, minimal, cands, pick, strict=True)
+        ),
+        relative_error=tuple(c[k][1] for c, k in zip(cands, pick, strict=True)),
+        cond_before=cb,
+        cond_after=ca,
+        fastest_pole_before=fb,
+        fastest_pole_after=fa,
+        tracking_peak_before=base_peak,
+        tracking_peak_after=peak,
+        stable_vertices=stable,
+        vertices=len(family),
+        timings={"blocks_s": t1 - t0, "checks_s": time.perf_counter() - t1},
+    )

@@ -1,0 +1,93 @@
+"""Compensator reduction: blocks, minimal realizations, balanced truncation, checks on vertices."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from scara_robust.cases import sr60 as paper
+from scara_robust.errors import ParameterError
+from scara_robust.model.structure import Compensator, coerce_compensator
+from scara_robust.synthesis import core as syn
+from scara_robust.synthesis import reduction as rd
+
+
+def test_decoupled_blocks_of_a_block_diagonal_system():
+    A = np.diag([-1.0, -2.0, -3.0])
+    A[0, 1] = 1.0
+    B = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    C = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 2.0]])
+    D = np.zeros((2, 2))
+    blocks = rd.decoupled_blocks(A, B, C, D)
+    got = sorted((tuple(s), tuple(i), tuple(o)) for s, i, o in blocks)
+    assert got == [((0, 1), (0,), (0,)), ((2,), (1,), (1,))]
+
+
+def test_tracking_peak_against_python_control_interconnection(small_design):
+    """``σ̄(M − T)`` with ``T`` from python-control's own feedback interconnection."""
+    design, _ = small_design
+    comp = coerce_compensator(design.synthesis["two-dof"].K, 4, "two-dof")
+    w = np.geomspace(1e-2, 1e2, 60)
+    peak = rd.tracking_peak(comp, design.family, design.weights.M, w)
+    K = design.synthesis["two-dof"].K
+    Mtf = control.append(*[control.ss(m) for m in design.weights.M])
+    worst = 0.0
+    for G in design.family.systems:
+        # q = G y_r, y_r = K_r r + K_q q (positive feedback)
+        Kr, Kq = K[:, :4], K[:, 4:]
+        T = control.feedback(G, Kq, sign=1) * Kr
+        E = Mtf - T
+        worst = max(worst, max(np.linalg.norm(E(1j * x), 2) for x in w))
+    assert peak == pytest.approx(worst, rel=1e-6)
+
+
+def test_reduce_refuses_a_plain_ctc():
+    with pytest.raises(ParameterError, match="prefilter"):
+        rd.reduce_compensator(Compensator.without(2), None, [1, 1])  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def default_design():
+    from scara_robust.app import pipeline
+
+    return pipeline.run_design(
+        paper.sr60_robot(), paper.table1_box(), n_validation=0, worst_case_starts=0
+    )
+
+
+@pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
+def test_sr60_compensator_reduces_to_about_five_states_per_joint(default_design, structure):
+    """Reference: order 52 (44 minimal), 5 states per joint after minreal and balancing with
+    ≤ 1 % relative error, fastest pole 51 rad/s (from 945)."""
+    design = default_design
+    comp = coerce_compensator(design.synthesis[structure].K, 4, structure)
+    res = rd.reduce_compensator(comp, design.family, design.weights.M)
+    assert res.order_before == comp.order
+    assert res.order_after <= res.order_minimal < res.order_before
+    assert all(4 <= after <= 7 for _, _, after in res.block_orders)
+    assert res.order_after <= 24
+    assert res.all_stable and res.vertices == 243
+    assert res.tracking_loss <= 0.05
+    # the measured errors, re-checked on a denser grid than the one used to choose
+    w = np.geomspace(1e-3, 1e4, 700)
+    full = design.synthesis[structure].K
+    red = res.compensator
+    Bred = np.hstack([red.B_r, red.B_q]) if structure == "two-dof" else red.B_r
+    Dred = np.hstack([red.D_r, red.D_q]) if structure == "two-dof" else red.D_r
+    Kr = control.ss(red.A, Bred, red.C, Dred)
+    for j in range(4):
+        cols = [j, 4 + j] if structure == "two-dof" else [j]
+        Fw = np.atleast_3d(full[j, cols](1j * w))
+        Rw = np.atleast_3d(Kr[j, cols](1j * w))
+        ref = np.linalg.norm(Fw.reshape(len(cols), -1), axis=0).max()
+        err = np.linalg.norm((Fw - Rw).reshape(len(cols), -1), axis=0).max()
+        assert err / ref <= 0.0105, (j, err / ref)
+    # robust stability of the reduced K through the package's own vertex check
+    assert syn.robust_stability(Kr, design.family.systems, structure).all_stable
+    assert res.cond_after < 1e-3 * res.cond_before
+    if structure == "two-dof":
+        assert res.order_before == 52
+        assert res.fastest_pole_before > 900
+        assert res.fastest_pole_after == pytest.approx(51, rel=0.1)
+        assert res.tracking_peak_before == pytest.approx(0.172, rel=0.02)
