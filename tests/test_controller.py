@@ -105,7 +105,7 @@ def test_zoh_and_tustin_agree_at_low_frequency(small_design):
 
 def test_bad_controller_input(small_design, tmp_path):
     _, path = small_design
-    with pytest.raises(ParameterError, match="too long for the compensator's fastest pole"):
+    with pytest.raises(ParameterError, match="largest stable period of this design is"):
         load_controller(path, structure="two-dof", dt=0.1)
     with pytest.raises(ParameterError, match="positive"):
         load_controller(path, structure="two-dof", dt=-1.0)

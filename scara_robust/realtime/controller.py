@@ -14,107 +14,60 @@ computed-torque command ``tau = H0(q) v + n0(q, qd) + F0 qd`` with
 (``prefilter``). Nothing is allocated per call beyond Pinocchio's own return value; the model and
 its ``Data`` are built once.
 
-Discretization: Tustin (bilinear) by default, zero-order hold as an option. The period must be
-short against the compensator's fastest pole: ``dt * max|pole(K)| <= max_pole_dt`` (default 1,
-a third of the Nyquist frequency, where Tustin's frequency warping of that mode is 9 %; the
-closed-loop bandwidth is two orders of magnitude lower).
+Discretization: Tustin (bilinear) by default, zero-order hold as an option. Whether a period
+works is decided by the sampled loop itself (:mod:`.sampled`): at load, the discretized
+compensator, the computed-torque law and the zero-order-held plant (with a one-sample
+computation delay by default) are checked at every vertex of the design's grid, and a period
+whose loop is unstable somewhere is refused with the largest stable one. A design made with
+``design --dt`` stores the reduced compensator (:mod:`scara_robust.synthesis.reduction`) and its
+period, which ``load_controller`` then uses by default.
+
+What a refusal does (every one raises before anything changes):
+
+* ``load_controller`` refuses an unstable or non-finite compensator (``DesignFileError``) and a
+  period whose sampled loop is unstable (``ParameterError``).
+* ``update`` / ``reference`` refuse measurements or references that are not ``n`` finite numbers
+  (``ParameterError``) before the compensator state advances: the next valid call behaves as if
+  the refused one had never happened. No torque is returned for a refused call; the caller
+  decides what the actuators do (hold the last torque, brake).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
-from scipy.signal import cont2discrete
 
-from ..errors import DesignFileError, ParameterError
+from ..errors import DesignFileError, ParameterError, ScaraRobustError
 from ..io.design import ControllerSpec, Design, load_design, load_design_robot
+from ..lti.linearize import linearize_family
 from ..model.ctc import ComputedTorque, TrackingGains
 from ..model.robot import Plant, Robot
-from ..model.structure import input_count
+from ..model.structure import Compensator, input_count
+from ..synthesis.margins import TorqueLoop
+from .sampled import (
+    DiscreteCompensator,
+    Discretization,
+    SampledSettings,
+    check_dt,
+    discretize,
+    largest_stable_dt,
+    sampled_stability,
+)
 
 __all__ = [
     "DiscreteCompensator",
     "RobustController",
+    "design_loops",
     "discretize",
     "load_controller",
     "run_sampled_loop",
+    "stored_controller",
 ]
-
-Discretization = Literal["tustin", "zoh"]
-
-
-@dataclass(frozen=True, eq=False)
-class DiscreteCompensator:
-    """``x[k+1] = Ad x[k] + Bd u[k]``, ``y_r[k] = Cd x[k] + Dd u[k]`` at period ``dt`` [s]."""
-
-    Ad: NDArray[np.float64]
-    Bd: NDArray[np.float64]
-    Cd: NDArray[np.float64]
-    Dd: NDArray[np.float64]
-    dt: float
-    method: Discretization
-    structure: str
-
-
-def discretize(
-    spec: ControllerSpec,
-    dt: float,
-    *,
-    method: Discretization = "tustin",
-    max_pole_dt: float = 1.0,
-) -> DiscreteCompensator:
-    """Discretize a stored compensator.
-
-    Parameters
-    ----------
-    spec
-        The continuous-time compensator.
-    dt
-        Sampling period [s].
-    method
-        ``"tustin"`` (bilinear) or ``"zoh"``.
-    max_pole_dt
-        Largest accepted ``dt * max|pole|``; a larger product means the period is too long for
-        the compensator's fastest mode.
-
-    Raises
-    ------
-    ParameterError
-        ``dt`` not positive or too long for the fastest pole, or an unknown method.
-    """
-    if not (np.isfinite(dt) and dt > 0):
-        raise ParameterError(f"dt must be a positive number of seconds, got {dt}.")
-    if method not in ("tustin", "zoh"):
-        raise ParameterError(f"unknown discretization '{method}'; use 'tustin' or 'zoh'.")
-    nx = spec.A.shape[0]
-    if nx:
-        fastest = float(np.max(np.abs(np.linalg.eigvals(spec.A))))
-        if fastest * dt > max_pole_dt:
-            raise ParameterError(
-                f"dt = {dt:g} s is too long for the compensator's fastest pole "
-                f"({fastest:.4g} rad/s): dt * |pole| = {fastest * dt:.3g} > {max_pole_dt}. "
-                f"Use dt <= {max_pole_dt / fastest:.3g} s, or reduce the compensator."
-            )
-        Ad, Bd, Cd, Dd, _ = cont2discrete(
-            (spec.A, spec.B, spec.C, spec.D), dt, method="bilinear" if method == "tustin" else "zoh"
-        )
-    else:
-        Ad, Bd, Cd, Dd = spec.A, spec.B, spec.C, spec.D
-    return DiscreteCompensator(
-        Ad=np.ascontiguousarray(Ad, dtype=float),
-        Bd=np.ascontiguousarray(Bd, dtype=float),
-        Cd=np.ascontiguousarray(Cd, dtype=float),
-        Dd=np.ascontiguousarray(Dd, dtype=float),
-        dt=float(dt),
-        method=method,
-        structure=spec.structure,
-    )
 
 
 class RobustController:
@@ -181,8 +134,39 @@ class RobustController:
         """Set the compensator state to zero."""
         self._x[:] = 0.0
 
+    def _vector(self, name: str, value: Any) -> NDArray[np.float64]:
+        """``value`` as ``n`` finite floats, or a :class:`ParameterError` (state untouched)."""
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(
+                f"{name} must be {self.n} numbers (one per joint), got {value!r:.80}."
+            ) from exc
+        if arr.shape != (self.n,):
+            raise ParameterError(
+                f"{name} must have shape ({self.n},), one entry per joint, got shape {arr.shape}; "
+                "the controller state was not changed."
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(
+                f"{name} holds non-finite values {arr.tolist()}; the call was refused and the "
+                "controller state was not changed (check the sensor, then call again)."
+            )
+        return arr
+
     def reference(self, q: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Compute ``y_r`` for this period and advance the compensator state (no torque)."""
+        """Compute ``y_r`` for this period and advance the compensator state (no torque).
+
+        Raises
+        ------
+        ParameterError
+            ``q`` or ``r`` not ``n`` finite numbers; the state is unchanged.
+        """
+        q = self._vector("q", q)
+        r = self._vector("r", r)
+        return self._advance(q, r)
+
+    def _advance(self, q: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
         n = self.n
         u = self._u
         u[:n] = r
@@ -216,8 +200,30 @@ class RobustController:
         -------
         numpy.ndarray
             Joint torques/forces [N m or N], one per joint.
+
+        Raises
+        ------
+        ParameterError
+            An argument is not ``n`` finite numbers. It is refused before the compensator
+            state advances, so the next valid call continues as if this one had not been made.
         """
-        return self.ctc.torque(q, qd, self.reference(q, r))
+        q = self._vector("q", q)
+        qd = self._vector("qd", qd)
+        r = self._vector("r", r)
+        x_before = self._x.copy()
+        y_r = self._advance(q, r)
+        try:
+            tau = self.ctc.torque(q, qd, y_r)
+        except Exception as exc:  # Pinocchio's (Boost) errors become the package's
+            self._x[:] = x_before
+            raise ParameterError(f"the computed-torque law failed: {exc}") from exc
+        if not np.all(np.isfinite(tau)):
+            self._x[:] = x_before
+            raise ParameterError(
+                "the computed torque is not finite for this state; the call was refused and "
+                "the controller state was not changed."
+            )
+        return tau
 
 
 def robot_from_design(design: Design, design_path: Path, *, check_hash: bool = True) -> Robot:
@@ -225,13 +231,109 @@ def robot_from_design(design: Design, design_path: Path, *, check_hash: bool = T
     return load_design_robot(design, design_path, check_hash=check_hash)
 
 
+def stored_controller(
+    design: Design, structure: str, reduced: bool | None = None
+) -> ControllerSpec:
+    """The compensator of ``structure`` a design stores: the reduced one when there is one
+    (``reduced=None``) or when asked (``True``), else the synthesized one.
+
+    Raises
+    ------
+    DesignFileError
+        No such structure, a reduced compensator asked for but not stored, or a malformed one.
+    """
+    spec = design.controller(structure)
+    rec = spec.extra.get("reduced")
+    if reduced is False or (reduced is None and not isinstance(rec, dict)):
+        return spec
+    if not isinstance(rec, dict):
+        raise DesignFileError(
+            f"the design stores no reduced '{structure}' compensator; re-run 'scara-robust "
+            "design --dt DT' or pass reduced=False."
+        )
+    doc = {**rec, "inputs": list(spec.inputs), "outputs": list(spec.outputs)}
+    doc.setdefault("gamma", spec.gamma)
+    doc.setdefault("verified_norm", spec.verified_norm)
+    try:
+        return ControllerSpec.from_dict(structure, doc, what="the reduced compensator")
+    except (KeyError, TypeError) as exc:
+        raise DesignFileError(f"the reduced '{structure}' compensator is malformed: {exc}") from exc
+
+
+def _check_compensator(spec: ControllerSpec) -> None:
+    """Refuse an unstable continuous-time compensator (its state would grow without bound)."""
+    if spec.A.shape[0] == 0:
+        return
+    try:
+        poles = np.linalg.eigvals(spec.A)
+    except np.linalg.LinAlgError as exc:
+        raise DesignFileError(f"the '{spec.structure}' compensator's A is unusable: {exc}") from exc
+    worst = poles[int(np.argmax(poles.real))]
+    if not worst.real < 0:
+        raise DesignFileError(
+            f"the '{spec.structure}' compensator is unstable (pole {worst:.4g}): its state would "
+            "grow without bound whatever the robot does. The design file was edited or is "
+            "corrupt; re-run 'scara-robust design'."
+        )
+
+
+def design_loops(design: Design, robot: Robot, spec: ControllerSpec) -> list[TorqueLoop]:
+    """The linearized loops of the design's grid, opened at the torque, with ``spec``'s
+    compensator (what the sampled-loop check runs on)."""
+    box = design.box
+    gains = TrackingGains(np.array(design.lambda0), np.array(design.lambda1))
+    q0 = np.array(design.operating_point_q)
+    fam = linearize_family(
+        robot, box, levels=design.levels, gains=gains, operating_points=[q0], check_stability=False
+    )
+    nominal = robot.plant(box)
+    jac = ComputedTorque(nominal.model, nominal.friction, gains).jacobians(q0)
+    comp = Compensator.from_matrices(spec.structure, spec.A, spec.B, spec.C, spec.D)
+    cache: dict[bytes, Any] = {}
+    return [
+        TorqueLoop.from_closed_loop(A, B, jac, comp, cache=cache)
+        for A, B in zip(fam.A, fam.B, strict=True)
+    ]
+
+
+def _check_period(
+    design: Design, robot: Robot, spec: ControllerSpec, dt: float, settings: SampledSettings
+) -> None:
+    """Refuse a period whose sampled loop is unstable at some vertex of the design's grid."""
+    loops = design_loops(design, robot, spec)
+    res = sampled_stability(loops, spec, dt, settings)
+    if res.stable:
+        return
+    best = largest_stable_dt(loops, spec, settings).dt
+    where = ", ".join(
+        f"{n}={v:.4g}"
+        for n, v in zip(
+            design.box.names, design.box.grid(design.levels)[res.worst_vertex], strict=True
+        )
+    )
+    raise ParameterError(
+        f"dt = {dt:g} s is too long: the sampled loop ({settings.method} compensator, "
+        f"zero-order-held plant{', one-sample delay' if settings.delay else ''}) is unstable at "
+        f"the vertex {where} (spectral radius {res.max_radius:.4g}). The largest stable period "
+        f"of this design is {best:.4g} s; use a shorter dt."
+    )
+
+
+def _design_dt(spec: ControllerSpec) -> float | None:
+    rec = spec.extra.get("sampled")
+    if isinstance(rec, dict) and isinstance(rec.get("dt"), (int, float)) and rec["dt"] > 0:
+        return float(rec["dt"])
+    return None
+
+
 def load_controller(
     design_path: str | Path,
     structure: str | None = "two-dof",
-    dt: float = 1e-3,
+    dt: float | None = None,
     *,
     method: Discretization = "tustin",
-    max_pole_dt: float = 1.0,
+    reduced: bool | None = None,
+    delay: bool = True,
     check_hash: bool = True,
 ) -> RobustController:
     """Build the real-time controller of a ``design.json``.
@@ -243,22 +345,50 @@ def load_controller(
     structure
         ``"two-dof"`` (default), ``"prefilter"``, or ``None`` for computed torque alone.
     dt
-        Control period [s].
+        Control period [s]; default: the period the design was made for (``design --dt``),
+        else 1 ms.
     method
         ``"tustin"`` or ``"zoh"`` discretization of the compensator.
-    max_pole_dt
-        See :func:`discretize`.
+    reduced
+        Use the reduced compensator the design stores (default: when there is one).
+    delay
+        Check the period with a one-sample computation delay (the torque computed from the
+        sample at ``t_k`` applied at ``t_{k+1}``); ``False`` for a loop that applies it at once.
     check_hash
         Refuse a URDF whose sha256 differs from the one recorded in the design.
+
+    Raises
+    ------
+    DesignFileError
+        A missing or malformed design, an unknown structure, an unstable compensator.
+    ParameterError
+        ``dt`` not a positive number, or a period whose sampled loop is unstable at some vertex
+        of the design's grid (the message gives the largest stable one).
     """
     path = Path(design_path)
     design = load_design(path)
+    if dt is not None:
+        dt = check_dt(dt)
     robot = robot_from_design(design, path, check_hash=check_hash)
     gains = TrackingGains(np.array(design.lambda0), np.array(design.lambda1))
-    comp = None
-    if structure is not None:
-        comp = discretize(design.controller(structure), dt, method=method, max_pole_dt=max_pole_dt)
-    return RobustController(robot, gains, comp)
+    if structure is None:
+        return RobustController(robot, gains, None)
+    spec = stored_controller(design, structure, reduced)
+    period = dt if dt is not None else (_design_dt(design.controller(structure)) or 1e-3)
+    _check_compensator(spec)
+    try:
+        comp = discretize(spec, period, method=method)
+        if comp.spectral_radius >= 1.0:
+            raise DesignFileError(
+                f"the discretized '{structure}' compensator is unstable (spectral radius "
+                f"{comp.spectral_radius:.6g} at dt = {period:g} s)."
+            )
+        _check_period(design, robot, spec, period, SampledSettings(method=method, delay=delay))
+        return RobustController(robot, gains, comp)
+    except ScaraRobustError:
+        raise
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        raise DesignFileError(f"cannot build the '{structure}' controller: {exc}") from exc
 
 
 def run_sampled_loop(

@@ -37,6 +37,7 @@ __all__ = [
     "LargestStableDt",
     "SampledSettings",
     "SampledStability",
+    "check_dt",
     "discretize",
     "largest_stable_dt",
     "sampled_closed_loop",
@@ -67,7 +68,8 @@ class DiscreteCompensator:
         return float(np.abs(np.linalg.eigvals(self.Ad)).max())
 
 
-def _check_dt(dt: Any) -> float:
+def check_dt(dt: Any) -> float:
+    """``dt`` as a positive, finite number of seconds, or a :class:`ParameterError`."""
     if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
         raise ParameterError(f"dt must be a positive number of seconds, got {dt!r}.")
     if not (np.isfinite(dt) and dt > 0):
@@ -115,7 +117,7 @@ def discretize(
     ParameterError
         ``dt`` not a positive number, an unknown method, or the rule of thumb violated.
     """
-    dt = _check_dt(dt)
+    dt = check_dt(dt)
     if method not in ("tustin", "zoh"):
         raise ParameterError(f"unknown discretization '{method}'; use 'tustin' or 'zoh'.")
     A, B, C, D = _matrices(spec)
