@@ -10,8 +10,8 @@ import pytest
 from scara_robust.cases import sr60 as paper
 from scara_robust.model.ctc import ComputedTorque
 from scara_robust.model.structure import Compensator, coerce_compensator
-from scara_robust.synthesis import core as syn
 from scara_robust.synthesis import margins as mg
+from scara_robust.synthesis import robustness as syn
 
 W = np.geomspace(1e-3, 1e3, 300)
 

@@ -9,8 +9,8 @@ import pytest
 from scara_robust.cases import sr60 as paper
 from scara_robust.errors import ParameterError
 from scara_robust.model.structure import Compensator, coerce_compensator
-from scara_robust.synthesis import core as syn
 from scara_robust.synthesis import reduction as rd
+from scara_robust.synthesis import robustness as syn
 
 
 def test_decoupled_blocks_of_a_block_diagonal_system():

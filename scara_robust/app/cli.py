@@ -107,6 +107,18 @@ def _add_setting_options(p: argparse.ArgumentParser) -> None:
 _URDF_HELP = "URDF file, URDF text, example-robot-data:NAME, or .xacro (with --allow-xacro)"
 
 
+def _add_design_file_options(p: argparse.ArgumentParser) -> None:
+    """What ``design`` writes beside the design: the summary, and the period it is made for."""
+    p.add_argument("--summary", metavar="FILE", help="also write a summary.json beside the design")
+    p.add_argument(
+        "--dt",
+        type=float,
+        metavar="SECONDS",
+        help="control period the controller is made for: the reduced, discretized compensator "
+        "must keep every vertex stable in the sampled loop at it (load_controller's default)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and the tests)."""
     parser = argparse.ArgumentParser(
@@ -151,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--validation", type=int, default=200, help="random interior samples for the checks"
     )
-    p.add_argument("--summary", metavar="FILE", help="also write a summary.json beside the design")
+    _add_design_file_options(p)
     p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -34,6 +34,8 @@ from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings
+from ..realtime.sampled import check_dt
+from .controller_fit import ControllerFit, fit_checks, fit_controllers
 from .setting import resolve_setting
 
 __all__ = [
@@ -134,6 +136,11 @@ class DesignSettings:
     parallel
         Where the linearization's chunks run (:class:`~scara_robust.parallel.ParallelSettings`:
         a Dask scheduler or ``local:N``); default in this process. Bit-identical either way.
+    dt
+        Control period [s] the controller is made for (``design --dt``): the reduced,
+        discretized compensator must keep every vertex stable in the sampled loop at it (a
+        verification), and ``load_controller`` uses it by default. Margins, reduction and the
+        largest stable period are computed either way (:mod:`.controller_fit`).
     """
 
     levels: int | tuple[int, ...] = 3
@@ -154,6 +161,7 @@ class DesignSettings:
     emphasis_steps: int = 8
     worst_case_starts: int = 3
     parallel: ParallelSettings | None = None
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         levels = self.levels
@@ -179,6 +187,8 @@ class DesignSettings:
             raise ParameterError(
                 f"gains must be TrackingGains, 'auto' or None, got {self.gains!r}."
             )
+        if self.dt is not None:
+            object.__setattr__(self, "dt", check_dt(self.dt))
         if self.disturbance not in (None, "residual", "offset"):
             raise ParameterError(
                 f"unknown disturbance model '{self.disturbance}'; use 'residual', 'offset' or None."
@@ -239,6 +249,9 @@ class DesignResult:
         The case that supplied the defaults (:mod:`scara_robust.cases`).
     notes
         One sentence per default the run chose (case, box, gains, ``M``).
+    controller_fit
+        Per structure: margins at the torque, the reduced compensator, the sampled loop
+        (:class:`~.controller_fit.ControllerFit`).
     """
 
     robot: Robot
@@ -262,6 +275,7 @@ class DesignResult:
     timings: Mapping[str, float] = field(default_factory=dict)
     case: Case | None = None
     notes: tuple[str, ...] = ()
+    controller_fit: Mapping[str, ControllerFit] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -304,7 +318,10 @@ class DesignResult:
 
     def to_design(self, design_dir: Path) -> Design:
         """The ``design.json`` content, with the URDF path relative to ``design_dir``."""
-        controllers = {s: _controller_spec(s, res) for s, res in self.synthesis.items()}
+        controllers = {
+            s: _controller_spec(s, res, self.controller_fit.get(s))
+            for s, res in self.synthesis.items()
+        }
         weights = {
             "W1": tuple(tf_coeffs(w) for w in self.cover.W1),
             "W2": tuple(tf_coeffs(w) for w in self.cover.W2),
@@ -350,8 +367,10 @@ def _simulation_record(case: Case) -> dict[str, Any]:
     }
 
 
-def _controller_spec(structure: str, res: syn.SynthesisResult) -> ControllerSpec:
-    """One synthesized compensator as stored in ``design.json``."""
+def _controller_spec(
+    structure: str, res: syn.SynthesisResult, fit: ControllerFit | None = None
+) -> ControllerSpec:
+    """One synthesized compensator as stored in ``design.json`` (with its reduced form)."""
     return ControllerSpec(
         structure=structure,
         A=np.asarray(res.A, dtype=float),
@@ -366,6 +385,7 @@ def _controller_spec(structure: str, res: syn.SynthesisResult) -> ControllerSpec
             "gamma_plain": float(res.gamma_plain),
             "dscaling": [float(d) for d in res.dscaling],
             "order": int(res.order),
+            **({} if fit is None else fit.design_record()),
         },
     )
 
@@ -477,7 +497,13 @@ def run_design(
         family=_family_settings(settings, None),
     )
     robot, box, gains, weights = setting.robot, setting.box, setting.gains, setting.weights
-    names = ["linearize", "cover", *[f"synthesis:{s}" for s in settings.structures], "robustness"]
+    names = [
+        "linearize",
+        "cover",
+        *[f"synthesis:{s}" for s in settings.structures],
+        "robustness",
+        "controller",
+    ]
     clock = _StageClock(names, progress, "design")
     try:
         with clock.stage("linearize"):
@@ -487,6 +513,10 @@ def run_design(
         syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
         with clock.stage("robustness"):
             robust = _robustness_step(robot, box, gains, lin, syn_step.results, settings)
+        with clock.stage("controller"):
+            fits = fit_controllers(
+                robot, box, gains, lin.family, syn_step.results, weights.M, settings.dt
+            )
     finally:
         clock.close()
     checks = (
@@ -494,6 +524,7 @@ def run_design(
         *_cover_checks(cov, settings.n_validation),
         *(_synthesis_check(s, res) for s, res in syn_step.results.items()),
         *_robustness_checks(robust),
+        *(Verification(*c) for c in fit_checks(fits)),
     )
     bound = syn_step.disturbance_bound
     return DesignResult(
@@ -518,6 +549,7 @@ def run_design(
         timings=clock.timings,
         case=setting.case,
         notes=setting.notes,
+        controller_fit=fits,
     )
 
 

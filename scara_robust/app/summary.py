@@ -16,6 +16,7 @@ from .. import sim as simulate
 from .._version import __version__
 from ..io.design import SUMMARY_SCHEMA
 from ..lti.tf import tf_coeffs
+from .controller_fit import summary_sections
 from .pipeline import DesignResult, Verification
 
 __all__ = [
@@ -115,6 +116,8 @@ def summary_document(
             "timing_s": dict(timings),
         }
     )
+    if design.controller_fit:
+        doc.update(summary_sections(design.controller_fit, design.box.names))
     if metrics is not None:
         doc["simulation"] = simulate.simulation_summary(metrics)
         if sims is not None:
@@ -223,7 +226,7 @@ def simulation_checks(
 
 def format_summary(doc: Mapping[str, Any]) -> str:
     """A plain-text table of a ``summary.json`` document."""
-    lines = [*_grid_lines(doc), "", *_synthesis_lines(doc)]
+    lines = [*_grid_lines(doc), "", *_synthesis_lines(doc), *_controller_lines(doc)]
     sim = doc.get("simulation")
     if sim:
         lines += ["", simulate.format_summary_table(sim)]
@@ -255,6 +258,23 @@ def _grid_lines(doc: Mapping[str, Any]) -> list[str]:
             f"                {100 * val['covered_fraction']:.2f}% on {val['samples']} interior "
             f"samples (max ratio {val['max_ratio']:.4f})"
         )
+    return lines
+
+
+def _controller_lines(doc: Mapping[str, Any]) -> list[str]:
+    """Disk margins at the torque, the reduced order and the largest stable period."""
+    if not doc.get("disk_margins"):
+        return []
+    lines = ["", f"{'structure':<12}{'disk margin nom/worst':>24}{'order':>11}{'largest dt':>13}"]
+    for s, dm in doc["disk_margins"].items():
+        nom = dm["nominal"]["torque"]["multiloop"]["alpha"][0]
+        worst = dm["worst_vertex"]["torque"]["multiloop"]["alpha"][0]
+        order = doc.get("controller_order", {}).get(s, {})
+        dt = doc.get("largest_stable_dt", {}).get(s, {}).get("dt")
+        dt_text = "-" if dt is None else f"{1e3 * dt:.3g} ms"
+        margin_text = f"{nom:.3g} / {worst:.3g}"
+        order_text = f"{order.get('before', '?')}->{order.get('after', '?')}"
+        lines.append(f"{s:<12}{margin_text:>24}{order_text:>11}{dt_text:>13}")
     return lines
 
 

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from ..lti.linearize import Family
 from ..model.structure import Compensator
-from .core import closed_loop_poles
+from .robustness import closed_loop_poles
 
 __all__ = [
     "ReductionResult",

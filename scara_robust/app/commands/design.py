@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         case=args.case,
         force=args.force,
         max_vertices=args.max_vertices,
+        dt=args.dt,
     )
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
