@@ -37,10 +37,17 @@ from ..realtime.sampled import (
     largest_stable_dt,
     sampled_stability,
 )
+from ..render.robustness_plot import RobustnessData, robustness_data
 from ..synthesis import margins as mg
 from ..synthesis.reduction import ReductionResult, reduce_compensator
 
-__all__ = ["ControllerFit", "fit_checks", "fit_controllers", "summary_sections"]
+__all__ = [
+    "ControllerFit",
+    "fit_checks",
+    "fit_controllers",
+    "robustness_figure_data",
+    "summary_sections",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,3 +244,29 @@ def summary_sections(
             for s, f in fits.items()
         },
     }
+
+
+def robustness_figure_data(design: Any, structure: str | None = None) -> RobustnessData | None:
+    """The data of ``robustness.png`` for a :class:`~.pipeline.DesignResult`: the two-dof
+    compensator when there is one (else the first), nominal plant and worst vertex."""
+    fits = design.controller_fit
+    if not fits:
+        return None
+    s = structure or ("two-dof" if "two-dof" in fits else next(iter(fits)))
+    fm = fits[s].margins
+    family = design.family
+    i_nom = _nominal_index(design.box, family)
+    nominal = (
+        family.systems[i_nom]
+        if i_nom is not None
+        else linearize_vertex(design.robot, design.box, gains=design.gains, q0=family.q0[0])
+    )
+    comp = coerce_compensator(design.synthesis[s].K, design.robot.n, s)
+    weights = {
+        "W1": design.cover.W1,
+        "W2": design.cover.W2,
+        "We": design.weights.We,
+        "Wu": design.weights.Wu,
+        "M": design.weights.M,
+    }
+    return robustness_data([nominal, family.systems[fm.worst_index]], comp, weights, fm)

@@ -20,7 +20,8 @@ from .. import sim as simulate
 from ..cases import sr60 as paper
 from ..io.design import save_design
 from ..io.files import save_json
-from ..render import animate, cover_plot
+from ..render import animate, cover_plot, robustness_plot
+from .controller_fit import robustness_figure_data
 from .pipeline import STRUCTURES, DesignResult, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output
@@ -42,6 +43,7 @@ REPRODUCE_FILES = (
     "joints_without.png",
     "joints_with.png",
     "cover.png",
+    "robustness.png",
     "animation.html",
 )
 
@@ -57,7 +59,7 @@ def reproduce(
 ) -> SummaryDocument:
     """Run the paper's case end to end on the bundled SR 60 and write every result file.
 
-    Files: ``summary.json``, ``design.json``, ``trajectories.npz``, ``joints_without.png``,
+    Files: ``summary.json``, ``design.json``, ``trajectories.npz``, ``joints_without.png``, ``robustness.png``,
     ``joints_with.png``, ``cover.png``, ``animation.html``. They are written into a staging
     folder and moved into ``out_dir`` only when everything succeeded.
 
@@ -141,6 +143,9 @@ def _write_results(
             stage, sims, r, y_model, figure_suffix=" (paper's figure {})"
         )
         t1 = time.perf_counter()
+        robust_data = robustness_figure_data(design)
+        if robust_data is not None:
+            robustness_plot.plot_robustness(robust_data, stage / "robustness.png")
         cover.result()
         written = {
             "trajectories": files.trajectories,

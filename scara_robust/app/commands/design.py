@@ -11,8 +11,9 @@ from ...io.design import save_design
 from ...io.files import save_json
 from ...model.uncertainty import load_box_file
 from ...parallel import ParallelSettings
-from ...render import cover_plot
+from ...render import cover_plot, robustness_plot
 from ..cli import PROG
+from ..controller_fit import robustness_figure_data
 from ..pipeline import DesignResult, DesignSettings, run_design
 from ..staging import check_outputs, staged_output
 from ..summary import format_summary, summary_document
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     """Design, write ``--out`` and ``cover.png`` beside it (and ``--summary``); exit 1 if a
     verification failed."""
     out = Path(args.out)
-    outputs = [out, out.parent / "cover.png"]
+    outputs = [out, out.parent / "cover.png", out.parent / "robustness.png"]
     if args.summary:
         outputs.append(out.parent / Path(args.summary).name)
     urdf_file = None if args.urdf.lstrip().startswith("<") else args.urdf  # not a URDF string
@@ -63,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
     with staged_output(out.parent if str(out.parent) else ".") as stage:
         save_design(design.to_design(out.parent.resolve()), stage / out.name)
         _write_cover_png(design, stage / "cover.png")
+        robust_data = robustness_figure_data(design)
+        if robust_data is not None:
+            robustness_plot.plot_robustness(robust_data, stage / "robustness.png")
         if args.summary:
             save_json(stage / Path(args.summary).name, doc)
     if args.json:
@@ -77,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                 f"  {par.name:<12} {par.kind}{joint}: {par.nominal:g} in [{par.low:g}, {par.high:g}]"
             )
         print(format_summary(doc))
-        print(f"design written to {out.resolve()} (cover.png beside it)")
+        print(f"design written to {out.resolve()} (cover.png, robustness.png beside it)")
     if not design.passed:
         failed = [v.name for v in design.failed]
         print(f"{PROG}: error: verifications failed: {', '.join(failed)}.", file=sys.stderr)
