@@ -1,0 +1,145 @@
+"""The sampled loop: ZOH plant, discretized compensator, optional delay, largest stable period."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from scara_robust.cases import sr60 as paper
+from scara_robust.errors import ParameterError
+from scara_robust.model.ctc import ComputedTorque, TorqueJacobians
+from scara_robust.model.structure import Compensator, coerce_compensator
+from scara_robust.realtime import sampled as sp
+from scara_robust.synthesis import margins as mg
+from scara_robust.synthesis.reduction import reduce_compensator
+
+
+def _pd_loop(kp: float, kd: float) -> mg.TorqueLoop:
+    """Unit mass ``q̈ = tau`` under ``tau = kp (y_r − q) − kd q̇``."""
+    jac = TorqueJacobians(
+        tau=np.zeros(1), dq=np.array([[-kp]]), dqd=np.array([[-kd]]), dyr=np.array([[kp]])
+    )
+    A = np.array([[0.0, 1.0], [-kp, -kd]])
+    B = np.array([[0.0], [kp]])
+    return mg.TorqueLoop.from_closed_loop(A, B, jac, Compensator.without(1))
+
+
+@pytest.mark.parametrize(("kp", "kd"), [(4.0, 3.2), (100.0, 4.0)])
+def test_sampled_pd_loop_matches_jurys_test(kp, kd):
+    """ZOH of the double integrator, ``Φ = [[1, T], [0, 1]]``, ``Γ = [T²/2, T]``: the closed loop
+    ``z² − (2 − kp T²/2 − kd T) z + (1 − kd T + kp T²/2)`` is stable (Jury) for
+    ``T < min(2 / kd, 2 kd / kp)``."""
+    loop = _pd_loop(kp, kd)
+    expected = min(2 / kd, 2 * kd / kp)
+    res = sp.largest_stable_dt(
+        [loop], Compensator.without(1), sp.SampledSettings(delay=False, bisect_steps=40)
+    )
+    assert res.dt == pytest.approx(expected, rel=1e-6)
+    assert res.first_unstable_dt == pytest.approx(expected, rel=1e-6)
+    # the characteristic polynomial itself at one period
+    T = 0.5 * expected
+    A = sp.sampled_closed_loop(loop, sp.discretize(Compensator.without(1), T))
+    poly = np.poly(A)
+    np.testing.assert_allclose(
+        poly, [1.0, -(2 - kp * T**2 / 2 - kd * T), 1 - kd * T + kp * T**2 / 2], atol=1e-12
+    )
+
+
+def test_one_sample_delay_shortens_the_period():
+    """With the torque applied one period late the loop has a third pole:
+    ``z (z² − 2z + 1) + (kp T²/2 + kd T) z + (kp T²/2 − kd T) = 0``, checked against the
+    characteristic polynomial; the stable range shrinks."""
+    kp, kd = 4.0, 3.2
+    loop = _pd_loop(kp, kd)
+    T = 0.1
+    A = sp.sampled_closed_loop(loop, sp.discretize(Compensator.without(1), T), delay=True)
+    a, b = kp * T**2 / 2, kd * T
+    np.testing.assert_allclose(np.poly(A), [1.0, -2.0, 1.0 + a + b, a - b], atol=1e-12)
+    fast = sp.largest_stable_dt([loop], Compensator.without(1), sp.SampledSettings(delay=False))
+    slow = sp.largest_stable_dt([loop], Compensator.without(1), sp.SampledSettings(delay=True))
+    assert slow.dt < fast.dt
+
+
+def test_zoh_of_the_plant_equals_scipy(small_design):
+    design, _ = small_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    loop = mg.TorqueLoop.from_closed_loop(
+        design.family.A[3], design.family.B[3], jac, Compensator.without(4)
+    )
+    Phi, Gam = sp._zoh(loop.A_p, loop.B_p, 2e-3)
+    ref = cont2discrete((loop.A_p, loop.B_p, np.eye(8), np.zeros((8, 4))), 2e-3, method="zoh")
+    np.testing.assert_allclose(Phi, ref[0], atol=1e-12)
+    np.testing.assert_allclose(Gam, ref[1], atol=1e-12)
+
+
+def test_bad_periods_are_refused():
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "1e-3"):
+        with pytest.raises(ParameterError, match="positive number of seconds"):
+            sp.check_dt(bad)
+    with pytest.raises(ParameterError, match="no vertex"):
+        sp.sampled_stability([], Compensator.without(1), 1e-3)
+
+
+@pytest.fixture(scope="module")
+def default_design():
+    from scara_robust.app import pipeline
+
+    return pipeline.run_design(
+        paper.sr60_robot(), paper.table1_box(), n_validation=0, worst_case_starts=0
+    )
+
+
+def test_sr60_largest_stable_period(default_design):
+    """Reference: the sampled loop (ZOH plant, one-sample delay) is stable up to dt ≈ 25 ms at
+    every vertex; the reduced, discretized controller keeps that and is stable at 1 kHz."""
+    fit = default_design.controller_fit["two-dof"]
+    res = fit.stable_dt
+    assert res.delay and res.method == "tustin"
+    assert 0.02 < res.dt < 0.035
+    assert res.first_unstable_dt == pytest.approx(res.dt, rel=1e-3)
+    design = default_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    red = fit.reduction.compensator
+    loops = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, red)
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    assert sp.sampled_stability(loops, red, 1e-3).stable
+    assert sp.sampled_stability(loops, red, 0.98 * res.dt).stable
+    assert not sp.sampled_stability(loops, red, 1.02 * res.dt).stable
+    # the full-order compensator has about the same boundary (the reduction costs little)
+    full = coerce_compensator(design.synthesis["two-dof"].K, 4, "two-dof")
+    full_loops = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, full)
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    assert sp.sampled_stability(full_loops, full, 0.95 * res.dt).stable
+    # as dt -> 0 the sampled loop tends to the continuous one: radius -> exp(dt max Re(pole))
+    dt = 1e-4
+    rad = sp.sampled_stability(loops[:1], red, dt, sp.SampledSettings(delay=False)).max_radius
+    cont = np.linalg.eigvals(loops[0].closed_loop_matrix()).real.max()
+    assert rad == pytest.approx(np.exp(dt * cont), abs=1e-6)
+
+
+def test_reduction_keeps_the_prefilter_sampled_loop(default_design):
+    """The prefilter is outside the loop: its sampled loop is computed torque's alone."""
+    design = default_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    comp = coerce_compensator(design.synthesis["prefilter"].K, 4, "prefilter")
+    red = reduce_compensator(comp, design.family, design.weights.M).compensator
+    loops = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, red)
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    plain = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, Compensator.without(4))
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    a = sp.sampled_stability(loops, red, 0.05)
+    b = sp.sampled_stability(plain, Compensator.without(4), 0.05)
+    # the compensator's own (stable) poles join the loop's: the radius is the larger of both
+    assert a.max_radius == pytest.approx(max(b.max_radius, a.compensator_radius), rel=1e-9)
