@@ -57,18 +57,20 @@ def default_design():
 
 
 @pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
-def test_sr60_compensator_reduces_to_about_five_states_per_joint(default_design, structure):
-    """Reference: order 52 (44 minimal), 5 states per joint after minreal and balancing with
-    ≤ 1 % relative error, fastest pole 51 rad/s (from 945)."""
+def test_sr60_compensator_reduces_and_keeps_the_tracking(default_design, structure):
+    """Reference: order 52 (44 minimal); 5 states per joint keep ``K`` within 1 %, but move
+    the two-dof closed loop by 0.06 (0.05 rad in the nonlinear loop, as much as the tracking
+    error itself): the reduction keeps as many states as the closed loop needs."""
     design = default_design
     comp = coerce_compensator(design.synthesis[structure].K, 4, structure)
     res = rd.reduce_compensator(comp, design.family, design.weights.M)
     assert res.order_before == comp.order
     assert res.order_after <= res.order_minimal < res.order_before
-    assert all(4 <= after <= 7 for _, _, after in res.block_orders)
-    assert res.order_after <= 24
+    assert all(4 <= after <= 9 for _, _, after in res.block_orders)
+    assert res.order_after <= 34
     assert res.all_stable and res.vertices == 243
-    assert res.tracking_loss <= 0.05
+    assert res.closed_loop_deviation <= 0.05 * res.tracking_peak_before
+    assert abs(res.tracking_loss) <= 0.05
     # the measured errors, re-checked on a denser grid than the one used to choose
     w = np.geomspace(1e-3, 1e4, 700)
     full = design.synthesis[structure].K
@@ -89,5 +91,35 @@ def test_sr60_compensator_reduces_to_about_five_states_per_joint(default_design,
     if structure == "two-dof":
         assert res.order_before == 52
         assert res.fastest_pole_before > 900
-        assert res.fastest_pole_after == pytest.approx(51, rel=0.1)
         assert res.tracking_peak_before == pytest.approx(0.172, rel=0.02)
+        # the nonlinear loop, a second method: the reduced K tracks like the full one
+        from scara_robust.sim import core as simulate
+
+        box = design.box
+        q = [
+            simulate.simulate_grid(
+                design.robot,
+                box,
+                box.low[None],
+                K=k,
+                structure=structure,
+                horizon=10.0,
+                x0=paper.SIM_X0,
+                output_dt=0.01,
+            ).q[0]
+            for k in (full, Kr)
+        ]
+        assert np.abs(q[0] - q[1]).max() < 0.01
+
+
+def test_five_states_per_joint_move_the_closed_loop(default_design):
+    """Why the reduction keeps more than 5 states: 5 per joint are within 1 % of ``K`` but
+    change the closed loop by more than a third of the tracking error peak."""
+    design = default_design
+    comp = coerce_compensator(design.synthesis["two-dof"].K, 4, "two-dof")
+    loose = rd.reduce_compensator(
+        comp, design.family, design.weights.M, rd.ReductionSettings(max_tracking_loss=0.9)
+    )
+    assert all(after <= 6 for _, _, after in loose.block_orders)
+    assert max(loose.relative_error) <= 0.01
+    assert loose.closed_loop_deviation > 0.3 * loose.tracking_peak_before

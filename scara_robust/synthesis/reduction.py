@@ -8,13 +8,15 @@ returns NaN). :func:`reduce_compensator`
    inputs and outputs: one per joint for a per-joint design),
 2. makes each block minimal (SLICOT ``tb01pd`` through ``control.minreal``), re-checked:
    the minimal block's frequency response equals the original's,
-3. truncates each block's balanced realization (``control.balred``, SLICOT ``ab09ad``/``ab09md``)
-   to the lowest order whose relative error ``max_ω σ̄(K − K_r) / max_ω σ̄(K)``, measured on a
-   frequency grid, is at most ``rel_tol``,
-4. checks the assembled controller on every vertex of the family: closed-loop stability and
-   the tracking peak ``max_v max_ω σ̄(M − T_v)`` (``T_v`` from ``r`` to ``q``), which may grow by
-   at most ``max_tracking_loss``; while a check fails, the block with the largest error gets
-   one more state.
+3. reduces each block by balanced singular perturbation (``control.balred(method="matchdc")``,
+   SLICOT ``ab09nd``: a balanced realization with the DC gain kept exactly, which matters here
+   because the two-dof ``K`` cancels large low-frequency gains between its ``r`` and ``q``
+   inputs; truncation where it fails) to the lowest order whose relative error
+   ``max_ω σ̄(K − K_r) / max_ω σ̄(K)``, measured on a frequency grid, is at most ``rel_tol``,
+4. checks the assembled controller on every vertex of the family: closed-loop stability, and
+   the change of the closed loop from ``r`` to ``q``, ``max_v max_ω σ̄(T_v,reduced − T_v)``, at
+   most ``max_tracking_loss`` times the worst tracking error peak ``max_v max_ω σ̄(M − T_v)``;
+   while a check fails, the block with the largest error gets one more state.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ class ReductionSettings:
     rel_tol
         Largest relative error ``max_ω σ̄(K − K_r) / max_ω σ̄(K)`` of each block.
     max_tracking_loss
-        Largest relative growth of the worst-vertex tracking peak ``σ̄(M − T)``.
+        Largest change of the closed loop ``r → q`` at any vertex and frequency, as a fraction
+        of the worst tracking error peak ``σ̄(M − T)`` of the original compensator.
     omega
         Frequency grid [rad/s] of both measures (default 300 points, 1e-3 … 1e4 rad/s).
     minreal_check
@@ -109,6 +112,8 @@ class ReductionResult:
         Largest ``|pole|`` of the compensator [rad/s].
     tracking_peak_before, tracking_peak_after
         ``max_v max_ω σ̄(M − T_v)`` over the family with each compensator.
+    closed_loop_deviation
+        ``max_v max_ω σ̄(T_v,reduced − T_v)``: how far the reduced closed loop moved.
     stable_vertices, vertices
         Vertices whose closed loop with the reduced compensator is stable.
     timings
@@ -127,6 +132,7 @@ class ReductionResult:
     fastest_pole_after: float
     tracking_peak_before: float
     tracking_peak_after: float
+    closed_loop_deviation: float
     stable_vertices: int
     vertices: int
     timings: dict[str, float] = field(default_factory=dict)
@@ -156,6 +162,7 @@ class ReductionResult:
             "tracking_peak_before": float(self.tracking_peak_before),
             "tracking_peak_after": float(self.tracking_peak_after),
             "tracking_loss": float(self.tracking_loss),
+            "closed_loop_deviation": float(self.closed_loop_deviation),
             "stable_vertices": int(self.stable_vertices),
             "vertices": int(self.vertices),
         }
@@ -205,6 +212,12 @@ def _response(m: Matrices, omega: FloatArray) -> ComplexArray:
     return np.asarray(C @ X + D, dtype=complex)
 
 
+def _row_peaks(F: ComplexArray) -> FloatArray:
+    """``max`` over everything but the output of the norm of each output's row: ``(n,)``."""
+    out: FloatArray = np.linalg.norm(F, axis=-1).reshape(-1, F.shape[-2]).max(axis=0)
+    return out
+
+
 def _peak(F: ComplexArray) -> float:
     return float(np.linalg.norm(F, 2, axis=(-2, -1)).max()) if F.size else 0.0
 
@@ -226,8 +239,9 @@ def _minimal(m: Matrices, omega: FloatArray, check: float) -> Matrices:
     return cand if err <= check else m
 
 
-def _balanced(m: Matrices, order: int) -> Matrices | None:
-    """Balanced truncation of one block to ``order`` states (``None`` if SLICOT refuses)."""
+def _balanced(m: Matrices, order: int, method: str = "matchdc") -> Matrices | None:
+    """Balanced reduction of one block to ``order`` states (``None`` if SLICOT refuses):
+    singular perturbation (``"matchdc"``, exact DC gain) or truncation (``"truncate"``)."""
     if order >= m[0].shape[0] and order > 0:
         order = m[0].shape[0]
     if order == 0:
@@ -235,7 +249,7 @@ def _balanced(m: Matrices, order: int) -> Matrices | None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = control.balred(control.ss(*m), order, method="truncate")
+            r = control.balred(control.ss(*m), order, method=method)
     except Exception:  # slycot's errors (ill-conditioned Gramians): not reducible that far
         return None
     out = _ss((r.A, r.B, r.C, r.D))
@@ -250,7 +264,9 @@ def _candidates(m: Matrices, omega: FloatArray) -> list[tuple[Matrices, float]]:
     scale = max(_peak(ref), 1e-300)
     out: list[tuple[Matrices, float]] = []
     for r in range(m[0].shape[0] + 1):
-        cand = _balanced(m, r)
+        cand = _balanced(m, r, "matchdc")
+        if cand is None:
+            cand = _balanced(m, r, "truncate")
         if cand is None:
             continue
         out.append((cand, _peak(_response(cand, omega) - ref) / scale))
@@ -278,16 +294,10 @@ def _assemble(
     return A, B, C, D
 
 
-def tracking_peak(
-    compensator: Compensator,
-    family: Family,
-    M: Sequence[Any],
-    omega: FloatArray,
-) -> float:
-    """``max_v max_ω σ̄(M(jω) − T_v(jω))``, ``T_v`` the closed loop from ``r`` to ``q``.
-
-    ``q = G_v y_r``, ``y_r = K_r r + K_q q``: ``T_v = (I − G_v K_q)⁻¹ G_v K_r``.
-    """
+def _closed_loops(
+    compensator: Compensator, family: Family, M: Sequence[Any], omega: FloatArray
+) -> tuple[ComplexArray, ComplexArray]:
+    """``(T, M)``: ``T_v(jω)`` from ``r`` to ``q`` per vertex ``(V, W, n, n)`` and ``M(jω)``."""
     w = np.asarray(omega, dtype=float)
     n = compensator.n
     c = compensator
@@ -298,12 +308,25 @@ def tracking_peak(
         Mw[:, j, j] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
     s = 1j * w[:, None, None] * np.eye(2 * n)
     eye = np.eye(n)
-    worst = 0.0
-    for A, B in zip(family.A, family.B, strict=True):
+    T = np.zeros((len(family.A), w.size, n, n), complex)
+    for v, (A, B) in enumerate(zip(family.A, family.B, strict=True)):
         G = np.linalg.solve(s - A, B.astype(complex))[:, :n]
-        T = np.linalg.solve(eye - G @ Kq, G @ Kr)
-        worst = max(worst, _peak(Mw - T))
-    return worst
+        T[v] = np.linalg.solve(eye - G @ Kq, G @ Kr)
+    return T, Mw
+
+
+def tracking_peak(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    omega: FloatArray,
+) -> float:
+    """``max_v max_ω σ̄(M(jω) − T_v(jω))``, ``T_v`` the closed loop from ``r`` to ``q``.
+
+    ``q = G_v y_r``, ``y_r = K_r r + K_q q``: ``T_v = (I − G_v K_q)⁻¹ G_v K_r``.
+    """
+    T, Mw = _closed_loops(compensator, family, M, omega)
+    return _peak(Mw[None] - T)
 
 
 def _stable_count(c: Compensator, family: Family, tol: float) -> int:
@@ -358,21 +381,40 @@ def reduce_compensator(
     cands = [_candidates(m, w) for m in minimal]
     pick = [next(k for k, (_, e) in enumerate(c) if e <= settings.rel_tol) for c in cands]
     nu, ny = full[1].shape[1], full[2].shape[0]
-    base_peak = tracking_peak(compensator, family, M, w)
+    T_full, Mw = _closed_loops(compensator, family, M, w)
+    base_peak = _peak(Mw[None] - T_full)
     t1 = time.perf_counter()
-    while True:
-        red = Compensator.from_matrices(
-            compensator.structure,
-            *_assemble(blocks, [c[k][0] for c, k in zip(cands, pick, strict=True)], nu, ny),
-        )
+    limit = settings.max_tracking_loss * base_peak
+
+    def evaluate(choice: Sequence[int]) -> tuple[Compensator, int, FloatArray, float]:
+        parts = [c[k][0] for c, k in zip(cands, choice, strict=True)]
+        red = Compensator.from_matrices(compensator.structure, *_assemble(blocks, parts, nu, ny))
+        T_red, _ = _closed_loops(red, family, M, w)
         stable = _stable_count(red, family, settings.stability_tol)
-        peak = tracking_peak(red, family, M, w)
-        ok = stable == len(family) and peak <= base_peak * (1 + settings.max_tracking_loss)
-        growable = [j for j, (c, k) in enumerate(zip(cands, pick, strict=True)) if k + 1 < len(c)]
-        if ok or not growable:
+        return red, stable, _row_peaks(T_red - T_full), _peak(Mw[None] - T_red)
+
+    # each block alone (the others minimal): the lowest order whose outputs' rows of the
+    # closed loop move by at most the limit
+    top = [len(c) - 1 for c in cands]
+    for j, (_, _, outs) in enumerate(blocks):
+        while pick[j] < top[j]:
+            choice = list(top)
+            choice[j] = pick[j]
+            if evaluate(choice)[2][outs].max() <= limit:
+                break
+            pick[j] += 1
+    red, stable, rows, peak = evaluate(pick)
+    while not (stable == len(family) and rows.max() <= limit):
+        # together they may add up: one more state on the block of the worst row
+        worst = int(np.argmax(rows))
+        growable = [j for j, (_, _, o) in enumerate(blocks) if pick[j] < top[j] and worst in o] or [
+            j for j in range(len(blocks)) if pick[j] < top[j]
+        ]
+        if not growable:
             break
-        j = max(growable, key=lambda j: cands[j][pick[j]][1])
-        pick[j] += 1
+        pick[growable[0]] += 1
+        red, stable, rows, peak = evaluate(pick)
+    deviation = float(rows.max())
     cb, fb = _cond_and_fastest(full[0])
     ca, fa = _cond_and_fastest(red.A)
     return ReductionResult(
@@ -391,6 +433,7 @@ def reduce_compensator(
         fastest_pole_after=fa,
         tracking_peak_before=base_peak,
         tracking_peak_after=peak,
+        closed_loop_deviation=deviation,
         stable_vertices=stable,
         vertices=len(family),
         timings={"blocks_s": t1 - t0, "checks_s": time.perf_counter() - t1},
