@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+
+import control
 import numpy as np
 import pytest
 
@@ -12,16 +15,24 @@ from scara_robust.realtime.controller import discretize, run_sampled_loop
 from scara_robust.sim import core as simulate
 
 
-def _loop_error(result, structure, p, dt, horizon=5.0):
-    ctrl = load_controller(result_path(result), structure=structure, dt=dt)
+def _loop_error(result, structure, p, dt, horizon=5.0, *, reduced=False):
+    """Largest gap between the sampled loop and the continuous simulation of the same K."""
+    ctrl = load_controller(result_path(result), structure=structure, dt=dt, reduced=reduced)
     ctrl.reset()
     box = result[0].box
     _, q_discrete = run_sampled_loop(ctrl, result[0].robot.plant(box, p), horizon, x0=paper.SIM_X0)
+    if reduced:
+        red = result[0].controller_fit[structure].reduction.compensator
+        B = np.hstack([red.B_r, red.B_q]) if structure == "two-dof" else red.B_r
+        D = np.hstack([red.D_r, red.D_q]) if structure == "two-dof" else red.D_r
+        K = control.ss(red.A, B, red.C, D)
+    else:
+        K = result[0].synthesis[structure].K
     sim = simulate.simulate_grid(
         result[0].robot,
         box,
         p[None, :],
-        K=result[0].synthesis[structure].K,
+        K=K,
         structure=structure,
         horizon=horizon,
         x0=paper.SIM_X0,
@@ -113,3 +124,61 @@ def test_bad_controller_input(small_design, tmp_path):
         load_controller(path, structure="robust")
     with pytest.raises(DesignFileError, match="not found"):
         load_controller(tmp_path / "missing.json")
+
+
+def test_reduced_controller_at_1khz_converges_at_first_order(small_design):
+    """The reduced compensator the design stores (load_controller's default): its 1 kHz loop
+    on the nonlinear plant matches its continuous closed loop to the first-order sampling
+    error (halving dt halves the gap), as the synthesized one does."""
+    box = small_design[0].box
+    e1 = _loop_error(small_design, "two-dof", box.low.copy(), dt=1e-3, reduced=True).max()
+    e2 = _loop_error(small_design, "two-dof", box.low.copy(), dt=5e-4, reduced=True).max()
+    assert 1.7 < e1 / e2 < 2.3, (e1, e2)
+    assert e1 < 2e-3
+    ref = _loop_error(small_design, "two-dof", box.low.copy(), dt=1e-3).max()
+    assert e1 == pytest.approx(ref, rel=0.3)  # the same sampling error as the full K
+
+
+def test_default_controller_is_the_reduced_one_at_the_design_period(small_design, tmp_path):
+    result, path = small_design
+    ctrl = load_controller(path)
+    red = result.controller_fit["two-dof"].reduction
+    assert ctrl.compensator.Ad.shape == (red.order_after, red.order_after)
+    assert ctrl.dt == 1e-3  # no --dt: 1 ms
+    doc = json.loads(path.read_text())
+    doc["controllers"]["two-dof"]["sampled"]["dt"] = 4e-3
+    assert doc["robot"]["urdf_base"] == "package"  # the bundled SR 60: the copy finds it
+    other = tmp_path / "design.json"
+    other.write_text(json.dumps(doc))
+    assert load_controller(other).dt == 4e-3
+    full = load_controller(path, reduced=False)
+    assert full.compensator.Ad.shape == (red.order_before, red.order_before)
+
+
+def test_refusals_leave_the_state_untouched(small_design):
+    _, path = small_design
+    ctrl = load_controller(path)
+    q = np.zeros(4)
+    for _ in range(20):
+        ctrl.update(q, q, np.full(4, 0.1))
+    state = ctrl.state
+    for bad in ([np.nan, 0, 0, 0], np.zeros(3), np.zeros((4, 1)), "abc", [0, 0, 0, np.inf]):
+        with pytest.raises(ParameterError):
+            ctrl.update(bad, q, q)
+        with pytest.raises(ParameterError):
+            ctrl.update(q, q, bad)
+        np.testing.assert_array_equal(ctrl.state, state)
+    tau = ctrl.update(q, q, np.full(4, 0.1))
+    assert np.all(np.isfinite(tau))
+
+
+def test_unstable_compensator_is_refused_at_load(small_design, tmp_path):
+    _, path = small_design
+    doc = json.loads(path.read_text())
+    red = doc["controllers"]["two-dof"]["reduced"]
+    red["A"] = (np.array(red["A"]) + 5 * np.eye(len(red["A"]))).tolist()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(DesignFileError, match="compensator is unstable"):
+        load_controller(bad)
+    load_controller(bad, reduced=False)  # the synthesized one is still fine
