@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from ..lti.linearize import Family
 from ..model.structure import Compensator
+from ..parallel import limit_blas_threads
 from .robustness import closed_loop_poles
 
 __all__ = [
@@ -219,7 +220,11 @@ def _row_peaks(F: ComplexArray) -> FloatArray:
 
 
 def _peak(F: ComplexArray) -> float:
-    return float(np.linalg.norm(F, 2, axis=(-2, -1)).max()) if F.size else 0.0
+    """Largest singular value over a batch (eigenvalues of ``Fᴴ F``: faster than SVDs)."""
+    if not F.size:
+        return 0.0
+    G = np.swapaxes(F, -1, -2).conj() @ F
+    return float(np.sqrt(max(float(np.linalg.eigvalsh(G)[..., -1].max()), 0.0)))
 
 
 def _ss(m: Matrices) -> Matrices:
@@ -294,10 +299,23 @@ def _assemble(
     return A, B, C, D
 
 
+def _plant_responses(family: Family, omega: FloatArray) -> ComplexArray:
+    """``G_v(jω)`` from ``y_r`` to ``q`` of every vertex, ``(V, W, n, n)``."""
+    n = family.B.shape[2]
+    s = 1j * omega[None, :, None, None] * np.eye(2 * n)
+    X = np.linalg.solve(s - family.A[:, None], family.B[:, None].astype(complex))
+    return np.asarray(X[..., :n, :], dtype=complex)
+
+
 def _closed_loops(
-    compensator: Compensator, family: Family, M: Sequence[Any], omega: FloatArray
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    omega: FloatArray,
+    G: ComplexArray | None = None,
 ) -> tuple[ComplexArray, ComplexArray]:
-    """``(T, M)``: ``T_v(jω)`` from ``r`` to ``q`` per vertex ``(V, W, n, n)`` and ``M(jω)``."""
+    """``(T, M)``: ``T_v(jω)`` from ``r`` to ``q`` per vertex ``(V, W, n, n)`` and ``M(jω)``
+    (``G``: the vertices' responses when already computed)."""
     w = np.asarray(omega, dtype=float)
     n = compensator.n
     c = compensator
@@ -306,13 +324,9 @@ def _closed_loops(
     Mw = np.zeros((w.size, n, n), complex)
     for j, m in enumerate(M):
         Mw[:, j, j] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
-    s = 1j * w[:, None, None] * np.eye(2 * n)
-    eye = np.eye(n)
-    T = np.zeros((len(family.A), w.size, n, n), complex)
-    for v, (A, B) in enumerate(zip(family.A, family.B, strict=True)):
-        G = np.linalg.solve(s - A, B.astype(complex))[:, :n]
-        T[v] = np.linalg.solve(eye - G @ Kq, G @ Kr)
-    return T, Mw
+    Gv = _plant_responses(family, w) if G is None else G
+    T = np.linalg.solve(np.eye(n) - Gv @ Kq[None], Gv @ Kr[None])
+    return np.asarray(T, dtype=complex), Mw
 
 
 def tracking_peak(
@@ -369,6 +383,13 @@ def reduce_compensator(
     if len(M) != compensator.n:
         raise ParameterError(f"M has {len(M)} entries, the compensator {compensator.n} joints.")
     settings = settings or ReductionSettings()
+    with limit_blas_threads(1):  # many small matrices: BLAS threads only contend
+        return _reduce(compensator, family, M, settings)
+
+
+def _reduce(
+    compensator: Compensator, family: Family, M: Sequence[Any], settings: ReductionSettings
+) -> ReductionResult:
     t0 = time.perf_counter()
     w = settings.grid
     full = _matrices(compensator)
@@ -381,15 +402,20 @@ def reduce_compensator(
     cands = [_candidates(m, w) for m in minimal]
     pick = [next(k for k, (_, e) in enumerate(c) if e <= settings.rel_tol) for c in cands]
     nu, ny = full[1].shape[1], full[2].shape[0]
-    T_full, Mw = _closed_loops(compensator, family, M, w)
+    G = _plant_responses(family, w)
+    T_full, Mw = _closed_loops(compensator, family, M, w, G)
     base_peak = _peak(Mw[None] - T_full)
     t1 = time.perf_counter()
     limit = settings.max_tracking_loss * base_peak
 
-    def evaluate(choice: Sequence[int]) -> tuple[Compensator, int, FloatArray, float]:
+    def evaluate(
+        choice: Sequence[int], check_stability: bool = True
+    ) -> tuple[Compensator, int, FloatArray, float]:
         parts = [c[k][0] for c, k in zip(cands, choice, strict=True)]
         red = Compensator.from_matrices(compensator.structure, *_assemble(blocks, parts, nu, ny))
-        T_red, _ = _closed_loops(red, family, M, w)
+        T_red, _ = _closed_loops(red, family, M, w, G)
+        if not check_stability:  # the search: only the closed-loop change matters
+            return red, -1, _row_peaks(T_red - T_full), float("nan")
         stable = _stable_count(red, family, settings.stability_tol)
         return red, stable, _row_peaks(T_red - T_full), _peak(Mw[None] - T_red)
 
@@ -400,7 +426,7 @@ def reduce_compensator(
         while pick[j] < top[j]:
             choice = list(top)
             choice[j] = pick[j]
-            if evaluate(choice)[2][outs].max() <= limit:
+            if evaluate(choice, check_stability=False)[2][outs].max() <= limit:
                 break
             pick[j] += 1
     red, stable, rows, peak = evaluate(pick)
