@@ -67,6 +67,7 @@ def test_the_verdict_is_every_verification(design):
         "synthesis_two-dof",
         *[n.format("prefilter") for n in per_structure],
         *[n.format("two-dof") for n in per_structure],
+        *[n.format(s) for s in ("prefilter", "two-dof") for n in ("reduced_{}", "margins_{}")],
     ]
     assert all(v.passed for v in design.verifications), design.failed
     assert design.passed is True and design.failed == ()
@@ -204,9 +205,7 @@ def test_reproduce_fails_and_names_the_checks(design, tmp_path, monkeypatch, cap
     argv = ["reproduce", "--levels", "2", "--no-animation", "--quiet", "--out", str(out)]
     assert cli.main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [
-        "scara-robust: error: verifications failed: worst_case_two-dof (see summary.json)."
-    ]
+    assert err == ["scara-robust: error: verifications failed: margins_two-dof (see summary.json)."]
     doc = json.loads((out / "summary.json").read_text())
     schema.validate(doc, schema.SUMMARY_SCHEMA)
     assert doc["passed"] is False
@@ -220,7 +219,7 @@ def test_reproduce_fails_and_names_the_checks(design, tmp_path, monkeypatch, cap
     shown = summary.SummaryDocument(doc)
     assert shown.passed is False
     md = shown._repr_markdown_()
-    assert "1 of 13 verifications FAILED" in md and "| worst-vertex RMS error |" in md
+    assert "1 of 17 verifications FAILED" in md and "| worst-vertex RMS error |" in md
     assert "| two-dof |" in md.split("worst-vertex")[1]
 
 
@@ -321,7 +320,7 @@ def test_simulation_checks_count_diverged_vertices():
 def test_the_design_result_shows_itself_in_a_notebook(design):
     md = design._repr_markdown_()
     assert md.startswith("**Design") and "| prefilter |" in md and "| two-dof |" in md
-    assert "all 11 verifications passed" in md
+    assert "all 15 verifications passed" in md
     failed = replace(design, verifications=(replace(design.verifications[0], passed=False),))
     assert "FAILED" in failed._repr_markdown_()
 
