@@ -375,6 +375,7 @@ def load_controller(
         return RobustController(robot, gains, None)
     spec = stored_controller(design, structure, reduced)
     period = dt if dt is not None else (_design_dt(design.controller(structure)) or 1e-3)
+    _check_compensator(design.controller(structure))  # a corrupt design is refused whole
     _check_compensator(spec)
     try:
         comp = discretize(spec, period, method=method)
