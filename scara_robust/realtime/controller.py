@@ -34,6 +34,7 @@ What a refusal does (every one raises before anything changes):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -119,6 +120,7 @@ class RobustController:
             self._two_dof = False
         self._yr = np.zeros(n)
         self._tmp = np.zeros(self._x.size)
+        self._shape = (n,)
 
     @property
     def dt(self) -> float | None:
@@ -136,21 +138,25 @@ class RobustController:
 
     def _vector(self, name: str, value: Any) -> NDArray[np.float64]:
         """``value`` as ``n`` finite floats, or a :class:`ParameterError` (state untouched)."""
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
+        if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == self._shape:
+            arr = value  # the fast path of a real loop: one reduction checks finiteness
+        else:
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(
+                    f"{name} must be {self.n} numbers (one per joint), got {value!r:.80}."
+                ) from exc
+            if arr.shape != self._shape:
+                raise ParameterError(
+                    f"{name} must have shape ({self.n},), one entry per joint, got shape "
+                    f"{arr.shape}; the controller state was not changed."
+                )
+        if not math.isfinite(np.add.reduce(arr)):
             raise ParameterError(
-                f"{name} must be {self.n} numbers (one per joint), got {value!r:.80}."
-            ) from exc
-        if arr.shape != (self.n,):
-            raise ParameterError(
-                f"{name} must have shape ({self.n},), one entry per joint, got shape {arr.shape}; "
-                "the controller state was not changed."
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ParameterError(
-                f"{name} holds non-finite values {arr.tolist()}; the call was refused and the "
-                "controller state was not changed (check the sensor, then call again)."
+                f"{name} holds values that are not finite or absurdly large ({arr.tolist()}); "
+                "the call was refused and the controller state was not changed (check the "
+                "sensor, then call again)."
             )
         return arr
 
@@ -162,11 +168,12 @@ class RobustController:
         ParameterError
             ``q`` or ``r`` not ``n`` finite numbers; the state is unchanged.
         """
-        q = self._vector("q", q)
-        r = self._vector("r", r)
-        return self._advance(q, r)
+        y_r = self._output(self._vector("q", q), self._vector("r", r))
+        self._step()
+        return y_r
 
-    def _advance(self, q: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _output(self, q: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``y_r = Cd x + Dd u`` for this period (the state is not advanced)."""
         n = self.n
         u = self._u
         u[:n] = r
@@ -179,10 +186,16 @@ class RobustController:
         np.dot(c.Dd, u, out=self._yr)
         if self._x.size:
             self._yr += c.Cd @ self._x
-            np.dot(c.Ad, self._x, out=self._tmp)
-            self._tmp += c.Bd @ u
-            self._x, self._tmp = self._tmp, self._x
         return self._yr
+
+    def _step(self) -> None:
+        """``x ← Ad x + Bd u`` with the ``u`` of the last :meth:`_output`."""
+        c = self.compensator
+        if c is None or not self._x.size:
+            return
+        np.dot(c.Ad, self._x, out=self._tmp)
+        self._tmp += c.Bd @ self._u
+        self._x, self._tmp = self._tmp, self._x
 
     def update(
         self, q: NDArray[np.float64], qd: NDArray[np.float64], r: NDArray[np.float64]
@@ -204,25 +217,25 @@ class RobustController:
         Raises
         ------
         ParameterError
-            An argument is not ``n`` finite numbers. It is refused before the compensator
-            state advances, so the next valid call continues as if this one had not been made.
+            An argument is not ``n`` finite numbers, or the torque is not finite. The call is
+            refused before the compensator state advances (the state advances only once the
+            torque is computed), so the next valid call continues as if this one had not been
+            made.
         """
         q = self._vector("q", q)
         qd = self._vector("qd", qd)
         r = self._vector("r", r)
-        x_before = self._x.copy()
-        y_r = self._advance(q, r)
+        y_r = self._output(q, r)
         try:
             tau = self.ctc.torque(q, qd, y_r)
         except Exception as exc:  # Pinocchio's (Boost) errors become the package's
-            self._x[:] = x_before
             raise ParameterError(f"the computed-torque law failed: {exc}") from exc
-        if not np.all(np.isfinite(tau)):
-            self._x[:] = x_before
+        if not math.isfinite(np.add.reduce(tau)):
             raise ParameterError(
                 "the computed torque is not finite for this state; the call was refused and "
                 "the controller state was not changed."
             )
+        self._step()
         return tau
 
 
