@@ -216,7 +216,7 @@ class SampledSettings:
     method: Discretization = "tustin"
     delay: bool = True
     dt_grid: FloatArray | None = None
-    bisect_steps: int = 14
+    bisect_steps: int = 10
     radius_margin: float = 1e-9
 
     @property
