@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from scara_robust.app import controller_fit
 from scara_robust.app.controller_fit import robustness_figure_data
 from scara_robust.errors import RenderError
 from scara_robust.render import robustness_plot as rp
@@ -63,3 +64,20 @@ def test_bad_mu_curves_and_axes(data):
     assert rp.robustness_figure(data, axes=axes) is fig
     with pytest.raises(RenderError, match="needs 5 axes"):
         rp.robustness_figure(data, axes=axes, mu_curves=[("x", [1.0, 2.0], [1.0, 1.0], None)])
+
+
+def test_the_certificates_mu_joins_the_figure(tmp_path, small_design):
+    """``mu_curves`` are the certificates' own ``1/k(ω)``: their peak is ``1/k_lower`` of the
+    group, and the design's figure gains the fifth (μ) panel."""
+    design, _ = small_design
+    curves = controller_fit.mu_curves(design)
+    certs = design.certificates.certificates
+    groups = [(s, g) for s, c in certs.items() for g in c.result.groups]
+    assert len(curves) == len(groups) >= 2
+    for (label, w, up, low), (s, g) in zip(curves, groups, strict=True):
+        assert s.replace("without", "computed torque") in label and low is None
+        assert np.all(w > 0) and np.all(np.diff(w) >= 0)
+        # the peak over the drawn frequencies is at most the group's proven bound
+        assert up.max() <= 1 / g.k_lower * (1 + 1e-9)
+    assert controller_fit.write_robustness_png(design, tmp_path / "robustness.png")
+    assert len(panel_frames(tmp_path / "robustness.png")) == 5

@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import control
@@ -37,7 +38,7 @@ from ..realtime.sampled import (
     largest_stable_dt,
     sampled_stability,
 )
-from ..render.robustness_plot import RobustnessData, robustness_data
+from ..render.robustness_plot import MuCurve, RobustnessData, plot_robustness, robustness_data
 from ..synthesis import margins as mg
 from ..synthesis.reduction import ReductionResult, reduce_compensator
 
@@ -45,8 +46,10 @@ __all__ = [
     "ControllerFit",
     "fit_checks",
     "fit_controllers",
+    "mu_curves",
     "robustness_figure_data",
     "summary_sections",
+    "write_robustness_png",
 ]
 
 
@@ -270,3 +273,30 @@ def robustness_figure_data(design: Any, structure: str | None = None) -> Robustn
         "M": design.weights.M,
     }
     return robustness_data([nominal, family.systems[fm.worst_index]], comp, weights, fm)
+
+
+def mu_curves(design: Any) -> list[MuCurve]:
+    """The certificates' μ upper bounds over frequency, per structure and joint group
+    (``1/k(ω)``: below 1 the loop is stable over the box at that frequency)."""
+    certs = getattr(design, "certificates", None)
+    if certs is None:
+        return []
+    out: list[MuCurve] = []
+    for s, c in certs.certificates.items():
+        name = "computed torque" if s == "without" else s
+        for g in c.result.groups:
+            w = np.asarray(g.omega, dtype=float)
+            keep = np.isfinite(w) & (w > 0)
+            if keep.sum() >= 2:
+                out.append((f"{name} {'+'.join(g.joints)}", w[keep], g.mu_upper[keep], None))
+    return out
+
+
+def write_robustness_png(design: Any, path: Path) -> bool:
+    """Draw ``robustness.png`` for a design (σ of S, T, KS, disk margins, the certificates'
+    μ); ``False`` when the design has no controller fit to draw."""
+    data = robustness_figure_data(design)
+    if data is None:
+        return False
+    plot_robustness(data, path, mu_curves=mu_curves(design) or None)
+    return True

@@ -20,8 +20,8 @@ from .. import sim as simulate
 from ..cases import sr60 as paper
 from ..io.design import save_design
 from ..io.files import save_json
-from ..render import animate, cover_plot, robustness_plot
-from .controller_fit import robustness_figure_data
+from ..render import animate, cover_plot
+from .controller_fit import write_robustness_png
 from .pipeline import STRUCTURES, DesignResult, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output
@@ -143,9 +143,7 @@ def _write_results(
             stage, sims, r, y_model, figure_suffix=" (paper's figure {})"
         )
         t1 = time.perf_counter()
-        robust_data = robustness_figure_data(design)
-        if robust_data is not None:
-            robustness_plot.plot_robustness(robust_data, stage / "robustness.png")
+        write_robustness_png(design, stage / "robustness.png")
         cover.result()
         written = {
             "trajectories": files.trajectories,

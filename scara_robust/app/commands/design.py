@@ -11,9 +11,9 @@ from ...io.design import save_design
 from ...io.files import save_json
 from ...model.uncertainty import load_box_file
 from ...parallel import ParallelSettings
-from ...render import cover_plot, robustness_plot
+from ...render import cover_plot
 from ..cli import PROG
-from ..controller_fit import robustness_figure_data
+from ..controller_fit import write_robustness_png
 from ..pipeline import DesignResult, DesignSettings, run_design
 from ..staging import check_outputs, staged_output
 from ..summary import format_summary, summary_document
@@ -65,9 +65,7 @@ def run(args: argparse.Namespace) -> int:
     with staged_output(out.parent if str(out.parent) else ".") as stage:
         save_design(design.to_design(out.parent.resolve()), stage / out.name)
         _write_cover_png(design, stage / "cover.png")
-        robust_data = robustness_figure_data(design)
-        if robust_data is not None:
-            robustness_plot.plot_robustness(robust_data, stage / "robustness.png")
+        write_robustness_png(design, stage / "robustness.png")
         if args.summary:
             save_json(stage / Path(args.summary).name, doc)
     if args.json:
