@@ -182,3 +182,32 @@ def test_unstable_compensator_is_refused_at_load(small_design, tmp_path):
     with pytest.raises(DesignFileError, match="compensator is unstable"):
         load_controller(bad)
     load_controller(bad, reduced=False)  # the synthesized one is still fine
+
+
+def test_joint_names_in_any_order(small_design):
+    """A ROS ``JointState`` comes ordered by name: ``names=`` reorders the arrays in and the
+    torques out; mappings by name are read the same; a wrong name set is refused untouched."""
+    _, path = small_design
+    a = load_controller(path, structure="two-dof", dt=1e-3)
+    b = load_controller(path, structure="two-dof", dt=1e-3)
+    c = load_controller(path, structure="two-dof", dt=1e-3)
+    names = a.joint_names
+    assert names == ("joint1", "joint2", "joint3", "joint4")
+    order = [2, 0, 3, 1]
+    shuffled = [names[i] for i in order]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd, r = (rng.normal(size=4) * 0.3 for _ in range(3))
+        tau = a.update(q, qd, r)
+        tau_b = b.update(q[order], qd[order], r[order], names=shuffled)
+        np.testing.assert_array_equal(tau_b, tau[order])
+        by_name = [dict(zip(names, v, strict=True)) for v in (q, qd, r)]
+        np.testing.assert_array_equal(c.update(*by_name), tau)
+    state = b.state
+    with pytest.raises(ParameterError, match=r"missing \['joint2'\]"):
+        b.update(q[:3], qd[:3], r[:3], names=shuffled[:3])
+    with pytest.raises(ParameterError, match="repeated"):
+        b.update(q, qd, r, names=["joint1", "joint1", "joint2", "joint3"])
+    with pytest.raises(ParameterError, match=r"unknown \['finger'\]"):
+        c.update({**by_name[0], "finger": 0.0}, by_name[1], by_name[2])
+    np.testing.assert_array_equal(b.state, state)

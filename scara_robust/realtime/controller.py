@@ -35,7 +35,7 @@ What a refusal does (every one raises before anything changes):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -121,6 +121,43 @@ class RobustController:
         self._yr = np.zeros(n)
         self._tmp = np.zeros(self._x.size)
         self._shape = (n,)
+        self._perms: dict[tuple[str, ...], NDArray[np.intp]] = {}
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints in the order of the arrays ``update`` takes and returns by default."""
+        return tuple(self.robot.joint_names)
+
+    def _permutation(self, names: Sequence[str]) -> NDArray[np.intp]:
+        """Model index of each name in ``names`` (a permutation of :attr:`joint_names`)."""
+        key = tuple(names)
+        perm = self._perms.get(key)
+        if perm is not None:
+            return perm
+        own = self.joint_names
+        missing = [j for j in own if j not in key]
+        unknown = [j for j in key if j not in own]
+        if missing or unknown or len(set(key)) != len(key):
+            raise ParameterError(
+                f"names must list each of the controller's joints {list(own)} once; "
+                f"missing {missing}, unknown {unknown}"
+                + (", repeated names" if len(set(key)) != len(key) else "")
+                + " (select the arm's joints of a JointState before the call)."
+            )
+        perm = np.array([own.index(j) for j in key], dtype=np.intp)
+        self._perms[key] = perm
+        return perm
+
+    def _by_name(self, name: str, value: Mapping[str, Any]) -> list[Any]:
+        """A mapping ``joint name -> value`` in model order."""
+        own = self.joint_names
+        if set(value) != set(own):
+            raise ParameterError(
+                f"{name} by name must have exactly the joints {list(own)}; missing "
+                f"{[j for j in own if j not in value]}, unknown "
+                f"{[j for j in value if j not in own]}."
+            )
+        return [value[j] for j in own]
 
     @property
     def dt(self) -> float | None:
@@ -141,6 +178,8 @@ class RobustController:
         if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == self._shape:
             arr = value  # the fast path of a real loop: one reduction checks finiteness
         else:
+            if isinstance(value, Mapping):
+                value = self._by_name(name, value)
             try:
                 arr = np.asarray(value, dtype=float)
             except (TypeError, ValueError) as exc:
@@ -159,6 +198,15 @@ class RobustController:
                 "sensor, then call again)."
             )
         return arr
+
+    def _in_model_order(self, name: str, value: Any, perm: NDArray[np.intp]) -> Any:
+        """``value`` given in the order ``perm`` describes, back in model order."""
+        if isinstance(value, Mapping):
+            return value
+        arr = self._vector(name, value)
+        out = np.empty_like(arr)
+        out[perm] = arr
+        return out
 
     def reference(self, q: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Compute ``y_r`` for this period and advance the compensator state (no torque).
@@ -198,21 +246,32 @@ class RobustController:
         self._x, self._tmp = self._tmp, self._x
 
     def update(
-        self, q: NDArray[np.float64], qd: NDArray[np.float64], r: NDArray[np.float64]
+        self,
+        q: Any,
+        qd: Any,
+        r: Any,
+        *,
+        names: Sequence[str] | None = None,
     ) -> NDArray[np.float64]:
         """One control period: joint positions, velocities and desired positions → torques.
 
         Parameters
         ----------
         q, qd
-            Measured joint positions [rad or m] and velocities [rad/s or m/s].
+            Measured joint positions [rad or m] and velocities [rad/s or m/s]: ``n`` numbers in
+            the order of :attr:`joint_names` (or of ``names``), or mappings joint name → value.
         r
-            Desired joint positions [rad or m].
+            Desired joint positions [rad or m], the same way.
+        names
+            The joint order of the arrays given and of the torques returned, e.g. a ROS
+            ``JointState``'s ``name`` (``update(msg.position, msg.velocity, r,
+            names=msg.name)``): a permutation of :attr:`joint_names`.
 
         Returns
         -------
         numpy.ndarray
-            Joint torques/forces [N m or N], one per joint.
+            Joint torques/forces [N m or N], one per joint, in the order of ``names`` when
+            given, else of :attr:`joint_names`.
 
         Raises
         ------
@@ -222,6 +281,12 @@ class RobustController:
             torque is computed), so the next valid call continues as if this one had not been
             made.
         """
+        if names is not None:
+            perm = self._permutation(names)
+            q, qd, r = (
+                self._in_model_order(nm, v, perm) for nm, v in (("q", q), ("qd", qd), ("r", r))
+            )
+            return self.update(q, qd, r)[perm]
         q = self._vector("q", q)
         qd = self._vector("qd", qd)
         r = self._vector("r", r)
