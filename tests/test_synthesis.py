@@ -7,6 +7,8 @@ package uses to verify itself).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import control
 import numpy as np
 import pytest
@@ -445,6 +447,18 @@ def test_bad_options(paper_problem):
         sy.synthesize(G0[:3], W1, W2, w, "two-dof")
     with pytest.raises(ParameterError, match="uncertainty"):
         sy.synthesize(G0, W1, W2, w, "two-dof", uncertainty="real")
+    # a misspelt option is named, with the fields that exist; a settings object of another
+    # kind is refused; the same for the solver
+    with pytest.raises(ParameterError, match=r"unknown synthesis option\(s\) dscal;.*dscale"):
+        sy.synthesize(G0, W1, W2, w, "two-dof", dscal=False)
+    with pytest.raises(ParameterError, match="settings must be a SynthesisSettings"):
+        sy.synthesize(G0, W1, W2, w, "two-dof", settings=hinf.HinfSettings())
+    with pytest.raises(ParameterError, match=r"unknown hinfsyn option\(s\) gamma_tole"):
+        hinf.hinfsyn(control.ss(-1, 1, 1, 0), 1, 1, gamma_tole=0.1)
+    s = sy.SynthesisSettings(dscale=False, gamma_tol=0.05)
+    assert hinf.settings_with(sy.SynthesisSettings, s, {"dscale": True}, "x") == replace(
+        s, dscale=True
+    )
 
 
 def test_weights_from_coefficients_match_paper():

@@ -32,7 +32,6 @@ the verified norm of a real controller, and the best iterate is kept. With
 
 from __future__ import annotations
 
-import dataclasses
 import time
 import warnings
 from collections.abc import Sequence
@@ -56,6 +55,7 @@ from .hinf import (
     freqresp,
     hinf_norm,
     hinfsyn,
+    settings_with,
     sigma_max_batch,
 )
 from .plant import (
@@ -320,20 +320,6 @@ class SynthesisSettings:
         }
 
 
-def _settings(settings: SynthesisSettings | None, overrides: dict[str, Any]) -> SynthesisSettings:
-    base = SynthesisSettings() if settings is None else settings
-    if not isinstance(base, SynthesisSettings):
-        raise ParameterError(f"settings must be a SynthesisSettings, got {type(base).__name__}")
-    known = {f.name for f in dataclasses.fields(SynthesisSettings)}
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ParameterError(
-            f"unknown synthesis option(s) {', '.join(unknown)}; the options are the fields of "
-            f"SynthesisSettings: {', '.join(sorted(known))}"
-        )
-    return dataclasses.replace(base, **overrides) if overrides else base
-
-
 @dataclass
 class _Problem:
     """The validated subproblems of one synthesis and how they share their D-scalings."""
@@ -572,7 +558,7 @@ def synthesize(
     """
     t_start = time.perf_counter()
     check_structure(structure)
-    s = _settings(settings, options)
+    s = settings_with(SynthesisSettings, settings, options, "synthesis")
     prob = _build_problem(G0, W1, W2, weights, structure, disturbance, s)
     t_build = time.perf_counter() - t_start
     sv = _solve(prob, s)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import control
 import numpy as np
@@ -39,6 +39,7 @@ __all__ = [
     "freqresp",
     "hinf_norm",
     "hinfsyn",
+    "settings_with",
     "sigma_max",
     "sigma_max_batch",
     "sweep_norm",
@@ -485,16 +486,23 @@ class HinfSettings:
             raise ParameterError("bisect_tol must be > 0")
 
 
-def _hinf_settings(settings: HinfSettings | None, options: dict[str, Any]) -> HinfSettings:
-    base = HinfSettings() if settings is None else settings
-    known = {f.name for f in dataclasses.fields(HinfSettings)}
+_S = TypeVar("_S")
+
+
+def settings_with(cls: type[_S], settings: _S | None, options: dict[str, Any], what: str) -> _S:
+    """``settings`` (default ``cls()``) with single fields replaced by ``options``; an option
+    that is no field of ``cls`` is a :class:`ParameterError` listing the fields."""
+    base = cls() if settings is None else settings
+    if not isinstance(base, cls):
+        raise ParameterError(f"settings must be a {cls.__name__}, got {type(base).__name__}")
+    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(options) - known)
     if unknown:
         raise ParameterError(
-            f"unknown hinfsyn option(s) {', '.join(unknown)}; the options are the fields of "
-            f"HinfSettings: {', '.join(sorted(known))}"
+            f"unknown {what} option(s) {', '.join(unknown)}; the options are the fields of "
+            f"{cls.__name__}: {', '.join(sorted(known))}"
         )
-    return dataclasses.replace(base, **options) if options else base
+    return dataclasses.replace(base, **options) if options else base  # type: ignore[type-var]
 
 
 def _plant_matrices(plant: control.StateSpace | Matrices, nmeas: int, ncon: int) -> Matrices:
@@ -654,7 +662,7 @@ def hinfsyn(
         When the final controller fails the independent check after ``max_retries`` retries.
     """
     t0 = time.perf_counter()
-    s = _hinf_settings(settings, options)
+    s = settings_with(HinfSettings, settings, options, "hinfsyn")
     mats = _plant_matrices(plant, nmeas, ncon)
     check_regularity(mats, nmeas, ncon, rank_tol=s.rank_tol)
     prob = _Problem(mats, nmeas, ncon, s.verify_tol, s.stability_tol)
