@@ -72,6 +72,9 @@ GROUPS = (
             "tests/test_ctc.py",
             "tests/test_urdf_check.py",
             "tests/test_mutants_model.py",
+            # subprocesses (the CLI) and random corpora: seconds per mutant, no extra kills
+            "--deselect=tests/test_urdf_check.py::test_cycle_does_not_crash_the_cli",
+            "--deselect=tests/test_urdf_check.py::test_random_corruptions_end_in_a_package_error",
         ),
     ),
     Group(
@@ -88,7 +91,12 @@ GROUPS = (
             "scara_robust.lti.linearize.x_unstable_joint*",
             "scara_robust.lti.linearize.x_linearize_family*",
         ),
-        ("tests/test_linearize.py", "tests/test_mutants_lti.py"),
+        (
+            "tests/test_linearize.py",
+            "tests/test_mutants_lti.py",
+            # starts a Dask cluster (10 s per mutant); the distributed path is not mutated
+            "--deselect=tests/test_linearize.py::test_distributed_linearization_is_bit_identical",
+        ),
     ),
     Group(
         "cover",
@@ -191,7 +199,7 @@ def toml_list(items: tuple[str, ...] | list[str]) -> str:
 
 def configure(copy: Path, group: Group) -> None:
     """Append the group's ``[tool.mutmut]`` table to the copy's pyproject.toml."""
-    tests = [t for t in group.tests if (copy / t.split("::")[0]).exists()]
+    tests = [t for t in group.tests if t.startswith("-") or (copy / t.split("::")[0]).exists()]
     also = [
         p
         for p in ("urdf", "docs", "examples", "README.md", "CONTRIBUTING.md")

@@ -290,7 +290,9 @@ def test_a_cycle_below_the_root_is_named():
 
 
 def test_no_link_at_all():
-    with pytest.raises(URDFError, match="URDF 'x.urdf' has no <link>; a robot needs at least one."):
+    with pytest.raises(
+        URDFError, match=r"URDF 'x.urdf' has no <link>; a robot needs at least one."
+    ):
         check_urdf_tree(ET.fromstring('<robot name="r"/>'), "x.urdf")
 
 
@@ -335,7 +337,7 @@ def test_attribute_readers():
     assert d.dtype == np.float64 and d.tolist() == [0.0, 0.0, 1.0]
     d = vector_attr(None, "v", (4, 5, 6), "o")
     assert d.dtype == np.float64 and d.tolist() == [4.0, 5.0, 6.0]
-    with pytest.raises(URDFError, match="o: w='1 2' is not three finite numbers."):
+    with pytest.raises(URDFError, match=r"o: w='1 2' is not three finite numbers."):
         vector_attr(el, "w", (0, 0, 0), "o")
 
 
