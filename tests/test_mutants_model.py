@@ -289,6 +289,41 @@ def test_a_cycle_below_the_root_is_named():
         check_urdf_tree(_urdf("", "", extra), "src.urdf")
 
 
+def test_second_parents_below_the_root_and_detached_cycles():
+    # arm's second parent c hangs below the root: two parents, not a cycle
+    extra = (
+        '<link name="c"/><joint name="jc"><parent link="base"/><child link="c"/></joint>'
+        '<joint name="j2"><parent link="c"/><child link="arm"/></joint>'
+    )
+    with pytest.raises(URDFError, match="link 'arm' has two parents: joints 'j1' and 'j2'"):
+        check_urdf_tree(_urdf("", "", extra), "src.urdf")
+    # arm's second parent sits on a detached two-link loop: the ancestor walk must stop
+    extra = (
+        '<link name="a"/><link name="b"/>'
+        '<joint name="ja"><parent link="b"/><child link="a"/></joint>'
+        '<joint name="jb"><parent link="a"/><child link="b"/></joint>'
+        '<joint name="j2"><parent link="a"/><child link="arm"/></joint>'
+    )
+    with pytest.raises(URDFError, match="link 'arm' has two parents: joints 'j1' and 'j2'"):
+        check_urdf_tree(_urdf("", "", extra), "src.urdf")
+
+
+def test_many_roots_are_listed_up_to_five():
+    extra = "".join(f'<link name="t{k}"/>' for k in range(1, 7))
+    with pytest.raises(
+        URDFError, match=r"it has 7 \('base', 't1', 't2', 't3', 't4'\)\. Connect"
+    ) as info:
+        check_urdf_tree(_urdf("", "", extra), "src.urdf")
+    assert "'t5'" not in str(info.value)
+
+
+def test_an_origin_without_xyz_is_at_zero():
+    tight = PhysicalLimits(max_length_m=0.5)
+    check_urdf_tree(
+        _urdf(_inertial(origin='<origin rpy="0 0 1"/>'), '<origin rpy="1 0 0"/>'), "s", tight
+    )
+
+
 def test_no_link_at_all():
     with pytest.raises(
         URDFError, match=r"URDF 'x.urdf' has no <link>; a robot needs at least one."
@@ -374,8 +409,8 @@ def test_gains_are_float_vectors_and_read_only():
         ([1.0], [0.0], "must be > 0"),
         ([1e-300], [-1e-300], "must be > 0"),
         ([0.5], [-0.5], "must be > 0"),
-        ([np.inf], [1.0], "must be finite"),
-        ([1.0], [np.nan], "must be finite"),
+        ([np.inf], [1.0], r"^tracking gains must be finite\.$"),
+        ([1.0], [np.nan], r"^tracking gains must be finite\.$"),
         ([1.0, 2.0], [1.0], "lambda0 has 2 entries and lambda1 1"),
     ],
 )
@@ -400,7 +435,7 @@ def _mass_matrix_torque(model, q, qd, v, F):
 
 def test_scalar_law_with_list_inputs_and_a_shared_data(sr60):
     model = sr60.nominal_model
-    F = [0.5, 1, 2, 3]  # integers in a list: stored as floats
+    F = [1, 1, 2, 3]  # integers in a list: stored as floats
     gains = TrackingGains([4.0, 5.0, 6.0, 7.0], [1.0, 2.0, 3.0, 4.0])
     data = model.createData()
     ctc = ComputedTorque(model, F, gains, data=data)
@@ -438,7 +473,8 @@ def test_batched_law_default_threads_and_output(sr60):
     b = BatchedComputedTorque(model, F)
     assert b.num_threads == 1
     assert BatchedComputedTorque(model, F, num_threads=0).num_threads == 1
-    assert BatchedComputedTorque(model, F, num_threads=3).num_threads == 3
+    four = BatchedComputedTorque(model, F, num_threads=4)  # the pool holds one Data per thread
+    assert four.num_threads == 4
     rng = np.random.default_rng(3)
     q, qd, yr = (rng.normal(size=(4, 5)) * 0.3 for _ in range(3))
     tau = b.torque(q, qd, yr)
@@ -447,6 +483,7 @@ def test_batched_law_default_threads_and_output(sr60):
     for k in range(5):
         ref = _mass_matrix_torque(model, q[:, k], qd[:, k], v[:, k], F)
         np.testing.assert_allclose(tau[:, k], ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(four.torque(q, qd, yr), tau, rtol=1e-13, atol=1e-13)
     out = np.zeros((4, 5), order="F")
     got = b.torque(q, qd, yr, out=out)
     assert got is out
