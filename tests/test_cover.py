@@ -18,6 +18,8 @@ from scara_robust.errors import CoverError, ParameterError
 from scara_robust.lti import linearize
 from scara_robust.model.robot import Payload
 
+from .pixels import non_background_fraction, panel_frames
+
 # ------------------------------------------------------------------------------------------
 # Fixtures
 # ------------------------------------------------------------------------------------------
@@ -324,6 +326,11 @@ def test_plot_cover_writes_png(tmp_path, corners: Family, corner_cover) -> None:
 
     out = plot_cover(corner_cover, corners.G0, corners.vertices, tmp_path / "cover.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # one panel per joint and the coverage ratio, each with its curves drawn
+    frames = panel_frames(out)
+    assert len(frames) == len(corner_cover.W1) + 1
+    for box in frames:
+        assert non_background_fraction(out, box) > 0.02
 
 
 # ------------------------------------------------------------------------------------------

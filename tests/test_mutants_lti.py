@@ -200,3 +200,66 @@ def test_family_inputs_are_checked_before_work(sr60, box):
         )
         == 64
     )
+
+
+def test_offset_and_jacobians_at_an_operating_point_of_a_tilted_arm():
+    # on a tilted arm gravity depends on q: the offset and the Jacobians change with q0
+    from pathlib import Path
+
+    from scara_robust.model.robot import Plant, load_robot
+
+    robot = load_robot(Path(__file__).parent / "data" / "tilted_rrrp.urdf")
+    nom = robot.plant(None)
+    true_model = nom.model.copy()
+    k = true_model.nbodies - 1
+    inertia = true_model.inertias[k]
+    true_model.inertias[k] = pin.Inertia(inertia.mass * 1.5, inertia.lever, inertia.inertia)
+    plant = Plant(true_model, nom.friction * 1.3, np.zeros(0))
+    gains = TrackingGains.uniform(robot.n)
+    q0 = np.array([0.4, -0.8, 0.05, 0.3])[: robot.n]
+    off = linearize.closed_loop_offset(plant, nom.model, nom.friction, gains, q0)
+    off0 = linearize.closed_loop_offset(plant, nom.model, nom.friction, gains)
+    # reference: at rest on the reference the law applies the nominal gravity
+    g_nom = pin.computeGeneralizedGravity(nom.model, nom.model.createData(), q0)
+    ref = pin.aba(true_model, true_model.createData(), q0, np.zeros(robot.n), g_nom)
+    np.testing.assert_allclose(off, ref, rtol=1e-10, atol=1e-12)
+    assert np.abs(off - off0).max() > 1e-3
+    A, _ = linearize.closed_loop_jacobians(plant, nom.model, nom.friction, gains, q0)
+    A0, _ = linearize.closed_loop_jacobians(plant, nom.model, nom.friction, gains)
+    assert np.abs(A - A0).max() > 1e-4
+
+
+def test_the_nominal_of_the_box_is_the_reference_model(sr60):
+    from scara_robust.model.uncertainty import UncertaintyBox
+
+    # a box whose nominal friction differs from the robot's: its nominal vertex is still G0
+    shifted = UncertaintyBox.from_rows([("Fv4", 0.7, 0.5, 0.9, "friction", 3)])
+    sys = linearize.linearize_vertex(sr60, shifted)
+    G0 = linearize.g0(TrackingGains.uniform(4))
+    np.testing.assert_allclose(sys.A, G0.A, atol=1e-9)
+    off = linearize.linearize_vertex(sr60, shifted, [0.9])
+    assert np.abs(off.A - G0.A).max() > 1e-3
+
+
+def test_member_limits_count_rows_times_operating_points(sr60, box):
+    from scara_robust.model.uncertainty import UncertaintyBox
+
+    P = box.grid(2)[: len(box) + 1]  # one row more than there are parameters
+    with pytest.raises(ParameterError, match="more than the limit"):
+        linearize.linearize_family(sr60, box, params=P, max_vertices=len(box))
+    one = UncertaintyBox.from_rows([("Fv4", 0.0, 0.0, 0.2, "friction", 3)])
+    # 2 vertices x 2 operating points = 4 members > 3; the grid gets 3 // 2 = 1 vertex at most
+    with pytest.raises(ParameterError, match="more than the limit"):
+        linearize.linearize_family(sr60, one, levels=2, operating_points=[Q0, Q0], max_vertices=3)
+    fam = linearize.linearize_family(sr60, one, levels=2, operating_points=[Q0, Q0], max_vertices=4)
+    assert len(fam) == 4
+
+
+def test_timings_are_durations_within_the_call(sr60, box):
+    import time
+
+    t0 = time.perf_counter()
+    fam = linearize.linearize_family(sr60, box, levels=2)
+    elapsed = time.perf_counter() - t0
+    assert 0 <= fam.timings["linearize_s"] <= elapsed
+    assert 0 <= fam.timings["statespace_s"] <= elapsed

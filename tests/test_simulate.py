@@ -21,6 +21,8 @@ from scara_robust.model.uncertainty import UncertaintyBox
 from scara_robust.render.joint_plot import plot_joint_family
 from scara_robust.sim import core as simulate
 
+from .pixels import coloured_fraction, panel_frames
+
 # The paper's initial state x(0) = [0, 0, 0, 0, 1, 1, 1, 0] (the simulation layer's own default is
 # the arm at rest).
 simulate_grid = functools.partial(simulate.simulate_grid, x0=paper.SIM_X0)
@@ -214,6 +216,10 @@ def test_diverging_vertex_is_marked_and_the_others_finish(sr60, tmp_path):
     assert "1 of 3 vertices diverged" in simulate.format_table({"without": m})
     png = plot_joint_family(res, ym, tmp_path / "div.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    frames = panel_frames(png)
+    assert len(frames) == 4  # one panel per joint, each with the family drawn
+    for frame in frames:
+        assert coloured_fraction(png, frame) > 0.003  # curves drawn (a blank panel: 0)
     with pytest.raises(DivergenceError, match="every one of the 1 vertices"):
         simulate_grid(sr60, fbox, P[1:2], horizon=1.0, divergence_bound=50.0)
 
@@ -291,6 +297,10 @@ def test_trajectories_file_and_figures(sr60, box, tmp_path):
         fam = fams["without"] if "without" in name else fams["two-dof"]
         png = plot_joint_family(fam, ym, tmp_path / name)
         assert png.read_bytes()[:4] == b"\x89PNG"
+        frames = panel_frames(png)
+        assert len(frames) == 4
+        for frame in frames:
+            assert coloured_fraction(png, frame) > 0.003  # curves drawn (a blank panel: 0)
     with pytest.raises(SimulationError, match="other time grid"):
         short = simulate_grid(sr60, box, P, horizon=1.0)
         save_trajectories(

@@ -305,12 +305,16 @@ def test_robust_stability_on_covered_family(paper_problem, results, structure):
 
 
 def test_robust_stability_detects_unstable_vertex(results):
-    results["two-dof", True]
+    two_dof = results["two-dof", True]
     good = control.ss(control.tf([4.0], [1, 3.2, 4.0]))
     bad = control.ss(control.tf([1.0], [1, -1.0]))  # open-loop unstable and q not fed back ...
     fam_ok = [control.append(good, good, good, good)]
     fam_bad = [control.append(good, good, good, bad)]
     assert sy.robust_stability(None, fam_ok, "two-dof").all_stable
+    # the two-dof design stabilizes its own nominal plant, and names the unstable vertex
+    assert sy.robust_stability(two_dof, fam_ok, "two-dof").all_stable
+    with_k = sy.robust_stability(two_dof, fam_ok + fam_bad, "two-dof")
+    assert with_k.vertices == 2 and bool(with_k.stable[0])
     res = sy.robust_stability(None, fam_ok + fam_bad, "two-dof")
     assert res.stable_vertices == 1 and res.worst_vertex == 1
     assert res.worst_real_part == pytest.approx(1.0)
