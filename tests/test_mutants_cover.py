@@ -204,3 +204,115 @@ def test_check_cover_refuses_a_cover_of_another_size():
     # the default grid is the cover's check grid; a tolerance lets a slightly shrunk cover pass
     c2 = check_cover(cover, G0, fam, omega=cover.check.omega)
     assert c2.max_ratio == cover.check.max_ratio
+
+
+def test_bounds_are_returned_where_they_already_decide():
+    Z = _stack((6, 8, 3, 3), 0.35, 21)
+    got = sigma_max(Z)
+    G = np.conj(np.swapaxes(Z, -1, -2)) @ Z
+    lower = np.sqrt(np.diagonal(G, axis1=-2, axis2=-1).real.max(-1))
+    upper = np.sqrt(np.minimum(np.trace(G, axis1=-2, axis2=-1).real, np.abs(G).sum(-1).max(-1)))
+    decided = (lower > 1.0) | (upper <= 1.0)
+    assert decided.sum() > 5 and (lower > 1.0).sum() > 2
+    np.testing.assert_allclose(got[decided], upper[decided], rtol=1e-12)
+
+
+def test_sigma_max_of_single_frequency_and_three_axis_stacks():
+    for shape in [(5, 1, 2, 2), (1, 4, 3, 2), (6, 2, 3)]:
+        Z = _stack(shape, 0.5, len(shape))
+        true = np.linalg.svd(Z, compute_uv=False)[..., 0]
+        got = sigma_max(Z)
+        np.testing.assert_array_equal(got <= 1.0, true <= 1.0)
+        assert np.all(got >= true * (1 - 1e-12))
+        np.testing.assert_allclose(
+            sigma_max(Z, group_axis=0).max(axis=0), true.max(axis=0), rtol=1e-12
+        )
+
+
+def test_short_fit_grids_get_their_own_density():
+    fit = np.geomspace(1.0, 2.0, 11)  # 10 intervals over 0.301 decades: 133 per decade x 4
+    w = default_check_omega(fit, density=1, lower=1.0, upper=2.0, extend_decades=0.0)
+    assert w.size == math.ceil(10 / math.log10(2.0) * math.log10(2.0)) + 1 == 11
+    w = default_check_omega(
+        np.array([1.0, 1.1]), density=1, lower=1.0, upper=10.0, extend_decades=0.0
+    )
+    per_decade = 1 / math.log10(1.1)  # 24.2 > 20
+    assert w.size == math.ceil(per_decade * 1.0) + 1
+
+
+def test_check_fields_are_floats_for_an_integer_grid():
+    chk = coverage_of_ratios(np.array([[0.5, 0.25]]), np.array([0, 3]), 0.0)
+    assert chk.omega.dtype == np.float64 and chk.worst_omega == 0.0 and chk.dc_max_ratio == 0.5
+
+
+def test_zero_weights_with_non_unit_weights_elsewhere():
+    omega = np.array([1.0, 2.0])
+    w1 = [control.tf([1.0], [1.0]), control.tf([0.0], [1.0])]
+    w2 = [control.tf([2.0], [1.0]), control.tf([4.0], [1.0])]
+    E = np.zeros((2, 2, 2, 2), complex)
+    E[:, :, 0, 0] = 0.5
+    E[:, :, 1, 0] = 0.25
+    E[1, :, 1, 1] = 0.1  # an error where the weight is zero: not coverable
+    r = cover_ratios(w1, w2, E, omega)
+    np.testing.assert_allclose(r[0], math.hypot(0.25, 0.0625), rtol=1e-12)
+    assert np.all(r[1] == np.inf)
+    chk = coverage(w1, w2, E, omega, 0.0)
+    assert chk.covered_fraction == 0.5 and chk.max_ratio == math.inf and chk.worst_vertex == 1
+
+
+def test_zero_weight_with_a_three_by_three_error_keeps_the_maxima_exact():
+    omega = np.array([1.0, 2.0, 3.0])
+    ones = [control.tf([1.0], [1.0])] * 3
+    w1 = [*ones[:2], control.tf([0.0], [1.0])]
+    E = _stack((5, 3, 3, 3), 0.2, 8)
+    E[..., 2] = 0.0  # nothing where W1 is zero
+    ratio = cover_ratios(w1, ones, E, omega)
+    true = np.linalg.svd(E[..., :2], compute_uv=False)[..., 0]
+    np.testing.assert_allclose(ratio.max(axis=0), true.max(axis=0), rtol=1e-12)
+
+
+def test_check_cover_passes_the_conditioning_limit_and_checks_both_sizes():
+    G0 = _ss([[-1.0, 0.0], [0.0, -1.0]], np.eye(2), np.eye(2), [[1.0, 0.0], [0.0, 0.3]])
+    fam = [_ss([[-1.2, 0.0], [0.0, -1.0]], np.eye(2), np.eye(2), [[1.0, 0.0], [0.0, 0.3]])]
+    cover = cv.fit_cover(G0, fam)
+    check_cover(cover, G0, fam)
+    with pytest.raises(CoverError, match=r"reciprocal condition .* < 0.9"):
+        check_cover(cover, G0, fam, g0_rcond_min=0.9)
+    # one side of the cover of the wrong size
+    import dataclasses
+
+    lop = dataclasses.replace(cover, W1=cover.W1[:1])
+    with pytest.raises(CoverError, match="but the cover has 2 W2 and 1 W1 entries"):
+        check_cover(lop, G0, fam)
+    lop = dataclasses.replace(cover, W2=cover.W2[:1])
+    with pytest.raises(CoverError, match="but the cover has 1 W2 and 2 W1 entries"):
+        check_cover(lop, G0, fam)
+
+
+def test_non_square_additive_cover_is_checked():
+    rng = np.random.default_rng(0)
+    A = np.diag([-1.0, -2.0, -5.0])
+    B, C = rng.normal(size=(3, 3)), rng.normal(size=(1, 3))
+    G0 = control.ss(A, B, C, np.zeros((1, 3)))
+    fam = [control.ss(A, B * (1 + 0.2 * rng.normal(size=B.shape)), C, 0 * G0.D) for _ in range(3)]
+    res = cv.fit_cover(G0, fam, kind="additive")
+    assert len(res.W2) == 1 and len(res.W1) == 3
+    assert check_cover(res, G0, fam).covered
+
+
+def test_relative_errors_name_the_bad_input_and_its_frequency():
+    G0 = _ss([[-1.0]], [[1.0]], [[1.0]], [[1.0]])
+    with pytest.raises(CoverError, match=r"^G0\[0\] is not a state-space system"):
+        cv.relative_errors("plant", [G0], np.array([1.0]))  # type: ignore[arg-type]
+    with pytest.raises(CoverError, match=r"^family\[1\] is not a state-space system"):
+        cv.relative_errors(G0, [G0, "x"], np.array([1.0]))  # type: ignore[list-item]
+    integrator = _ss([[0.0]], [[1.0]], [[1.0]], [[1.0]])
+    with pytest.raises(
+        CoverError, match="family member 0 has a pole on the imaginary axis at omega = 0 rad/s"
+    ):
+        cv.relative_errors(G0, [integrator], np.array([0.0, 1.0]))
+    with pytest.raises(CoverError, match="G0 has a pole on the imaginary axis at omega = 0 rad/s"):
+        cv.relative_errors(integrator, [G0], np.array([0.0, 1.0]))
+    derivative = _ss([[-1.0]], [[1.0]], [[-1.0]], [[1.0]])  # s / (s + 1): zero at s = 0
+    with pytest.raises(CoverError, match=r"G0\(jω\) is singular .* at omega = 0 rad/s"):
+        cv.relative_errors(derivative, [G0], np.array([0.0, 1.0]))
