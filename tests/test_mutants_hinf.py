@@ -62,10 +62,29 @@ def test_norm_at_infinite_frequency_and_of_a_static_gain():
     assert fs == math.inf and s == pytest.approx(1.0)
     g, _ = hinf.hinf_norm(A, B, C, D)
     assert g == pytest.approx(1.0, rel=1e-9)
-    M = np.array([[3.0, 4.0], [0.0, 0.0]])  # sigma_max = 5
+    M = np.array([[3.0, 0.0], [0.0, 4.0]])  # sigma_max = 4 (the Frobenius norm is 5)
     z = np.zeros((0, 0))
-    assert hinf.hinf_norm(z, np.zeros((0, 2)), np.zeros((2, 0)), M) == (5.0, 0.0)
+    assert hinf.hinf_norm(z, np.zeros((0, 2)), np.zeros((2, 0)), M) == (4.0, 0.0)
+    # a small dynamic part on a static 2x2 gain: the peak is at infinite frequency
+    A, B, C = -np.eye(2), 0.1 * np.eye(2), -0.1 * np.eye(2)  # 4 - 0.01 / (s + 1) on joint 2
+    s, fs = hinf.sweep_norm(A, B, C, M)
+    assert (s, fs) == (4.0, math.inf)
     assert hinf.hinf_norm(z, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))) == (0.0, 0.0)
+
+
+def test_norm_of_an_integrator_is_infinite_at_dc():
+    one = np.ones((1, 1))
+    assert hinf.hinf_norm(np.zeros((1, 1)), one, one, np.zeros((1, 1))) == (math.inf, 0.0)
+
+
+def test_eigenvalues_are_complex_and_empty_for_no_states():
+    e = hinf.eigenvalues(np.zeros((0, 0)))
+    assert e.shape == (0,) and e.dtype == np.complex128
+    e = hinf.eigenvalues(np.array([[0.0, 1.0], [-4.0, 0.0]]))
+    assert e.dtype == np.complex128
+    np.testing.assert_allclose(np.sort_complex(e), [-2j, 2j], atol=1e-12)
+    e = hinf.eigenvalues(np.array([[-3.0]]))
+    assert e.dtype == np.complex128 and e.tolist() == [-3.0 + 0j]
 
 
 def test_norm_with_a_pole_on_the_axis_is_infinite():
@@ -181,6 +200,16 @@ def test_check_regularity_names_the_deficient_block():
     hinf.check_regularity((A, B, C, tiny), 1, 1)
     with pytest.raises(SynthesisError, match="D12"):
         hinf.check_regularity((A, B, C, tiny), 1, 1, rank_tol=1e-5)
+    # the threshold scales with the largest entry of D (at least 1)
+    A1, B1, C1 = np.array([[-1.0]]), np.ones((1, 2)), np.ones((2, 1))
+    unit = np.array([[1.0, 1.5e-9], [1.0, 0.0]])  # max |D| = 1, D12 = 1.5e-9 > 1e-9
+    hinf.check_regularity((A1, B1, C1, unit), 1, 1)
+    big = np.array([[1e3, 1e-8], [1.0, 0.0]])  # max |D| = 1e3: D12 = 1e-8 <= 1e-9 * 1e3
+    with pytest.raises(SynthesisError, match="D12"):
+        hinf.check_regularity((A1, B1, C1, big), 1, 1)
+    big21 = np.array([[1e3, 1.0], [1e-8, 0.0]])  # D21 = 1e-8
+    with pytest.raises(SynthesisError, match="D21"):
+        hinf.check_regularity((A1, B1, C1, big21), 1, 1)
     # more control inputs than performance outputs: D12 cannot have full column rank
     wide = _random_plant(6, nw=2, nz=1, nu=2, ny=1)
     with pytest.raises(SynthesisError, match="D12"):
@@ -222,6 +251,25 @@ def test_verification_predicate_checks_stability_then_the_norm():
     nan_state = (np.array([[np.nan]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]))
     ok, norm, pole = prob.check(nan_state, gamma=1e9)
     assert (ok, norm, pole) == (False, math.inf, math.inf)
+
+
+def test_verification_predicate_on_a_static_loop_and_at_the_edges():
+    # no states at all: the closed loop is the static gain D11 + D12 Dk D21
+    P = (np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[0.0, 1.0], [1.0, 0.0]]))
+    prob = hinf._Problem(P, 1, 1, verify_tol=0.0, stability_tol=1e-8)
+    K = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[0.7]]))
+    ok, norm, pole = prob.check(K, gamma=0.7)
+    assert ok and norm == pytest.approx(0.7) and pole == -math.inf
+    # exactly at the level (verify_tol = 0) counts as achieved
+    Pd = _static_problem()
+    prob = hinf._Problem(Pd, 1, 1, verify_tol=0.0, stability_tol=1e-8)
+    none = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+    _, norm, _ = prob.check((*none, np.array([[0.5]])), gamma=10.0)
+    assert prob.check((*none, np.array([[0.5]])), gamma=norm)[0]
+    # a pole exactly at -stability_tol is refused
+    at_tol = (np.array([[-1e-8]]), np.array([[1.0]]), np.array([[0.0]]), np.array([[0.0]]))
+    ok, norm, pole = prob.check(at_tol, gamma=1e9)
+    assert not ok and norm == math.inf and pole == -1e-8
 
 
 def test_verification_predicate_refuses_an_ill_posed_loop():
