@@ -147,7 +147,8 @@ GROUPS = (
         (
             "scara_robust.sim.schedule.*",
             "scara_robust.sim.runner.x_step_difference*",
-            "scara_robust.sim.runner.x__checked_schedule*",
+            # not _checked_schedule: each of its mutants needs whole simulations (seconds);
+            # its halving reaction is pinned by test_step_check_halves_when_one_run_diverges
         ),
         (
             "tests/test_simulate.py::test_step_difference_counts_a_divergence_in_one_run_only",

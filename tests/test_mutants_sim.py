@@ -68,6 +68,8 @@ def test_settle_time_stretches_the_two_levels_below_the_main_step():
         (0.01, 15, 30, 10),
         (0.02, 15, 50, 5),
     ]
+    # the finest level's steps after its start-up block: 24 - (p - 1)
+    assert count_evaluations(s) == 1 + 12 * 5 + (24 - 5) + (18 + 15 + 35) - 1
 
 
 def test_a_level_that_reaches_the_horizon_ends_the_schedule():
