@@ -157,7 +157,7 @@ def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, list[str]]:
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow"]
     cmd += ["-rf", "-x", *tests]
     res = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True)
-    failed = re.findall(r"^FAILED (\S+)", res.stdout, re.M)
+    failed = re.findall(r"^FAILED (.+?)(?: - .*)?$", res.stdout, re.M)
     if res.returncode not in (0, 1):  # 1: tests failed; anything else: could not run
         failed.append(f"(pytest exit {res.returncode}: {res.stdout[-500:]}{res.stderr[-500:]})")
     return res.returncode, failed
