@@ -153,8 +153,8 @@ GROUPS = (
         (
             "tests/test_simulate.py::test_step_difference_counts_a_divergence_in_one_run_only",
             "tests/test_simulate.py::test_step_check_halves_when_one_run_diverges",
-            "tests/test_simulate.py::test_evaluation_count_is_the_schedules",
-            "tests/test_simulate.py::test_step_check_halves_a_too_coarse_step",
+            # (not the evaluation-count and too-coarse-step tests: whole simulations for every
+            # schedule mutant, 800 s for the group; test_mutants_sim.py pins the schedule by hand)
             "tests/test_mutants_sim.py",
         ),
     ),
