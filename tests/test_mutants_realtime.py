@@ -113,3 +113,12 @@ def test_the_state_is_a_copy_and_reset_zeroes_it(sr60):
     assert np.abs(ctrl.state).max() > 0  # the copy did not touch the controller
     ctrl.reset()
     np.testing.assert_array_equal(ctrl.state, np.zeros(2))
+
+
+def test_the_controller_exposes_its_law(sr60):
+    gains = TrackingGains([4.0, 5.0, 6.0, 7.0], [1.0, 2.0, 3.0, 4.0])
+    ctrl = RobustController(sr60, gains, discretize(_spec(), 1e-3))
+    assert ctrl.n == N and ctrl.model.nv == N and ctrl.data is not None
+    np.testing.assert_array_equal(ctrl.lambda0, gains.lambda0)
+    np.testing.assert_array_equal(ctrl.lambda1, gains.lambda1)
+    np.testing.assert_array_equal(ctrl.friction, sr60.friction_nominal)

@@ -147,3 +147,43 @@ def test_startup_level_count(dt, rho, expected):
         assert dt / 2 ** (L - 1) * rho > 0.1
     assert startup_level_count(dt, rho, IntegratorSettings(startup_levels=3)) == 3
     assert math.isfinite(L)
+
+
+def _ramp(t: float) -> np.ndarray:
+    return np.array([t, -2.0 * t])
+
+
+def test_every_level_samples_the_given_reference():
+    st = IntegratorSettings(settle_time=0.1)
+    for s in (
+        build_schedule(1.0, 0.1, 0.02, 3, st, _ramp, N),  # graded
+        build_schedule(
+            1.0, 0.1, 0.02, 3, IntegratorSettings(settle_time=2.0), _ramp, N
+        ),  # early end
+        build_schedule(1.0, 0.1, 0.02, 0, st, _ramp, N),  # no start-up levels
+        build_schedule(1.0, 0.1, 0.02, 3, IntegratorSettings(method="rk4"), _ramp, N),
+    ):
+        for sched in (s, s.halved(_ramp, N)):
+            for lv in sched.levels:
+                t = (sched.sub * lv.start + np.arange(lv.R.shape[0])) * lv.h / sched.sub
+                np.testing.assert_allclose(lv.R, np.stack([t, -2 * t], axis=1), atol=1e-14)
+
+
+def test_the_finest_level_can_reach_the_horizon():
+    # 2 main steps of 0.02 s: level 3 (h/8) would run to 24 and the horizon is at 16
+    s = build_schedule(0.04, 0.04, 0.02, 3, IntegratorSettings(settle_time=0.1), None, N)
+    assert _table(s) == [(0.0025, 0, 16, 16)]
+    assert (s.sub, s.dt, s.n_steps, s.n_out, s.output_dt) == (3, 0.02, 2, 2, 0.04)
+    assert (s.method, s.order, s.iterations) == ("etdab", 6, 12)
+    assert s.levels[0].R.shape == (49, N)
+
+
+def test_early_end_and_single_step_fields():
+    s = build_schedule(1.0, 0.1, 0.02, 3, IntegratorSettings(settle_time=2.0), None, N)
+    assert (s.sub, s.method, s.order, s.iterations, s.output_dt) == (3, "etdab", 6, 12, 0.1)
+    r = build_schedule(1.0, 0.1, 0.03, 4, IntegratorSettings(method="rk4"), None, N)
+    assert r.output_dt == 0.1
+
+
+def test_no_start_up_levels_for_a_still_loop():
+    assert startup_level_count(0.02, 0.0, IntegratorSettings()) == 0
