@@ -114,8 +114,9 @@ GROUPS = (
         ),
         (
             "tests/test_cover_reference.py",
-            "tests/test_references_cover.py",
             "tests/test_mutants_cover.py",
+            # fits two covers per run; the fit is not mutated here
+            "--deselect=tests/test_cover_reference.py::test_fit_never_returns_a_ratio_between_1_and_1_05",
         ),
     ),
     Group(
