@@ -161,12 +161,32 @@ GROUPS = (
     ),
     Group(
         "realtime",
-        ("scara_robust/realtime/controller.py",),
+        ("scara_robust/realtime/controller.py", "scara_robust/realtime/sampled.py"),
         (
-            "scara_robust.realtime.controller.x_discretize*",
+            "scara_robust.realtime.sampled.x_discretize*",
             "scara_robust.realtime.controller.xǁRobustControllerǁ*",
         ),
-        ("tests/test_mutants_realtime.py", "tests/test_references_controller.py"),
+        (
+            "tests/test_mutants_realtime.py",
+            "tests/test_references_controller.py",
+            "tests/test_controller.py::test_joint_names_in_any_order",
+        ),
+    ),
+    Group(
+        "certificate",
+        ("scara_robust/synthesis/certificate.py", "scara_robust/synthesis/robustness.py"),
+        (
+            "scara_robust.synthesis.certificate.x_verify_certificate*",
+            "scara_robust.synthesis.certificate.x__sample_points*",
+            "scara_robust.synthesis.certificate.x__stable*",
+            "scara_robust.synthesis.robustness.x_robust_stability*",
+            "scara_robust.synthesis.robustness.x_closed_loop_poles*",
+        ),
+        (
+            "tests/test_certificate.py",
+            "tests/test_synthesis.py::test_robust_stability_detects_unstable_vertex",
+            "--deselect=tests/test_certificate.py::test_sr60_default_design_reference_figures",
+        ),
     ),
 )
 

@@ -99,7 +99,7 @@ BUGS = (
     Bug(
         "zoh-is-tustin",
         'controller: method="zoh" silently discretizes with Tustin',
-        "scara_robust/realtime/controller.py",
+        "scara_robust/realtime/sampled.py",
         'method="bilinear" if method == "tustin" else "zoh"',
         'method="bilinear"',
         ("tests/test_references_controller.py",),
@@ -108,14 +108,8 @@ BUGS = (
         "state-before-output",
         "controller: compensator state advanced before the output is computed",
         "scara_robust/realtime/controller.py",
-        "            self._yr += c.Cd @ self._x\n"
-        "            np.dot(c.Ad, self._x, out=self._tmp)\n"
-        "            self._tmp += c.Bd @ u\n"
-        "            self._x, self._tmp = self._tmp, self._x\n",
-        "            np.dot(c.Ad, self._x, out=self._tmp)\n"
-        "            self._tmp += c.Bd @ u\n"
-        "            self._x, self._tmp = self._tmp, self._x\n"
-        "            self._yr += c.Cd @ self._x\n",
+        "        y_r = self._output(q, r)\n        try:\n",
+        "        self._step()\n        y_r = self._output(q, r)\n        try:\n",
         ("tests/test_references_controller.py",),
     ),
     Bug(
