@@ -26,6 +26,7 @@ surviving mutants judged equivalent, with the reason, are listed in ``docs/mutat
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import re
 import shutil
@@ -332,6 +333,15 @@ def main(argv: list[str] | None = None) -> int:
         for g in groups:
             print(f"{g.name}:\n  mutate: {', '.join(g.functions)}\n  tests:  {', '.join(g.tests)}")
         return 0
+    if importlib.util.find_spec("mutmut") is None:
+        print("mutation: mutmut is not installed; pip install -e '.[mutation]'", file=sys.stderr)
+        return 2
+    unknown = sorted(set(args.group or ()) - {g.name for g in GROUPS})
+    if unknown:
+        print(
+            f"mutation: unknown group(s) {', '.join(unknown)}; --list shows them", file=sys.stderr
+        )
+        return 2
     workdir = Path(tempfile.mkdtemp(prefix="scara-mutation-"))
     t0 = time.perf_counter()
     killed = counted = 0
