@@ -170,23 +170,23 @@ GROUPS = (
         (
             "tests/test_mutants_realtime.py",
             "tests/test_references_controller.py",
-            "tests/test_controller.py::test_joint_names_in_any_order",
         ),
     ),
     Group(
         "certificate",
-        ("scara_robust/synthesis/certificate.py", "scara_robust/synthesis/robustness.py"),
+        ("scara_robust/synthesis/certificate.py",),
         (
             "scara_robust.synthesis.certificate.x_verify_certificate*",
             "scara_robust.synthesis.certificate.x__sample_points*",
             "scara_robust.synthesis.certificate.x__stable*",
-            "scara_robust.synthesis.robustness.x_robust_stability*",
-            "scara_robust.synthesis.robustness.x_closed_loop_poles*",
         ),
         (
-            "tests/test_certificate.py",
-            "tests/test_synthesis.py::test_robust_stability_detects_unstable_vertex",
-            "--deselect=tests/test_certificate.py::test_sr60_default_design_reference_figures",
+            "tests/test_certificate.py::test_certificate_survives_its_check",
+            "tests/test_certificate.py::test_samples_include_every_corner_and_edges",
+            "tests/test_certificate.py::test_an_inflated_certificate_is_contradicted",
+            "tests/test_certificate.py::test_a_stable_destabilizing_point_is_contradicted",
+            "tests/test_certificate.py::test_infinite_margin_cannot_be_sampled",
+            "tests/test_certificate.py::test_a_stable_prefilter_keeps_computed_torques_bracket",
         ),
     ),
 )

@@ -179,9 +179,43 @@ def test_unstable_compensator_is_refused_at_load(small_design, tmp_path):
     red["A"] = (np.array(red["A"]) + 5 * np.eye(len(red["A"]))).tolist()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(doc))
-    with pytest.raises(DesignFileError, match="compensator is unstable"):
+    with pytest.raises(DesignFileError, match="edited or is corrupt"):
         load_controller(bad)
     load_controller(bad, reduced=False)  # the synthesized one is still fine
+    # a feedforward compensator must be stable itself
+    doc = json.loads(path.read_text())
+    pre = doc["controllers"]["prefilter"]
+    pre["A"] = (np.array(pre["A"]) + 5 * np.eye(len(pre["A"]))).tolist()
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(DesignFileError, match="compensator is unstable"):
+        load_controller(bad, structure="prefilter", reduced=False)
+
+
+def test_an_unstable_two_dof_mode_is_refused_by_the_closed_loop_check(small_design, tmp_path):
+    """H∞ compensators need not be stable, so a two-dof K is not refused for an unstable pole
+    (the walk-through notebook's arm has one, 0.0065 ± 2.55j, in a stable loop); what is
+    refused is a closed loop that is unstable at some vertex."""
+    _, path = small_design
+    doc = json.loads(path.read_text())
+    spec = doc["controllers"]["two-dof"]
+    A = np.array(spec["A"])
+    # a tiny unstable mode that no input or output sees: the closed loop keeps it, so the
+    # load must refuse it through the closed-loop check, not through an open-loop one
+    n = len(A)
+    A2 = np.zeros((n + 1, n + 1))
+    A2[:n, :n] = A
+    A2[n, n] = 0.5
+    spec["A"] = A2.tolist()
+    spec["B"] = np.vstack(
+        [np.array(spec["B"]), np.zeros((1, np.array(spec["B"]).shape[1]))]
+    ).tolist()
+    spec["C"] = np.hstack(
+        [np.array(spec["C"]), np.zeros((np.array(spec["C"]).shape[0], 1))]
+    ).tolist()
+    bad = tmp_path / "hidden.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(ParameterError, match="unstable"):
+        load_controller(bad, reduced=False)
 
 
 def test_joint_names_in_any_order(small_design):

@@ -339,8 +339,12 @@ def stored_controller(
 
 
 def _check_compensator(spec: ControllerSpec) -> None:
-    """Refuse an unstable continuous-time compensator (its state would grow without bound)."""
-    if spec.A.shape[0] == 0:
+    """Refuse an unstable feedforward compensator (its state would grow without bound).
+
+    A two-dof compensator sits inside the loop: an H∞ controller need not be stable itself,
+    only the closed loop must be, and that is checked at every vertex of the design's grid
+    (:func:`_check_period`)."""
+    if spec.A.shape[0] == 0 or spec.structure == "two-dof":
         return
     try:
         poles = np.linalg.eigvals(spec.A)
@@ -351,6 +355,32 @@ def _check_compensator(spec: ControllerSpec) -> None:
         raise DesignFileError(
             f"the '{spec.structure}' compensator is unstable (pole {worst:.4g}): its state would "
             "grow without bound whatever the robot does. The design file was edited or is "
+            "corrupt; re-run 'scara-robust design'."
+        )
+
+
+def _response(spec: ControllerSpec, w: NDArray[np.float64]) -> NDArray[np.complex128]:
+    n = spec.A.shape[0]
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(n) - spec.A, spec.B.astype(complex))
+    return np.asarray(spec.C @ X + spec.D, dtype=complex)
+
+
+def _check_consistent(full: ControllerSpec, reduced: ControllerSpec, tol: float = 0.1) -> None:
+    """The reduced compensator must stay close to the synthesized one (both are stored): a
+    file where they disagree was edited or is corrupt, and is refused whole."""
+    if full is reduced or full.A.shape[0] == 0 or reduced.A.shape[0] == 0:
+        return
+    w = np.geomspace(1e-2, 1e3, 31)
+    try:
+        Kf, Kr = _response(full, w), _response(reduced, w)
+    except np.linalg.LinAlgError as exc:
+        raise DesignFileError(f"the '{full.structure}' compensator is unusable: {exc}") from exc
+    scale = max(float(np.abs(Kf).max()), 1e-12)
+    err = float(np.abs(Kf - Kr).max()) / scale
+    if not err <= tol:
+        raise DesignFileError(
+            f"the reduced '{full.structure}' compensator differs from the synthesized one by "
+            f"{err:.3g} (relative, over 0.01-1000 rad/s): the design file was edited or is "
             "corrupt; re-run 'scara-robust design'."
         )
 
@@ -455,9 +485,10 @@ def load_controller(
     period = dt if dt is not None else (_design_dt(design.controller(structure)) or 1e-3)
     _check_compensator(design.controller(structure))  # a corrupt design is refused whole
     _check_compensator(spec)
+    _check_consistent(design.controller(structure), spec)
     try:
         comp = discretize(spec, period, method=method)
-        if comp.spectral_radius >= 1.0:
+        if structure == "prefilter" and comp.spectral_radius >= 1.0:
             raise DesignFileError(
                 f"the discretized '{structure}' compensator is unstable (spectral radius "
                 f"{comp.spectral_radius:.6g} at dt = {period:g} s)."
