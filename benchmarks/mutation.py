@@ -187,6 +187,9 @@ GROUPS = (
             "tests/test_certificate.py::test_a_stable_destabilizing_point_is_contradicted",
             "tests/test_certificate.py::test_infinite_margin_cannot_be_sampled",
             "tests/test_certificate.py::test_a_stable_prefilter_keeps_computed_torques_bracket",
+            "tests/test_certificate.py::test_sampled_points_fill_exactly_the_scaled_box",
+            "tests/test_certificate.py::test_the_check_counts_every_unstable_sample",
+            "tests/test_certificate.py::test_stable_feedforward_filter",
         ),
     ),
 )

@@ -180,3 +180,58 @@ def test_a_stable_prefilter_keeps_computed_torques_bracket(sr60, box):
     assert direct.k_upper == pytest.approx(base.k_upper, rel=2e-3)
     # an unstable "prefilter" is not a stable feedforward filter: no shortcut
     assert not cert._stable(control.ss(np.eye(n), np.eye(n), np.eye(n), np.zeros((n, n))))
+
+
+def test_sampled_points_fill_exactly_the_scaled_box(ctc):
+    """``_sample_points`` against the box written here: exactly ``n`` points, every one
+    inside ``k`` times the physical box (normalized), the random part spreading over it."""
+    loop, _ = ctc
+    k, n = 0.8, 1200
+    lo = np.array([-(p.nominal - p.low) / p.scale for p in loop.parameters]) * k
+    hi = np.array([(p.high - p.nominal) / p.scale for p in loop.parameters]) * k
+    pts = cert._sample_points(loop, k, n, seed=5)
+    assert pts.shape == (n, len(loop.parameters))
+    assert np.all(pts >= lo - 1e-12) and np.all(pts <= hi + 1e-12)
+    rand = pts[-500:]  # the random tail
+    span = (rand.max(axis=0) - rand.min(axis=0)) / (hi - lo)
+    assert np.all(span > 0.9)
+    assert np.allclose(rand.mean(axis=0), 0.5 * (lo + hi), atol=0.1 * (hi - lo).max())
+    # corners first: 2^P of them, each coordinate at one of its bounds
+    P = len(loop.parameters)
+    corners = pts[: 2**P]
+    assert np.all(np.isclose(corners, lo) | np.isclose(corners, hi))
+    assert len({tuple(c) for c in corners.round(12)}) == 2**P
+
+
+def test_the_check_counts_every_unstable_sample(ctc):
+    """The count of unstable samples against the test's own eigenvalues of every sampled loop
+    (more than one 500-point chunk)."""
+    loop, c = ctc
+    bad = replace(c.result, k_lower=1.2 * c.k_upper)
+    check = cert.verify_certificate(loop, bad, n_samples=1100, seed=2)
+    pts = cert._sample_points(loop, bad.k_lower, 1100, 2)
+    alpha = np.array([np.linalg.eigvals(loop.sample(d)[0]).real.max() for d in pts])
+    assert check.samples == len(pts) == 1100
+    assert check.unstable == int(np.sum(alpha >= 0)) > 0
+    assert check.max_real_pole == pytest.approx(alpha.max(), abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("A", "stable"),
+    [
+        (np.zeros((0, 0)), True),  # static gain
+        (np.array([[-1.0]]), True),
+        (np.array([[0.5]]), False),
+        (np.array([[0.0]]), False),  # an integrator is not stable
+        (np.array([[-1.0, 0.0], [0.0, 0.3]]), False),
+    ],
+)
+def test_stable_feedforward_filter(A, stable):
+    n = A.shape[0]
+    K = (
+        control.ss(A, np.ones((n, 1)), np.ones((1, n)), [[1.0]])
+        if n
+        else control.ss([], [], [], [[1.0]])
+    )
+    assert cert._stable(K) is stable
+    assert cert._stable(object()) is True  # no A: no state to grow
