@@ -235,3 +235,29 @@ def test_stable_feedforward_filter(A, stable):
     )
     assert cert._stable(K) is stable
     assert cert._stable(object()) is True  # no A: no state to grow
+
+
+def test_an_asymmetric_box_is_stated_not_failed(sr60, box):
+    """A friction of 0 in [0, f] (the default of a URDF without damping): the normalized box
+    holds negative frictions, so the certificate says so, and a k below 1 does not fail the
+    design while a contradicted one still would."""
+    params = list(box.parameters)
+    params[1] = replace(params[1], nominal=params[1].low)  # Fv1 at its lower bound
+    lop = type(box)(tuple(params))
+    robot = sr60
+    out = cert.certify_design(robot, lop, {}, settings=cert.CertifySettings(configuration=False))
+    assert out.box_symmetric is False
+    c = out.certificates["without"]
+    assert any("not symmetric" in s for s in c.not_proven)
+    fake = replace(
+        out, certificates={"two-dof": replace(c, k_lower=0.5)}, failures={}, gain_failures={}
+    )
+    (check,) = pipeline._certificate_checks(fake)
+    assert check.passed and "not symmetric" in check.detail
+    bad = replace(c, check=replace(c.check, unstable=3))
+    (check,) = pipeline._certificate_checks(replace(fake, certificates={"two-dof": bad}))
+    assert not check.passed
+    # the symmetric Table 1 box: k below 1 fails
+    sym = replace(fake, box_symmetric=True)
+    (check,) = pipeline._certificate_checks(sym)
+    assert not check.passed

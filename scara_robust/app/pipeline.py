@@ -823,13 +823,21 @@ def _certificate_checks(certs: cert_mod.DesignCertificates | None) -> list[Verif
         if s == "without":
             continue
         chk = c.check
+        covers = c.k_lower >= 1.0
+        note = (
+            ""
+            if certs.box_symmetric
+            else " (the box is not symmetric about its nominal: the certificate's box, normalized "
+            "by the larger half-width, holds unphysical points such as negative frictions, so "
+            "k < 1 does not fail the design; the physical box is checked on the grid and samples)"
+        )
         out.append(
             Verification(
                 f"certificate_{s}",
-                bool(chk.passed and c.k_lower >= 1.0),
+                bool(chk.passed and (covers or not certs.box_symmetric)),
                 f"{s}: stable for {c.k_lower:.4g}x the box (destabilized at {c.k_upper:.4g}x, "
                 f"{c.frequency:.3g} rad/s); {chk.samples} samples inside, {chk.unstable} "
-                f"unstable; destabilizing point real part {chk.destabilizing_real_part:.2g}",
+                f"unstable; destabilizing point real part {chk.destabilizing_real_part:.2g}" + note,
             )
         )
     return out

@@ -9,6 +9,7 @@ and the destabilizing point must have a pole on or right of the imaginary axis.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -347,6 +348,14 @@ class DesignCertificates:
         nominal loop, contradicting bounds, an unstable loop in the box).
     timings
         Seconds per family.
+    box_symmetric
+        Whether every parameter's box is symmetric about its nominal. When it is not (e.g. a
+        friction of 0 in ``[0, f]``), the normalized box ``|δ| ≤ 1`` (normalized by the larger
+        half-width) holds unphysical points such as negative frictions: a certificate then
+        proves ``k_lower`` times that larger box, and ``k_lower < 1`` does not mean the
+        physical box is unstable.
+    gain_failures
+        Family -> why its worst-case gain could not be made (the certificate may still be).
     """
 
     certificates: dict[str, Certificate]
@@ -356,6 +365,16 @@ class DesignCertificates:
     skipped: str = ""
     failures: dict[str, str] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
+    box_symmetric: bool = True
+    gain_failures: dict[str, str] = field(default_factory=dict)
+
+
+_ASYMMETRIC = (
+    "the box is not symmetric about its nominal: the normalized box |δ| <= 1 (normalized by "
+    "the larger half-width) contains unphysical points (e.g. negative frictions), so k_lower "
+    "is proven for k_lower times that larger box, and the physical box is covered only when "
+    "k_lower times it contains the physical box"
+)
 
 
 def _stable(K: Any) -> bool:
@@ -409,7 +428,12 @@ def certify_design(
     certs: dict[str, Certificate] = {}
     gainsd: dict[str, WorstCaseGain] = {}
     failures: dict[str, str] = {}
+    gain_failures: dict[str, str] = {}
     times: dict[str, float] = {}
+    symmetric = all(
+        abs((p.high - p.nominal) - (p.nominal - p.low)) <= 1e-9 * max(1.0, p.high - p.low)
+        for p in box.parameters
+    )
     for s, K in {"without": None, **dict(compensators)}.items():
         t0 = time.perf_counter()
         kw = {"gains": gains, "K": K, "structure": s, "q0": q0}
@@ -418,10 +442,19 @@ def certify_design(
             base_cert = certs.get("without")
             ff = base_cert.result if s == "prefilter" and _stable(K) and base_cert else None
             certs[s] = certify(loop, cs.mu, n_samples=cs.n_samples, feedforward_of=ff)
-            if reference_model is not None:
-                frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
-                gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
+            if not symmetric:
+                certs[s] = dataclasses.replace(
+                    certs[s], not_proven=(*certs[s].not_proven, _ASYMMETRIC)
+                )
         except VerificationError as exc:
             failures[s] = str(exc)
+        if reference_model is not None:
+            try:
+                frozen = lft.uncertain_loop(robot, box, reference_model=reference_model, **kw)
+                gainsd[s] = worst_case_gain(frozen, n_random=16, maxfev=40)
+            except VerificationError as exc:
+                gain_failures[s] = str(exc)
         times[s] = time.perf_counter() - t0
-    return DesignCertificates(certs, gainsd, err, use_cfg, "", failures, times)
+    return DesignCertificates(
+        certs, gainsd, err, use_cfg, "", failures, times, symmetric, gain_failures
+    )
