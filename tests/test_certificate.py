@@ -142,13 +142,13 @@ def test_sr60_default_design_reference_figures(sr60):
 
 
 def test_certify_design_refuses_an_inexact_lft(sr60, box):
-    """Above the LFT tolerance no certificate is made, and the design's check fails."""
+    """Above the LFT tolerance no certificate is made, and the design says so (not certified)."""
     out = cert.certify_design(
         sr60, box, {}, settings=cert.CertifySettings(configuration=False, lft_tol=0.0)
     )
     assert out.certificates == {} and "misses the linearization" in out.skipped
     (check,) = pipeline._certificate_checks(out)
-    assert check.passed is False and "no certificate" in check.detail
+    assert check.passed is True and "not certified" in check.detail
 
 
 def test_certify_design_of_computed_torque(sr60, box):

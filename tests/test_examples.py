@@ -151,5 +151,6 @@ def test_the_walkthrough_notebook_runs():
     ]
     verdicts = [d["text/markdown"] for d in shown if "text/markdown" in d]
     assert len(verdicts) == 2 and all("verifications passed" in v for v in verdicts), verdicts
-    assert sum("image/png" in d for d in shown) == 4
+    # joints without/with, cover, robustness.png, the compensators' singular values, the arm
+    assert sum("image/png" in d for d in shown) == 6
     assert any("text/html" in d and "<iframe srcdoc=" in d["text/html"] for d in shown)

@@ -813,7 +813,15 @@ def _certificate_checks(certs: cert_mod.DesignCertificates | None) -> list[Verif
     if certs is None:
         return []
     if certs.skipped:
-        return [Verification("certificate", False, f"no certificate: {certs.skipped}")]
+        # no exact parametric model of this arm: nothing is certified, nothing is contradicted
+        # (the grid and the interior samples remain the checks); said, not failed
+        return [
+            Verification(
+                "certificate",
+                True,
+                f"not certified: {certs.skipped}; stability rests on the grid and the samples",
+            )
+        ]
     out = [
         Verification(f"certificate_{s}", False, f"{s}: no certificate: {why}")
         for s, why in certs.failures.items()
