@@ -33,9 +33,11 @@ def _spec(structure="two-dof", poles=(-5.0, -50.0), nu=None, ny=N):
 
 def test_the_period_is_checked_against_the_fastest_pole():
     spec = _spec(poles=(-5.0, -50.0))
-    discretize(spec, 0.02)  # 50 rad/s * 0.02 s = 1: accepted
-    with pytest.raises(ParameterError, match=r"dt \* \|pole\| = 1.1 > 1.0. Use dt <= 0.02 s"):
-        discretize(spec, 0.022)
+    # the rule of thumb is opt-in (the sampled loop decides the period): off, 0.022 s passes
+    discretize(spec, 0.022)
+    discretize(spec, 0.02, max_pole_dt=1.0)  # 50 rad/s * 0.02 s = 1: accepted
+    with pytest.raises(ParameterError, match=r"dt \* \|pole\| = 1.1 > 1.0"):
+        discretize(spec, 0.022, max_pole_dt=1.0)
     discretize(spec, 0.03, max_pole_dt=1.5)
     with pytest.raises(ParameterError, match=r"fastest pole \(50 rad/s\)"):
         discretize(spec, 0.03, max_pole_dt=1.4)
@@ -45,7 +47,7 @@ def test_the_period_is_checked_against_the_fastest_pole():
         "prefilter", A, np.ones((2, N)), np.ones((N, 2)), np.zeros((N, N)), (), (), 1.0, 1.0
     )
     with pytest.raises(ParameterError, match="too long"):
-        discretize(osc, 0.03)
+        discretize(osc, 0.03, max_pole_dt=1.0)
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, np.nan, np.inf])
