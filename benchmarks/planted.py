@@ -25,6 +25,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from mutation import scratch_copy  # the same scratch copy as the mutation runs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -123,24 +125,6 @@ BUGS = (
         ),
     ),
 )
-
-
-def repository_files(root: Path) -> list[str]:
-    out = subprocess.run(
-        ["git", "ls-files", "-co", "--exclude-standard", "-z"],
-        cwd=root,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    return [p for p in out.split("\0") if p and (root / p).is_file()]
-
-
-def scratch_copy(root: Path, dest: Path) -> None:
-    for rel in repository_files(root):
-        target = dest / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(root / rel, target)
 
 
 def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, list[str]]:
