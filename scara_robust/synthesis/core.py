@@ -32,6 +32,7 @@ the verified norm of a real controller, and the best iterate is kept. With
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Sequence
@@ -48,6 +49,7 @@ from ..errors import ParameterError, VerificationError
 from ..model.structure import STRUCTURES, check_structure
 from .hinf import (
     Array,
+    HinfSettings,
     HinfSolution,
     Matrices,
     closed_loop,
@@ -267,12 +269,13 @@ class SynthesisSettings:
         ``method="mimo"``) to this order, re-verified.
     """
 
-    gamma_tol: float = 0.01
-    bisect_tol: float = 1e-3
-    verify_tol: float = 1e-3
-    stability_tol: float = 1e-10
-    gamma_max: float = 1e12
-    max_retries: int = 4
+    # the solver's tolerances, with the solver's defaults (HinfSettings is their one place)
+    gamma_tol: float = HinfSettings.gamma_tol
+    bisect_tol: float = HinfSettings.bisect_tol
+    verify_tol: float = HinfSettings.verify_tol
+    stability_tol: float = HinfSettings.stability_tol
+    gamma_max: float = HinfSettings.gamma_max
+    max_retries: int = HinfSettings.max_retries
     dscale: bool = True
     uncertainty: str = "full"
     dk_max_iter: int = 6
@@ -310,14 +313,8 @@ class SynthesisSettings:
 
     def hinf(self) -> dict[str, Any]:
         """The options of :func:`~scara_robust.synthesis.hinf.hinfsyn` these settings fix."""
-        return {
-            "gamma_tol": self.gamma_tol,
-            "bisect_tol": self.bisect_tol,
-            "verify_tol": self.verify_tol,
-            "stability_tol": self.stability_tol,
-            "gamma_max": self.gamma_max,
-            "max_retries": self.max_retries,
-        }
+        names = {f.name for f in dataclasses.fields(HinfSettings)}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name in names}
 
 
 @dataclass
