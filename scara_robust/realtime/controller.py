@@ -49,6 +49,7 @@ from ..lti.linearize import linearize_family
 from ..model.ctc import ComputedTorque, TrackingGains
 from ..model.robot import Plant, Robot
 from ..model.structure import Compensator, input_count
+from ..synthesis.hinf import freqresp
 from ..synthesis.margins import TorqueLoop
 from .sampled import (
     DiscreteCompensator,
@@ -359,12 +360,6 @@ def _check_compensator(spec: ControllerSpec) -> None:
         )
 
 
-def _response(spec: ControllerSpec, w: NDArray[np.float64]) -> NDArray[np.complex128]:
-    n = spec.A.shape[0]
-    X = np.linalg.solve(1j * w[:, None, None] * np.eye(n) - spec.A, spec.B.astype(complex))
-    return np.asarray(spec.C @ X + spec.D, dtype=complex)
-
-
 def _check_consistent(full: ControllerSpec, reduced: ControllerSpec, tol: float = 0.1) -> None:
     """The reduced compensator must stay close to the synthesized one (both are stored): a
     file where they disagree was edited or is corrupt, and is refused whole."""
@@ -372,7 +367,8 @@ def _check_consistent(full: ControllerSpec, reduced: ControllerSpec, tol: float 
         return
     w = np.geomspace(1e-2, 1e3, 31)
     try:
-        Kf, Kr = _response(full, w), _response(reduced, w)
+        Kf = freqresp(full.A, full.B, full.C, full.D, w)
+        Kr = freqresp(reduced.A, reduced.B, reduced.C, reduced.D, w)
     except np.linalg.LinAlgError as exc:
         raise DesignFileError(f"the '{full.structure}' compensator is unusable: {exc}") from exc
     scale = max(float(np.abs(Kf).max()), 1e-12)
