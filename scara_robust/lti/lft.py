@@ -895,8 +895,8 @@ def check_against_linearization(
     worst = 0.0
     # the physical box in normalized coordinates (within [-1, 1]; one-sided when the nominal
     # sits at a bound, e.g. a friction of 0 in [0, f]): no unphysical plant is sampled
-    lo = np.array([(p.low - p.nominal) / p.scale if p.scale > 0 else 0.0 for p in loop.parameters])
-    hi = np.array([(p.high - p.nominal) / p.scale if p.scale > 0 else 0.0 for p in loop.parameters])
+    lo = np.array([p.normalized(p.low) for p in loop.parameters])
+    hi = np.array([p.normalized(p.high) for p in loop.parameters])
     for _ in range(n_samples):
         delta = rng.uniform(lo, hi)
         q = loop.q0.copy()

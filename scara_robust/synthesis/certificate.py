@@ -171,8 +171,8 @@ def _sample_points(loop: UncertainLoop, k: float, n: int, seed: int) -> FloatArr
     """Corners, edge points and random points of ``k`` times the box (normalized), with every
     configuration parameter over its whole range."""
     params = loop.parameters
-    lo = np.array([-(p.nominal - p.low) / p.scale if p.scale > 0 else 0.0 for p in params])
-    hi = np.array([(p.high - p.nominal) / p.scale if p.scale > 0 else 0.0 for p in params])
+    lo = np.array([p.normalized(p.low) for p in params])
+    hi = np.array([p.normalized(p.high) for p in params])
     scaled = np.array([p.scaled for p in params])
     lo = np.where(scaled, k * lo, -1.0)
     hi = np.where(scaled, k * hi, 1.0)
