@@ -660,3 +660,27 @@ def test_streamed_design_simulation_gives_the_in_memory_files(
     doc_a = json.loads((tmp_path / "whole" / "simulation.json").read_text())
     doc_b = json.loads((tmp_path / "streamed" / "simulation.json").read_text())
     assert doc_a == doc_b  # the metrics from the stream are the in-memory ones
+
+
+def test_numerical_divergence_is_not_reported_as_the_loop_diverging(sr60, box, monkeypatch):
+    # order 8 Adams at the checked step (10 ms) is unstable at the m4 = 2 kg, Fv4 = 0.8 vertex
+    # (the explicit method's stability region, not the closed loop: every vertex is stable,
+    # see the design's verifications); the run must notice, halve every step and finish
+    from scara_robust.sim import runner
+
+    found: list[list[int]] = []
+    original = runner._spurious_divergence
+
+    def spy(*args):
+        found.append(original(*args))
+        return found[-1]
+
+    monkeypatch.setattr(runner, "_spurious_divergence", spy)
+    P = box.grid(3)[[0, 2]]
+    res = simulate_grid(sr60, box, P, order=8, x0=paper.SIM_X0, horizon=6.0)
+    assert not res.diverged.any()
+    assert found == [[2], []]  # P_run row 2 = the second vertex (row 0: nominal), then none
+    checked = simulate_grid(sr60, box, P, order=8, x0=paper.SIM_X0, horizon=3.0)
+    assert res.dt == checked.dt / 2  # one halving beyond the step check's choice
+    ref = simulate_grid(sr60, box, P, x0=paper.SIM_X0, horizon=6.0, dt=0.0025)
+    assert np.abs(res.q - ref.q).max() < 1e-6

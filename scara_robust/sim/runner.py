@@ -367,11 +367,18 @@ class _Collected:
     integrate_s: float = 0.0
     pinocchio_s: float = 0.0
     evaluations: int = 0
+    #: per family, ``{row of plan.P_run: divergence time}`` of the rows that diverged
+    diverged: list[dict[int, float]] = dataclasses.field(default_factory=list)
 
-    def take(self, plan: _Plan, out: ChunkOutput, first: bool) -> None:
+    def take(self, plan: _Plan, out: ChunkOutput, first: bool, start: int = 0) -> None:
         if first:  # row 0 is the nominal vector
             for nm, sig in zip(plan.names, out.signals, strict=True):
                 self.nominal[nm] = sig["q"][0]
+        if not self.diverged:
+            self.diverged = [{} for _ in plan.names]
+        for f, d in enumerate(out.diverged_at):
+            for i in np.flatnonzero(np.isfinite(d)):
+                self.diverged[f][start + int(i)] = float(d[i])
         self.integrate_s += out.integrate_s
         self.pinocchio_s += out.pinocchio_s
         self.evaluations = out.evaluations  # the same in every chunk
@@ -410,7 +417,7 @@ def _run(
             bar = tqdm(total=len(slices), desc="simulate", unit="chunk", leave=False)
 
         def take(i: int, out: ChunkOutput) -> None:
-            got.take(plan, out, i == 0)
+            got.take(plan, out, i == 0, slices[i].start)
             if sink is not None:
                 _send(sink, plan, slices[i], out, got.nominal)
             else:
@@ -424,6 +431,65 @@ def _run(
             if bar is not None:
                 bar.close()
     return got
+
+
+def _spurious_divergence(
+    plan: _Plan,
+    sched: Schedule,
+    spec: BatchSpec,
+    sim: SimulationSettings,
+    par: ParallelSettings,
+    got: _Collected,
+) -> list[int]:
+    """Rows of ``plan.P_run`` whose divergence the halved step does not reproduce.
+
+    A vertex that diverges physically diverges at about the same time with half the step; one
+    that diverges because the step is outside the method's stability region (explicit Adams
+    methods of high order, stiff mismatch terms) does not, or much later. Each diverged row is
+    re-run with every step halved; a row that diverged in one run only, or at times more than
+    10 % (plus one output interval) apart, is numerical.
+    """
+    rows = sorted(set().union(*got.diverged)) if got.diverged else []
+    if not rows:
+        return []
+    finer = sched.halved(sim.reference, plan.robot.n)
+    shipped = dataclasses.replace(sim, reference=None)
+    fine = _run_chunk(spec, finer, plan.P_run[rows], plan.x0, shipped, par.blas_threads, False)
+    bad = set()
+    for f, d_fine in enumerate(fine.diverged_at):
+        for j, r in enumerate(rows):
+            tc, tf = got.diverged[f].get(r, math.nan), float(d_fine[j])
+            if math.isfinite(tc) != math.isfinite(tf):
+                bad.add(r)
+            elif math.isfinite(tc) and abs(tc - tf) > 0.1 * max(tc, tf) + sched.output_dt:
+                bad.add(r)
+    return sorted(bad)
+
+
+def _run_confirmed(
+    plan: _Plan,
+    sched: Schedule,
+    spec: BatchSpec,
+    sim: SimulationSettings,
+    par: ParallelSettings,
+    sink: ChunkSink | None,
+) -> tuple[_Collected, Schedule]:
+    """:func:`_run`, then every divergence confirmed with the halved step (see
+    :func:`_spurious_divergence`); a numerical one halves every step and runs again."""
+    got = _run(plan, sched, spec, sim, par, sink)
+    for _ in range(sim.integrator.max_halvings + 1):
+        spurious = _spurious_divergence(plan, sched, spec, sim, par, got)
+        if not spurious:
+            return got, sched
+        if sink is not None:
+            break
+        sched = sched.halved(sim.reference, plan.robot.n)
+        got = _run(plan, sched, spec, sim, par, sink)
+    raise SimulationError(
+        f"{len(spurious)} vertices diverged with the step {sched.dt:.3g} s but not with half of "
+        f"it (the {sched.method} method of order {sched.order} is numerically unstable there, "
+        "not the closed loop); pass a smaller dt (--dt) or a lower order."
+    )
 
 
 def _send(
@@ -566,7 +632,7 @@ def simulate_families(
     spec = _spec(plan, par)
     sched, estimate, t_check = _checked_schedule(plan, sim, spec, par)
     t_setup = time.perf_counter()
-    got = _run(plan, sched, spec, sim, par, sink)
+    got, sched = _run_confirmed(plan, sched, spec, sim, par, sink)
     timings = {
         "setup_s": t_setup - t_start,
         "step_check_s": t_check,

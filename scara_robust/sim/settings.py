@@ -148,7 +148,10 @@ class SimulationSettings:
         every joint. Evaluated in the calling process only (it need not pickle).
     divergence_bound
         A vertex with ``|q|`` or ``|qd|`` above this [rad, m, rad/s, m/s], or a non-finite
-        state, is marked diverged; the others finish.
+        state, is marked diverged; the others finish. Every divergence is confirmed by
+        re-running that vertex with half the step: one the finer step does not reproduce is
+        numerical (the method's stability region), and the whole run is repeated with every
+        step halved.
     memory_limit
         Largest size [bytes] of the result arrays held in memory (``V x T x n x 8`` bytes per
         stored signal and family, estimated before anything is allocated); above it the run is
