@@ -25,7 +25,9 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import pickle
 import re
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
@@ -36,6 +38,7 @@ from .errors import ParameterError
 
 __all__ = [
     "Executor",
+    "ForkedCall",
     "ParallelSettings",
     "chunk_slices",
     "limit_blas_threads",
@@ -242,3 +245,96 @@ def limit_blas_threads(count: int | None) -> Iterator[None]:
         return
     with threadpool_limits(limits=int(count), user_api="blas"):
         yield
+
+
+class ForkedCall:
+    """``fn()`` computed in a forked child process while this one goes on; :meth:`result` joins.
+
+    The child inherits this process's memory (nothing is pickled on the way in) and sends its
+    return value, or the exception it raised, back through a pipe (pickled: this is the same
+    program talking to itself, never a file). It ends with ``os._exit``, so that none of this
+    process's ``atexit`` work (temporary-file cleanup) runs twice. Without ``os.fork``
+    (Windows), or with ``inline=True``, ``fn()`` runs at once in this process.
+
+    The child must not use OpenMP when this process has (GNU libgomp is not fork-safe):
+    Pinocchio's ``*InParallel`` calls belong in the parent. A caller that leaves without
+    :meth:`result` (an exception, Ctrl-C) kills the child in :meth:`close`.
+    """
+
+    def __init__(self, fn: Callable[[], Any], *, inline: bool = False) -> None:
+        self._pid: int | None = None
+        self._read: int | None = None
+        self._value: tuple[bool, Any] | None = None
+        if inline or not hasattr(os, "fork"):
+            self._value = _outcome(fn)
+            return
+        read_fd, write_fd = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # pragma: no cover  (the child; its coverage is not collected)
+            os.close(read_fd)
+            code = 0
+            try:
+                payload = _dumps(_outcome(fn))
+                with os.fdopen(write_fd, "wb") as out:
+                    out.write(payload)
+            except BaseException:
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(write_fd)
+        self._pid, self._read = pid, read_fd
+
+    def result(self) -> Any:
+        """The child's return value (its exception re-raised here)."""
+        if self._value is None:
+            assert self._read is not None and self._pid is not None
+            with os.fdopen(self._read, "rb") as src:
+                data = src.read()
+            self._read = None
+            _, status = os.waitpid(self._pid, 0)
+            self._pid = None
+            if not data:
+                raise RuntimeError(
+                    f"the forked worker ended without a result (wait status {status}); "
+                    "run again, or report a bug if it persists."
+                )
+            self._value = pickle.loads(data)  # our own child, through its pipe
+        ok, value = self._value
+        if not ok:
+            raise value
+        return value
+
+    def close(self) -> None:
+        """Kill and reap the child if :meth:`result` was never called."""
+        if self._read is not None:
+            os.close(self._read)
+            self._read = None
+        if self._pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self._pid, signal.SIGKILL)
+            os.waitpid(self._pid, 0)
+            self._pid = None
+
+    def __enter__(self) -> ForkedCall:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _outcome(fn: Callable[[], Any]) -> tuple[bool, Any]:
+    try:
+        return True, fn()
+    except Exception as exc:  # handed to the caller of result()
+        return False, exc
+
+
+def _dumps(outcome: tuple[bool, Any]) -> bytes:
+    """The pickled outcome; an exception that does not pickle becomes a RuntimeError."""
+    try:
+        return pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:
+        if outcome[0]:
+            raise
+        msg = f"{type(outcome[1]).__name__}: {outcome[1]} (and it could not be sent: {exc})"
+        return pickle.dumps((False, RuntimeError(msg)))

@@ -330,3 +330,29 @@ def test_the_design_result_shows_itself_in_a_notebook(design):
 def test_the_public_api_offers_the_design_run(design, sr60, box):
     assert scara_robust.DesignSettings is pipeline.DesignSettings
     assert scara_robust.run_design is pipeline.run_design
+
+
+def test_late_stages_in_a_forked_child_give_the_same_design(sr60, box, design):
+    # reproduce simulates while the robustness and controller stages run in a forked child;
+    # the design must not depend on it (every verification, certificate and controller fit)
+    seen = []
+
+    def alongside(draft: pipeline.SynthesizedDesign) -> None:
+        seen.append(draft)
+
+    forked = pipeline.run_design(sr60, box, SETTINGS, alongside=alongside)
+    assert len(seen) == 1 and set(seen[0].synthesis) == set(design.synthesis)
+    for s, res in design.synthesis.items():
+        np.testing.assert_array_equal(seen[0].synthesis[s].K.A, res.K.A)
+    assert [(v.name, v.passed, v.detail) for v in forked.verifications] == [
+        (v.name, v.passed, v.detail) for v in design.verifications
+    ]
+    assert {"robustness", "controller"} <= set(forked.timings)
+    assert set(forked.certificates.certificates) == set(design.certificates.certificates)
+    for fam, b in design.certificates.certificates.items():
+        a = forked.certificates.certificates[fam]
+        assert (a.k_lower, a.k_upper) == (b.k_lower, b.k_upper)
+    for s, fit in design.controller_fit.items():
+        other = forked.controller_fit[s]
+        assert other.reduction.order_after == fit.reduction.order_after
+        assert other.stable_dt.dt == fit.stable_dt.dt

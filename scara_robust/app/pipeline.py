@@ -9,7 +9,7 @@ module: :mod:`.simulations`, :mod:`.summary`, :mod:`.staging` and :mod:`.reprodu
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -33,7 +33,7 @@ from ..lti.tf import tf_coeffs
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
-from ..parallel import ParallelSettings
+from ..parallel import ForkedCall, ParallelSettings
 from ..realtime.sampled import check_dt
 from ..synthesis import certificate as cert_mod
 from .controller_fit import ControllerFit, fit_checks, fit_controllers
@@ -445,6 +445,12 @@ class _StageClock:
             if self._bar is not None:
                 self._bar.update(1)
 
+    def record(self, name: str, seconds: float) -> None:
+        """Stage ``name`` took ``seconds`` elsewhere (in a child process)."""
+        self._timings[name] = seconds
+        if self._bar is not None:
+            self._bar.update(1)
+
     def close(self) -> None:
         """Close the progress bar."""
         if self._bar is not None:
@@ -470,6 +476,38 @@ class _Synthesized:
 
 
 @dataclass(frozen=True)
+class SynthesizedDesign:
+    """What a simulation of the design needs, known before its robustness stages."""
+
+    robot: Robot
+    box: UncertaintyBox
+    gains: TrackingGains
+    family: linearize.Family
+    synthesis: dict[str, syn.SynthesisResult]
+
+
+def _may_fork(settings: DesignSettings) -> bool:
+    """Whether the late stages may run in a forked child (not next to a Dask client)."""
+    return settings.parallel is None or not settings.parallel.distributed
+
+
+def _late_stages(
+    draft: SynthesizedDesign,
+    lin: _Linearized,
+    weights: syn.PerformanceWeights,
+    settings: DesignSettings,
+) -> tuple[_Robustness, Any, dict[str, float]]:
+    """The robustness and controller stages and their seconds (no progress bar: this may run
+    in a child process)."""
+    robot, box, gains = draft.robot, draft.box, draft.gains
+    t0 = time.perf_counter()
+    robust = _robustness_step(robot, box, gains, lin, draft.synthesis, weights, settings)
+    t1 = time.perf_counter()
+    fits = fit_controllers(robot, box, gains, lin.family, draft.synthesis, weights.M, settings.dt)
+    return robust, fits, {"robustness": t1 - t0, "controller": time.perf_counter() - t1}
+
+
+@dataclass(frozen=True)
 class _Robustness:
     """The robustness step, per structure."""
 
@@ -486,6 +524,7 @@ def run_design(
     settings: DesignSettings | None = None,
     *,
     progress: bool = False,
+    alongside: Callable[[SynthesizedDesign], None] | None = None,
     **overrides: Any,
 ) -> DesignResult:
     """Linearize, cover, synthesize and verify (the paper's steps 3–5).
@@ -500,6 +539,11 @@ def run_design(
         The knobs (default :class:`DesignSettings`).
     progress
         Show a tqdm bar over the stages.
+    alongside
+        Called with the synthesized compensators (:class:`SynthesizedDesign`) while the
+        robustness and controller stages run in a forked child process (on a machine with
+        ``os.fork`` and without a Dask scheduler; otherwise before those stages, in this
+        process): what ``reproduce`` simulates meanwhile. The result is the same either way.
     **overrides
         Fields of :class:`DesignSettings` to replace, e.g. ``run_design(robot, levels=2)``.
 
@@ -533,12 +577,19 @@ def run_design(
         with clock.stage("cover"):
             cov = _cover_step(lin, settings)
         syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
-        with clock.stage("robustness"):
-            robust = _robustness_step(robot, box, gains, lin, syn_step.results, weights, settings)
-        with clock.stage("controller"):
-            fits = fit_controllers(
-                robot, box, gains, lin.family, syn_step.results, weights.M, settings.dt
-            )
+        draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results)
+
+        def late() -> tuple[_Robustness, Any, dict[str, float]]:
+            return _late_stages(draft, lin, weights, settings)
+
+        if alongside is None:
+            robust, fits, late_s = late()
+        else:  # the late stages in a forked child while ``alongside`` runs here
+            with ForkedCall(late, inline=not _may_fork(settings)) as child:
+                alongside(draft)
+                robust, fits, late_s = child.result()
+        for name, seconds in late_s.items():
+            clock.record(name, seconds)
     finally:
         clock.close()
     checks = (

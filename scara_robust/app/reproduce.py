@@ -20,9 +20,10 @@ from .. import sim as simulate
 from ..cases import sr60 as paper
 from ..io.design import save_design
 from ..io.files import save_json
+from ..model.robot import Robot
 from ..render import animate, cover_plot
 from .controller_fit import write_robustness_png
-from .pipeline import STRUCTURES, DesignResult, run_design
+from .pipeline import STRUCTURES, DesignResult, SynthesizedDesign, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output
 from .summary import (
@@ -87,24 +88,26 @@ def reproduce(
     t0 = time.perf_counter()
     names = [f for f in REPRODUCE_FILES if animation or f != "animation.html"]
     check_outputs([Path(out_dir) / f for f in names], [paper.sr60_urdf_path()])
-    design = run_design(
-        paper.sr60_robot(),
-        paper.table1_box(),
-        levels=levels,
-        structures=tuple(structures),
-        progress=progress,
-    )
-    t_sim = time.perf_counter()
-    sims = run_simulations(design, progress=progress)
-    simulation_s = time.perf_counter() - t_sim
-    r, y_model = simulate.reference_model_response(sims["without"].t, design.robot.n)
-    metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in sims.items()}
     with staged_output(out_dir) as stage:
+        early = _Early(stage, progress, animation)
+        design = run_design(
+            paper.sr60_robot(),
+            paper.table1_box(),
+            levels=levels,
+            structures=tuple(structures),
+            progress=progress,
+            alongside=early,
+        )
         save_design(design.to_design(Path(out_dir)), stage / "design.json")
-        written = _write_results(stage, design, sims, r, y_model, animation=animation)
-        timings = {**design.timings, "simulation": simulation_s, **written}
+        t1 = time.perf_counter()
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
+            cover = pool.submit(_write_cover, stage / "cover.png", design)
+            write_robustness_png(design, stage / "robustness.png")
+            cover.result()
+        timings = {**design.timings, **early.timings}
+        timings["figures"] += time.perf_counter() - t1
         timings["total"] = time.perf_counter() - t0
-        doc = summary_document(design, sims, metrics, timings)
+        doc = summary_document(design, early.sims, early.metrics, timings)
         sim_checks = simulation_checks(design.synthesis.keys(), doc.get("simulation", {}))
         doc["verifications"] += verification_entries(sim_checks)
         doc["passed"] = design.passed and all(c.passed for c in sim_checks)
@@ -114,53 +117,47 @@ def reproduce(
     return doc
 
 
-def _write_results(
-    stage: Path,
-    design: DesignResult,
-    sims: Mapping[str, Any],
-    r: NDArray[np.float64],
-    y_model: NDArray[np.float64],
-    *,
-    animation: bool,
-) -> dict[str, float]:
-    """``trajectories.npz``, the figures and the animation into ``stage``; seconds per kind.
+class _Early:
+    """What ``reproduce`` does while the design's robustness and controller stages run (in a
+    forked child, see :func:`~.pipeline.run_design`): simulate every vertex, then write
+    ``trajectories.npz``, the joint figures and the animation into the staging folder.
 
-    ``cover.png`` (its frequency responses, then the figure) and then the animation are made in
-    a worker thread while this one writes the trajectories and the joint figures: the responses
-    are numpy work that releases the GIL, and each thread draws its own Agg figure. ``figures``
-    is the wall time from the trajectories written to the three PNGs written; ``animation`` the
-    worker's time for it. The animation is built from the results in memory, not from the file
-    just written.
+    The animation is built from the results in memory, not from the file just written.
     """
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
-        cover = pool.submit(_write_cover, stage / "cover.png", design)
-        clip = (
-            pool.submit(_write_animation, stage / "animation.html", design, sims, y_model)
-            if animation
-            else None
-        )
-        files = write_simulation_files(
-            stage, sims, r, y_model, figure_suffix=" (paper's figure {})"
-        )
+
+    def __init__(self, stage: Path, progress: bool, animation: bool) -> None:
+        self.stage, self.progress, self.animation = stage, progress, animation
+        self.sims: dict[str, Any] = {}
+        self.metrics: dict[str, Any] = {}
+        self.timings: dict[str, float] = {}
+
+    def __call__(self, draft: SynthesizedDesign) -> None:
+        t0 = time.perf_counter()
+        self.sims = run_simulations(draft, progress=self.progress)
         t1 = time.perf_counter()
-        write_robustness_png(design, stage / "robustness.png")
-        cover.result()
-        written = {
+        r, y_model = simulate.reference_model_response(self.sims["without"].t, draft.robot.n)
+        self.metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in self.sims.items()}
+        files = write_simulation_files(
+            self.stage, self.sims, r, y_model, figure_suffix=" (paper's figure {})"
+        )
+        self.timings = {
+            "simulation": t1 - t0,
             "trajectories": files.trajectories,
-            "figures": files.figures + time.perf_counter() - t1,
+            "figures": files.figures,
         }
-        if clip is not None:
-            written["animation"] = clip.result()
-    return written
+        if self.animation:
+            self.timings["animation"] = _write_animation(
+                self.stage / "animation.html", draft.robot, self.sims, y_model
+            )
 
 
 def _write_animation(
-    path: Path, design: DesignResult, sims: Mapping[str, Any], y_model: NDArray[np.float64]
+    path: Path, robot: Robot, sims: Mapping[str, Any], y_model: NDArray[np.float64]
 ) -> float:
     """``animation.html`` of the simulated families; seconds."""
     t0 = time.perf_counter()
     with_ = {k: v for k, v in sims.items() if k != "without"}
-    animate.animate_results(design.robot, sims["without"], with_, y_model=y_model).save(path)
+    animate.animate_results(robot, sims["without"], with_, y_model=y_model).save(path)
     return time.perf_counter() - t0
 
 

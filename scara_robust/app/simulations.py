@@ -37,7 +37,7 @@ from ..model.robot import LoadOptions, Robot
 from ..model.uncertainty import UncertaintyBox
 from ..parallel import ParallelSettings
 from ..render.joint_plot import plot_joint_family
-from .pipeline import DesignResult
+from .pipeline import DesignResult, SynthesizedDesign
 from .staging import check_outputs, staged_output
 
 __all__ = [
@@ -63,7 +63,7 @@ SIMULATION_FILES = ("trajectories.npz", "joints_without.png", "joints_with.png",
 
 
 def run_simulations(
-    design: DesignResult,
+    design: DesignResult | SynthesizedDesign,
     *,
     params: NDArray[np.float64] | None = None,
     horizon: float = paper.SIM_HORIZON_S,
