@@ -25,6 +25,7 @@ __all__ = [
     "UnstableVertexError",
     "UnsupportedJointError",
     "VerificationError",
+    "WorkerError",
 ]
 
 
@@ -95,6 +96,10 @@ class DesignFileError(ScaraRobustError, ValueError):
 
 class RenderError(ScaraRobustError, RuntimeError):
     """A figure or an animation could not be produced."""
+
+
+class WorkerError(ScaraRobustError, RuntimeError):
+    """A worker process ended without a result (killed, out of memory, crashed)."""
 
 
 class OutputPathError(ScaraRobustError, ValueError):

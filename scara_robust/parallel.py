@@ -34,7 +34,7 @@ from typing import Any, Protocol, TypeVar
 
 from threadpoolctl import threadpool_limits
 
-from .errors import ParameterError
+from .errors import ParameterError, WorkerError
 
 __all__ = [
     "Executor",
@@ -294,9 +294,14 @@ class ForkedCall:
             _, status = os.waitpid(self._pid, 0)
             self._pid = None
             if not data:
-                raise RuntimeError(
-                    f"the forked worker ended without a result (wait status {status}); "
-                    "run again, or report a bug if it persists."
+                how = (
+                    f"was killed by {signal.Signals(os.WTERMSIG(status)).name}"
+                    if os.WIFSIGNALED(status)
+                    else f"exited with status {os.waitstatus_to_exitcode(status)}"
+                )
+                raise WorkerError(
+                    f"the forked worker process {how} without a result (SIGKILL: often the "
+                    "system's out-of-memory killer; choose a smaller problem or free memory)."
                 )
             self._value = pickle.loads(data)  # our own child, through its pipe
         ok, value = self._value

@@ -56,3 +56,15 @@ def test_a_child_nobody_waits_for_is_killed():
         os.kill(pid, 0)  # gone
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # reaped: no zombie left
+
+
+def test_a_child_that_dies_is_a_worker_error_naming_the_signal():
+    import signal
+
+    from scara_robust.errors import WorkerError
+
+    def work():
+        os.kill(os.getpid(), signal.SIGKILL)  # what the out-of-memory killer does
+
+    with ForkedCall(work) as call, pytest.raises(WorkerError, match="SIGKILL"):
+        call.result()
