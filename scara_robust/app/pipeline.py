@@ -477,13 +477,14 @@ class _Synthesized:
 
 @dataclass(frozen=True)
 class SynthesizedDesign:
-    """What a simulation of the design needs, known before its robustness stages."""
+    """What is known before the robustness stages: what a simulation needs, and the cover."""
 
     robot: Robot
     box: UncertaintyBox
     gains: TrackingGains
     family: linearize.Family
     synthesis: dict[str, syn.SynthesisResult]
+    cover: cover_mod.CoverResult
 
 
 def _may_fork(settings: DesignSettings) -> bool:
@@ -577,7 +578,7 @@ def run_design(
         with clock.stage("cover"):
             cov = _cover_step(lin, settings)
         syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
-        draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results)
+        draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results, cov)
 
         def late() -> tuple[_Robustness, Any, dict[str, float]]:
             return _late_stages(draft, lin, weights, settings)

@@ -23,7 +23,7 @@ from ..io.files import save_json
 from ..model.robot import Robot
 from ..render import animate, cover_plot
 from .controller_fit import write_robustness_png
-from .pipeline import STRUCTURES, DesignResult, SynthesizedDesign, run_design
+from .pipeline import STRUCTURES, SynthesizedDesign, run_design
 from .simulations import run_simulations, write_simulation_files
 from .staging import check_outputs, staged_output
 from .summary import (
@@ -100,10 +100,7 @@ def reproduce(
         )
         save_design(design.to_design(Path(out_dir)), stage / "design.json")
         t1 = time.perf_counter()
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
-            cover = pool.submit(_write_cover, stage / "cover.png", design)
-            write_robustness_png(design, stage / "robustness.png")
-            cover.result()
+        write_robustness_png(design, stage / "robustness.png")
         timings = {**design.timings, **early.timings}
         timings["figures"] += time.perf_counter() - t1
         timings["total"] = time.perf_counter() - t0
@@ -120,7 +117,9 @@ def reproduce(
 class _Early:
     """What ``reproduce`` does while the design's robustness and controller stages run (in a
     forked child, see :func:`~.pipeline.run_design`): simulate every vertex, then write
-    ``trajectories.npz``, the joint figures and the animation into the staging folder.
+    ``trajectories.npz``, the joint figures, ``cover.png`` (in a worker thread: its frequency
+    responses are numpy work that releases the GIL, and each thread draws its own Agg figure)
+    and the animation into the staging folder.
 
     The animation is built from the results in memory, not from the file just written.
     """
@@ -137,13 +136,17 @@ class _Early:
         t1 = time.perf_counter()
         r, y_model = simulate.reference_model_response(self.sims["without"].t, draft.robot.n)
         self.metrics = {k: simulate.tracking_metrics(v, y_model) for k, v in self.sims.items()}
-        files = write_simulation_files(
-            self.stage, self.sims, r, y_model, figure_suffix=" (paper's figure {})"
-        )
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="cover-png") as pool:
+            cover = pool.submit(_write_cover, self.stage / "cover.png", draft)
+            files = write_simulation_files(
+                self.stage, self.sims, r, y_model, figure_suffix=" (paper's figure {})"
+            )
+            t2 = time.perf_counter()
+            cover.result()
         self.timings = {
             "simulation": t1 - t0,
             "trajectories": files.trajectories,
-            "figures": files.figures,
+            "figures": files.figures + time.perf_counter() - t2,
         }
         if self.animation:
             self.timings["animation"] = _write_animation(
@@ -161,7 +164,7 @@ def _write_animation(
     return time.perf_counter() - t0
 
 
-def _write_cover(path: Path, design: DesignResult) -> Path:
+def _write_cover(path: Path, design: SynthesizedDesign) -> Path:
     """``cover.png`` of the design's cover on its family, with the paper's weights."""
     return cover_plot.plot_cover(
         design.cover,
