@@ -1,0 +1,466 @@
+"""A compensator fit for a real loop: minimal, balanced, reduced, and checked on every vertex.
+
+The synthesized ``K`` is a stack of per-joint controllers, each carrying the states of its
+augmented plant: it is not minimal and badly conditioned (``hsvd`` of the whole realization
+returns NaN). :func:`reduce_compensator`
+
+1. splits ``K`` into its decoupled blocks (connected components of the graph of states,
+   inputs and outputs: one per joint for a per-joint design),
+2. makes each block minimal (SLICOT ``tb01pd`` through ``control.minreal``), re-checked:
+   the minimal block's frequency response equals the original's,
+3. reduces each block by balanced singular perturbation (``control.balred(method="matchdc")``,
+   SLICOT ``ab09nd``: a balanced realization with the DC gain kept exactly, which matters here
+   because the two-dof ``K`` cancels large low-frequency gains between its ``r`` and ``q``
+   inputs; truncation where it fails) to the lowest order whose relative error
+   ``max_ω σ̄(K − K_r) / max_ω σ̄(K)``, measured on a frequency grid, is at most ``rel_tol``,
+4. checks the assembled controller on every vertex of the family: closed-loop stability, and
+   the change of the closed loop from ``r`` to ``q``, ``max_v max_ω σ̄(T_v,reduced − T_v)``, at
+   most ``max_tracking_loss`` times the worst tracking error peak ``max_v max_ω σ̄(M − T_v)``;
+   while a check fails, the block with the largest error gets one more state.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+from numpy.typing import NDArray
+
+from scara_robust.errors import ParameterError
+from scara_robust.lti.linearize import Family
+from scara_robust.model.structure import Compensator
+from scara_robust.parallel import limit_blas_threads
+from scara_robust.synthesis.robustness import closed_loop_poles
+
+__all__ = [
+    "ReductionResult",
+    "ReductionSettings",
+    "decoupled_blocks",
+    "reduce_compensator",
+    "tracking_peak",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+Matrices = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+@dataclass(frozen=True)
+class ReductionSettings:
+    """Knobs of :func:`reduce_compensator`.
+
+    Attributes
+    ----------
+    rel_tol
+        Largest relative error ``max_ω σ̄(K − K_r) / max_ω σ̄(K)`` of each block.
+    max_tracking_loss
+        Largest change of the closed loop ``r → q`` at any vertex and frequency, as a fraction
+        of the worst tracking error peak ``σ̄(M − T)`` of the original compensator.
+    omega
+        Frequency grid [rad/s] of both measures (default 300 points, 1e-3 … 1e4 rad/s).
+    minreal_check
+        The minimal block's response must match the original's to this relative accuracy
+        (else the block is kept as it is).
+    stability_tol
+        A closed loop is stable when every pole real part is below ``-stability_tol`` [1/s].
+    """
+
+    rel_tol: float = 0.01
+    max_tracking_loss: float = 0.05
+    omega: FloatArray | None = None
+    minreal_check: float = 1e-6
+    stability_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if not (0 < self.rel_tol < 1) or not (0 <= self.max_tracking_loss < 1):
+            raise ParameterError(
+                f"need 0 < rel_tol < 1 and 0 <= max_tracking_loss < 1, got {self.rel_tol} and "
+                f"{self.max_tracking_loss}."
+            )
+
+    @property
+    def grid(self) -> FloatArray:
+        """The frequency grid [rad/s]."""
+        if self.omega is None:
+            return np.geomspace(1e-3, 1e4, 300)
+        return np.asarray(self.omega, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class ReductionResult:
+    """The reduced compensator and what it cost.
+
+    Attributes
+    ----------
+    compensator
+        The reduced compensator, split by input like the original.
+    order_before, order_minimal, order_after
+        Number of states of the original, of its minimal realization, of the result.
+    block_orders
+        Per decoupled block: ``(before, minimal, after)``.
+    relative_error
+        Per block: ``max_ω σ̄(K − K_r) / max_ω σ̄(K)`` on the grid.
+    cond_before, cond_after
+        Condition numbers of the state matrices.
+    fastest_pole_before, fastest_pole_after
+        Largest ``|pole|`` of the compensator [rad/s].
+    tracking_peak_before, tracking_peak_after
+        ``max_v max_ω σ̄(M − T_v)`` over the family with each compensator.
+    closed_loop_deviation
+        ``max_v max_ω σ̄(T_v,reduced − T_v)``: how far the reduced closed loop moved.
+    stable_vertices, vertices
+        Vertices whose closed loop with the reduced compensator is stable.
+    timings
+        Seconds spent.
+    """
+
+    compensator: Compensator
+    order_before: int
+    order_minimal: int
+    order_after: int
+    block_orders: tuple[tuple[int, int, int], ...]
+    relative_error: tuple[float, ...]
+    cond_before: float
+    cond_after: float
+    fastest_pole_before: float
+    fastest_pole_after: float
+    tracking_peak_before: float
+    tracking_peak_after: float
+    closed_loop_deviation: float
+    stable_vertices: int
+    vertices: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def tracking_loss(self) -> float:
+        """Relative growth of the worst tracking peak (negative: an improvement)."""
+        return self.tracking_peak_after / self.tracking_peak_before - 1.0
+
+    @property
+    def all_stable(self) -> bool:
+        """Whether every vertex is stable with the reduced compensator."""
+        return self.stable_vertices == self.vertices
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record of ``summary.json`` (``controller_order``) and ``design.json``."""
+        return {
+            "before": self.order_before,
+            "minimal": self.order_minimal,
+            "after": self.order_after,
+            "blocks": [list(b) for b in self.block_orders],
+            "relative_error": [float(e) for e in self.relative_error],
+            "cond_before": float(self.cond_before),
+            "cond_after": float(self.cond_after),
+            "fastest_pole_before": float(self.fastest_pole_before),
+            "fastest_pole_after": float(self.fastest_pole_after),
+            "tracking_peak_before": float(self.tracking_peak_before),
+            "tracking_peak_after": float(self.tracking_peak_after),
+            "tracking_loss": float(self.tracking_loss),
+            "closed_loop_deviation": float(self.closed_loop_deviation),
+            "stable_vertices": int(self.stable_vertices),
+            "vertices": int(self.vertices),
+        }
+
+
+def _matrices(c: Compensator) -> Matrices:
+    B = np.hstack([c.B_r, c.B_q]) if c.structure == "two-dof" else c.B_r
+    D = np.hstack([c.D_r, c.D_q]) if c.structure == "two-dof" else c.D_r
+    return c.A, B, c.C, D
+
+
+def decoupled_blocks(
+    A: FloatArray, B: FloatArray, C: FloatArray, D: FloatArray
+) -> list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]]:
+    """``(states, inputs, outputs)`` of each decoupled block of ``(A, B, C, D)``.
+
+    Two signals are in one block when an exactly nonzero entry links them (a state to a state
+    through ``A``, an input to a state through ``B``, a state or an input to an output through
+    ``C`` or ``D``). Inputs and outputs that touch no state form blocks without states.
+    """
+    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    N = nx + nu + ny
+    G = np.zeros((N, N), dtype=bool)
+    G[:nx, :nx] = A != 0
+    G[:nx, nx : nx + nu] = B != 0
+    G[nx + nu :, :nx] = C != 0
+    G[nx + nu :, nx : nx + nu] = D != 0
+    _, labels = scipy.sparse.csgraph.connected_components(
+        scipy.sparse.csr_matrix(G | G.T), directed=False
+    )
+    out = []
+    for lab in np.unique(labels):
+        idx = np.flatnonzero(labels == lab)
+        states = idx[idx < nx]
+        inputs = idx[(idx >= nx) & (idx < nx + nu)] - nx
+        outputs = idx[idx >= nx + nu] - nx - nu
+        if outputs.size:
+            out.append((states, inputs, outputs))
+    return out
+
+
+def _response(m: Matrices, omega: FloatArray) -> ComplexArray:
+    A, B, C, D = m
+    if A.shape[0] == 0:
+        return np.broadcast_to(D.astype(complex), (omega.size, *D.shape)).copy()
+    X = np.linalg.solve(1j * omega[:, None, None] * np.eye(A.shape[0]) - A, B.astype(complex))
+    return np.asarray(C @ X + D, dtype=complex)
+
+
+def _row_peaks(F: ComplexArray) -> FloatArray:
+    """``max`` over everything but the output of the norm of each output's row: ``(n,)``."""
+    out: FloatArray = np.linalg.norm(F, axis=-1).reshape(-1, F.shape[-2]).max(axis=0)
+    return out
+
+
+def _peak(F: ComplexArray) -> float:
+    """Largest singular value over a batch (eigenvalues of ``Fᴴ F``: faster than SVDs)."""
+    if not F.size:
+        return 0.0
+    G = np.swapaxes(F, -1, -2).conj() @ F
+    return float(np.sqrt(max(float(np.linalg.eigvalsh(G)[..., -1].max()), 0.0)))
+
+
+def _ss(m: Matrices) -> Matrices:
+    return tuple(np.asarray(x, dtype=float) for x in m)  # type: ignore[return-value]
+
+
+def _minimal(m: Matrices, omega: FloatArray, check: float) -> Matrices:
+    """Minimal realization of one block, kept only if its response matches."""
+    if m[0].shape[0] == 0:
+        return m
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mm = control.minreal(control.ss(*m), verbose=False)
+    cand = _ss((mm.A, mm.B, mm.C, mm.D))
+    ref = _response(m, omega)
+    err = _peak(_response(cand, omega) - ref) / max(_peak(ref), 1e-300)
+    return cand if err <= check else m
+
+
+def _balanced(m: Matrices, order: int, method: str = "matchdc") -> Matrices | None:
+    """Balanced reduction of one block to ``order`` states (``None`` if SLICOT refuses):
+    singular perturbation (``"matchdc"``, exact DC gain) or truncation (``"truncate"``)."""
+    if order >= m[0].shape[0] and order > 0:
+        order = m[0].shape[0]
+    if order == 0:
+        return (np.zeros((0, 0)), np.zeros((0, m[1].shape[1])), np.zeros((m[2].shape[0], 0)), m[3])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            r = control.balred(control.ss(*m), order, method=method)
+    except Exception:  # slycot's errors (ill-conditioned Gramians): not reducible that far
+        return None
+    out = _ss((r.A, r.B, r.C, r.D))
+    if not np.all([np.all(np.isfinite(x)) for x in out]):
+        return None
+    return out
+
+
+def _candidates(m: Matrices, omega: FloatArray) -> list[tuple[Matrices, float]]:
+    """Balanced truncations of every order ``0 … n`` with their relative errors."""
+    ref = _response(m, omega)
+    scale = max(_peak(ref), 1e-300)
+    out: list[tuple[Matrices, float]] = []
+    for r in range(m[0].shape[0] + 1):
+        cand = _balanced(m, r, "matchdc")
+        if cand is None:
+            cand = _balanced(m, r, "truncate")
+        if cand is None:
+            continue
+        out.append((cand, _peak(_response(cand, omega) - ref) / scale))
+    if not out or out[-1][0][0].shape[0] < m[0].shape[0]:
+        out.append((m, 0.0))
+    return out
+
+
+def _assemble(
+    blocks: Sequence[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]],
+    parts: Sequence[Matrices],
+    nu: int,
+    ny: int,
+) -> Matrices:
+    n = sum(p[0].shape[0] for p in parts)
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, nu)), np.zeros((ny, n)), np.zeros((ny, nu))
+    k = 0
+    for (_, ins, outs), (a, b, c, d) in zip(blocks, parts, strict=True):
+        o = a.shape[0]
+        A[k : k + o, k : k + o] = a
+        B[np.ix_(np.arange(k, k + o), ins)] = b
+        C[np.ix_(outs, np.arange(k, k + o))] = c
+        D[np.ix_(outs, ins)] = d
+        k += o
+    return A, B, C, D
+
+
+def _plant_responses(family: Family, omega: FloatArray) -> ComplexArray:
+    """``G_v(jω)`` from ``y_r`` to ``q`` of every vertex, ``(V, W, n, n)``."""
+    n = family.B.shape[2]
+    s = 1j * omega[None, :, None, None] * np.eye(2 * n)
+    X = np.linalg.solve(s - family.A[:, None], family.B[:, None].astype(complex))
+    return np.asarray(X[..., :n, :], dtype=complex)
+
+
+def _closed_loops(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    omega: FloatArray,
+    G: ComplexArray | None = None,
+) -> tuple[ComplexArray, ComplexArray]:
+    """``(T, M)``: ``T_v(jω)`` from ``r`` to ``q`` per vertex ``(V, W, n, n)`` and ``M(jω)``
+    (``G``: the vertices' responses when already computed)."""
+    w = np.asarray(omega, dtype=float)
+    n = compensator.n
+    c = compensator
+    Kr = _response((c.A, c.B_r, c.C, c.D_r), w)
+    Kq = _response((c.A, c.B_q, c.C, c.D_q), w)
+    Mw = np.zeros((w.size, n, n), complex)
+    for j, m in enumerate(M):
+        Mw[:, j, j] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
+    Gv = _plant_responses(family, w) if G is None else G
+    T = np.linalg.solve(np.eye(n) - Gv @ Kq[None], Gv @ Kr[None])
+    return np.asarray(T, dtype=complex), Mw
+
+
+def tracking_peak(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    omega: FloatArray,
+) -> float:
+    """``max_v max_ω σ̄(M(jω) − T_v(jω))``, ``T_v`` the closed loop from ``r`` to ``q``.
+
+    ``q = G_v y_r``, ``y_r = K_r r + K_q q``: ``T_v = (I − G_v K_q)⁻¹ G_v K_r``.
+    """
+    T, Mw = _closed_loops(compensator, family, M, omega)
+    return _peak(Mw[None] - T)
+
+
+def _stable_count(c: Compensator, family: Family, tol: float) -> int:
+    K = control.ss(*_matrices(c)) if c.order else control.ss([], [], [], _matrices(c)[3])
+    return sum(int(closed_loop_poles(K, G, c.structure).real.max() < -tol) for G in family.systems)
+
+
+def _cond_and_fastest(A: FloatArray) -> tuple[float, float]:
+    if A.shape[0] == 0:
+        return 1.0, 0.0
+    return float(np.linalg.cond(A)), float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def reduce_compensator(
+    compensator: Compensator,
+    family: Family,
+    M: Sequence[Any],
+    settings: ReductionSettings | None = None,
+) -> ReductionResult:
+    """Minimal, balanced, reduced compensator that keeps every vertex stable and the tracking.
+
+    Parameters
+    ----------
+    compensator
+        The continuous-time compensator (``"prefilter"`` or ``"two-dof"``).
+    family
+        The vertex family it must stabilize (``y_r → q`` linearizations).
+    M
+        The reference model per joint (SISO, what the tracking error is measured against).
+    settings
+        :class:`ReductionSettings`.
+
+    Raises
+    ------
+    ParameterError
+        A compensator without structure, or sizes that do not fit.
+    """
+    if compensator.structure not in ("prefilter", "two-dof"):
+        raise ParameterError("only a 'prefilter' or 'two-dof' compensator can be reduced.")
+    if len(M) != compensator.n:
+        raise ParameterError(f"M has {len(M)} entries, the compensator {compensator.n} joints.")
+    settings = settings or ReductionSettings()
+    with limit_blas_threads(1):  # many small matrices: BLAS threads only contend
+        return _reduce(compensator, family, M, settings)
+
+
+def _reduce(
+    compensator: Compensator, family: Family, M: Sequence[Any], settings: ReductionSettings
+) -> ReductionResult:
+    t0 = time.perf_counter()
+    w = settings.grid
+    full = _matrices(compensator)
+    blocks = decoupled_blocks(*full)
+    originals = [
+        (full[0][np.ix_(s, s)], full[1][np.ix_(s, i)], full[2][np.ix_(o, s)], full[3][np.ix_(o, i)])
+        for s, i, o in blocks
+    ]
+    minimal = [_minimal(m, w, settings.minreal_check) for m in originals]
+    cands = [_candidates(m, w) for m in minimal]
+    pick = [next(k for k, (_, e) in enumerate(c) if e <= settings.rel_tol) for c in cands]
+    nu, ny = full[1].shape[1], full[2].shape[0]
+    G = _plant_responses(family, w)
+    T_full, Mw = _closed_loops(compensator, family, M, w, G)
+    base_peak = _peak(Mw[None] - T_full)
+    t1 = time.perf_counter()
+    limit = settings.max_tracking_loss * base_peak
+
+    def evaluate(
+        choice: Sequence[int], check_stability: bool = True
+    ) -> tuple[Compensator, int, FloatArray, float]:
+        parts = [c[k][0] for c, k in zip(cands, choice, strict=True)]
+        red = Compensator.from_matrices(compensator.structure, *_assemble(blocks, parts, nu, ny))
+        T_red, _ = _closed_loops(red, family, M, w, G)
+        if not check_stability:  # the search: only the closed-loop change matters
+            return red, -1, _row_peaks(T_red - T_full), float("nan")
+        stable = _stable_count(red, family, settings.stability_tol)
+        return red, stable, _row_peaks(T_red - T_full), _peak(Mw[None] - T_red)
+
+    # each block alone (the others minimal): the lowest order whose outputs' rows of the
+    # closed loop move by at most the limit
+    top = [len(c) - 1 for c in cands]
+    for j, (_, _, outs) in enumerate(blocks):
+        while pick[j] < top[j]:
+            choice = list(top)
+            choice[j] = pick[j]
+            if evaluate(choice, check_stability=False)[2][outs].max() <= limit:
+                break
+            pick[j] += 1
+    red, stable, rows, peak = evaluate(pick)
+    while not (stable == len(family) and rows.max() <= limit):
+        # together they may add up: one more state on the block of the worst row
+        worst = int(np.argmax(rows))
+        growable = [j for j, (_, _, o) in enumerate(blocks) if pick[j] < top[j] and worst in o] or [
+            j for j in range(len(blocks)) if pick[j] < top[j]
+        ]
+        if not growable:
+            break
+        pick[growable[0]] += 1
+        red, stable, rows, peak = evaluate(pick)
+    deviation = float(rows.max())
+    cb, fb = _cond_and_fastest(full[0])
+    ca, fa = _cond_and_fastest(red.A)
+    return ReductionResult(
+        compensator=red,
+        order_before=compensator.order,
+        order_minimal=sum(m[0].shape[0] for m in minimal),
+        order_after=red.order,
+        block_orders=tuple(
+            (o[0].shape[0], m[0].shape[0], c[k][0][0].shape[0])
+            for o, m, c, k in zip(originals, minimal, cands, pick, strict=True)
+        ),
+        relative_error=tuple(c[k][1] for c, k in zip(cands, pick, strict=True)),
+        cond_before=cb,
+        cond_after=ca,
+        fastest_pole_before=fb,
+        fastest_pole_after=fa,
+        tracking_peak_before=base_peak,
+        tracking_peak_after=peak,
+        closed_loop_deviation=deviation,
+        stable_vertices=stable,
+        vertices=len(family),
+        timings={"blocks_s": t1 - t0, "checks_s": time.perf_counter() - t1},
+    )

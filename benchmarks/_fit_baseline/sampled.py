@@ -1,0 +1,409 @@
+"""The sampled loop: a discretized compensator on a zero-order-held plant, at every vertex.
+
+A real controller samples ``q, qd`` at ``t_k``, advances the discretized compensator, computes
+the torque and holds it until ``t_{k+1}`` (optionally one period later: the computation delay).
+Linearized at the operating point, per vertex (plant from the torque, :class:`TorqueLoop`):
+
+    x[k+1]  = Φ x[k] + Γ u[k]                 (Φ, Γ: exact ZOH of the plant over dt)
+    xK[k+1] = Ad xK[k] + Bd_q q[k] (+ Bd_r r)
+    tau[k]  = (J_q + J_yr Dd_q) q[k] + J_qd qd[k] + J_yr Cd xK[k]
+    u[k]    = tau[k]   or   tau[k−1] (one-sample delay)
+
+The loop is stable when the spectral radius of its matrix is below one. :func:`sampled_stability`
+checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods and bisects
+the first unstable one: every period on the grid up to the reported one is stable at every
+vertex. This replaces a rule of thumb on the compensator's fastest pole.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+from scipy.signal import cont2discrete
+
+from scara_robust.errors import ParameterError
+from scara_robust.model.structure import Compensator
+from scara_robust.parallel import limit_blas_threads
+
+from .margins import TorqueLoop
+
+__all__ = [
+    "DiscreteCompensator",
+    "LargestStableDt",
+    "SampledSettings",
+    "SampledStability",
+    "check_dt",
+    "discretize",
+    "largest_stable_dt",
+    "sampled_closed_loop",
+    "sampled_stability",
+]
+
+Discretization = Literal["tustin", "zoh"]
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteCompensator:
+    """``x[k+1] = Ad x[k] + Bd u[k]``, ``y_r[k] = Cd x[k] + Dd u[k]`` at period ``dt`` [s]."""
+
+    Ad: FloatArray
+    Bd: FloatArray
+    Cd: FloatArray
+    Dd: FloatArray
+    dt: float
+    method: Discretization
+    structure: str
+
+    @property
+    def spectral_radius(self) -> float:
+        """Largest ``|eigenvalue|`` of ``Ad`` (0 without states)."""
+        if self.Ad.shape[0] == 0:
+            return 0.0
+        return float(np.abs(np.linalg.eigvals(self.Ad)).max())
+
+
+def check_dt(dt: Any) -> float:
+    """``dt`` as a positive, finite number of seconds, or a :class:`ParameterError`."""
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
+        raise ParameterError(f"dt must be a positive number of seconds, got {dt!r}.")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ParameterError(f"dt must be a positive number of seconds, got {dt}.")
+    return float(dt)
+
+
+def _matrices(spec: Any) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(A, B, C, D)`` of a :class:`~scara_robust.io.design.ControllerSpec` or of a
+    :class:`~scara_robust.model.structure.Compensator` (inputs ``[r; q]`` or ``r``)."""
+    if isinstance(spec, Compensator):
+        two = spec.structure == "two-dof"
+        B = np.hstack([spec.B_r, spec.B_q]) if two else spec.B_r
+        D = np.hstack([spec.D_r, spec.D_q]) if two else spec.D_r
+        return spec.A, B, spec.C, D
+    A, B, C, D = (np.asarray(getattr(spec, k), dtype=float) for k in "ABCD")
+    return A, B, C, D
+
+
+def discretize(
+    spec: Any,
+    dt: float,
+    *,
+    method: Discretization = "tustin",
+    max_pole_dt: float | None = None,
+) -> DiscreteCompensator:
+    """Discretize a continuous-time compensator.
+
+    Parameters
+    ----------
+    spec
+        The compensator: a :class:`~scara_robust.io.design.ControllerSpec` (``A, B, C, D`` with
+        input ``[r; q]`` or ``r``, and ``structure``) or a
+        :class:`~scara_robust.model.structure.Compensator`.
+    dt
+        Sampling period [s].
+    method
+        ``"tustin"`` (bilinear) or ``"zoh"``.
+    max_pole_dt
+        Optional rule of thumb: refuse ``dt * max|pole| > max_pole_dt``. Off by default: whether
+        a period works is a property of the sampled loop (:func:`sampled_stability`).
+
+    Raises
+    ------
+    ParameterError
+        ``dt`` not a positive number, an unknown method, or the rule of thumb violated.
+    """
+    dt = check_dt(dt)
+    if method not in ("tustin", "zoh"):
+        raise ParameterError(f"unknown discretization '{method}'; use 'tustin' or 'zoh'.")
+    A, B, C, D = _matrices(spec)
+    if A.shape[0]:
+        fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
+        if max_pole_dt is not None and fastest * dt > max_pole_dt:
+            raise ParameterError(
+                f"dt = {dt:g} s is too long for the compensator's fastest pole "
+                f"({fastest:.4g} rad/s): dt * |pole| = {fastest * dt:.3g} > {max_pole_dt}."
+            )
+        Ad, Bd, Cd, Dd, _ = cont2discrete(
+            (A, B, C, D), dt, method="bilinear" if method == "tustin" else "zoh"
+        )
+    else:
+        Ad, Bd, Cd, Dd = A, B, C, D
+    return DiscreteCompensator(
+        Ad=np.ascontiguousarray(Ad, dtype=float),
+        Bd=np.ascontiguousarray(Bd, dtype=float),
+        Cd=np.ascontiguousarray(Cd, dtype=float),
+        Dd=np.ascontiguousarray(Dd, dtype=float),
+        dt=dt,
+        method=method,
+        structure=str(spec.structure),
+    )
+
+
+def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretization ``(Φ, Γ)`` of a batch ``(..., nx, nx)``."""
+    nx, nu = A.shape[-1], B.shape[-1]
+    E = np.zeros((*A.shape[:-2], nx + nu, nx + nu))
+    E[..., :nx, :nx] = A * dt
+    E[..., :nx, nx:] = B * dt
+    X = scipy.linalg.expm(E)
+    return X[..., :nx, :nx], X[..., :nx, nx:]
+
+
+def _feedback(disc: DiscreteCompensator, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(Bd_q, Cd, Dd_q)``: the part of the discrete compensator that sees ``q``."""
+    if disc.structure == "two-dof":
+        return disc.Bd[:, n:], disc.Cd, disc.Dd[:, n:]
+    nk = disc.Ad.shape[0]
+    return np.zeros((nk, n)), disc.Cd, np.zeros((n, n))
+
+
+def sampled_closed_loop(
+    loop: TorqueLoop, disc: DiscreteCompensator, *, delay: bool = False
+) -> FloatArray:
+    """State matrix of the sampled loop of one vertex (see the module docstring)."""
+    Phi, Gam = _zoh(loop.A_p, loop.B_p, disc.dt)
+    return _assemble(Phi, Gam, loop, disc, delay)
+
+
+def _assemble(
+    Phi: FloatArray, Gam: FloatArray, loop: TorqueLoop, disc: DiscreteCompensator, delay: bool
+) -> FloatArray:
+    n = loop.n
+    nx = Phi.shape[-1]
+    Bq, Cd, Dq = _feedback(disc, n)
+    nk = disc.Ad.shape[0]
+    Kx = np.hstack([loop.J_q + loop.J_yr @ Dq, loop.J_qd])  # tau from x
+    Kk = loop.J_yr @ Cd  # tau from xK
+    sel_q = np.eye(n, nx)
+    if not delay:
+        top = np.hstack([Phi + Gam @ Kx, Gam @ Kk])
+        bottom = np.hstack([Bq @ sel_q, disc.Ad])
+        return np.vstack([top, bottom])
+    Z = np.zeros
+    return np.block(
+        [
+            [Phi, Z((nx, nk)), Gam],
+            [Bq @ sel_q, disc.Ad, Z((nk, n))],
+            [Kx, Kk, Z((n, n))],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class SampledSettings:
+    """How the sampled loop is analysed.
+
+    Attributes
+    ----------
+    method
+        Discretization of the compensator (``"tustin"`` or ``"zoh"``).
+    delay
+        Apply the torque one period after the sample (the computation delay of a real loop).
+    dt_grid
+        Periods [s] scanned by :func:`largest_stable_dt` (default 17 from 0.1 ms to 1 s, a
+        factor 1.78 apart; the boundary is then bisected).
+    bisect_steps
+        Bisection steps between the last stable and the first unstable period of the grid.
+    radius_margin
+        A loop counts as stable when its spectral radius is below ``1 − radius_margin``.
+    """
+
+    method: Discretization = "tustin"
+    delay: bool = True
+    dt_grid: FloatArray | None = None
+    bisect_steps: int = 10
+    radius_margin: float = 1e-9
+
+    @property
+    def grid(self) -> FloatArray:
+        """The scanned periods [s]."""
+        if self.dt_grid is None:
+            return np.geomspace(1e-4, 1.0, 17)
+        g = np.sort(np.asarray(self.dt_grid, dtype=float))
+        if g.ndim != 1 or g.size < 1 or np.any(~np.isfinite(g)) or np.any(g <= 0):
+            raise ParameterError("dt_grid must hold positive, finite periods [s].")
+        return g
+
+
+@dataclass(frozen=True, eq=False)
+class SampledStability:
+    """The sampled loop at one period on every vertex.
+
+    Attributes
+    ----------
+    dt
+        Period [s].
+    radius
+        ``(V,)`` spectral radius of each vertex's sampled loop.
+    stable
+        Whether every radius is below ``1 − radius_margin``.
+    worst_vertex
+        Index of the largest radius.
+    compensator_radius
+        Spectral radius of the discretized compensator alone.
+    method, delay
+        How it was discretized and whether the one-sample delay was included.
+    """
+
+    dt: float
+    radius: FloatArray
+    stable: bool
+    worst_vertex: int
+    compensator_radius: float
+    method: str
+    delay: bool
+
+    @property
+    def max_radius(self) -> float:
+        """The largest spectral radius over the vertices."""
+        return float(self.radius.max())
+
+
+def sampled_stability(
+    loops: Sequence[TorqueLoop],
+    spec: Any,
+    dt: float,
+    settings: SampledSettings | None = None,
+) -> SampledStability:
+    """Spectral radius of the sampled loop of every vertex at period ``dt``.
+
+    Parameters
+    ----------
+    loops
+        One :class:`~scara_robust.synthesis.margins.TorqueLoop` per vertex.
+    spec
+        The continuous-time compensator (``A, B, C, D, structure``).
+    dt
+        Period [s].
+    settings
+        Discretization, delay, tolerance (:class:`SampledSettings`).
+    """
+    if len(loops) == 0:
+        raise ParameterError("no vertex to check the sampled loop on.")
+    settings = settings or SampledSettings()
+    disc = discretize(spec, dt, method=settings.method)
+    with limit_blas_threads(1):  # many small matrices: BLAS threads only contend
+        return _stability(loops, disc, settings)
+
+
+def _stability(
+    loops: Sequence[TorqueLoop], disc: DiscreteCompensator, settings: SampledSettings
+) -> SampledStability:
+    Ap = np.stack([lp.A_p for lp in loops])
+    Bp = np.stack([lp.B_p for lp in loops])
+    Phi, Gam = _zoh(Ap, Bp, disc.dt)
+    mats = np.stack(
+        [_assemble(Phi[i], Gam[i], lp, disc, settings.delay) for i, lp in enumerate(loops)]
+    )
+    radius = np.abs(np.linalg.eigvals(mats)).max(axis=1)
+    return SampledStability(
+        dt=disc.dt,
+        radius=radius,
+        stable=bool(radius.max() < 1.0 - settings.radius_margin),
+        worst_vertex=int(np.argmax(radius)),
+        compensator_radius=disc.spectral_radius,
+        method=settings.method,
+        delay=settings.delay,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class LargestStableDt:
+    """Result of :func:`largest_stable_dt`.
+
+    Attributes
+    ----------
+    dt
+        Largest period [s] such that every scanned period up to it is stable at every vertex
+        (``nan`` if the smallest scanned period is already unstable).
+    first_unstable_dt
+        The smallest unstable period found [s] (``inf`` if none on the grid).
+    worst_vertex
+        The vertex that loses stability first.
+    grid, max_radius
+        Scanned periods [s] and the largest spectral radius at each.
+    method, delay
+        The analysis' discretization and delay.
+    timings
+        Seconds spent.
+    """
+
+    dt: float
+    first_unstable_dt: float
+    worst_vertex: int
+    grid: FloatArray
+    max_radius: FloatArray
+    method: str
+    delay: bool
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record of ``summary.json`` (``largest_stable_dt``) and ``design.json``."""
+        return {
+            "dt": float(self.dt) if np.isfinite(self.dt) else None,
+            "first_unstable_dt": (
+                float(self.first_unstable_dt) if np.isfinite(self.first_unstable_dt) else None
+            ),
+            "worst_vertex": int(self.worst_vertex),
+            "method": self.method,
+            "delay": bool(self.delay),
+        }
+
+
+def largest_stable_dt(
+    loops: Sequence[TorqueLoop], spec: Any, settings: SampledSettings | None = None
+) -> LargestStableDt:
+    """The longest period for which the sampled loop stays stable at every vertex.
+
+    The grid of ``settings.dt_grid`` is scanned upwards; between the last stable and the first
+    unstable period the boundary is bisected.
+    """
+    settings = settings or SampledSettings()
+    if len(loops) == 0:
+        raise ParameterError("no vertex to check the sampled loop on.")
+    with limit_blas_threads(1):
+        return _largest(loops, spec, settings)
+
+
+def _largest(loops: Sequence[TorqueLoop], spec: Any, settings: SampledSettings) -> LargestStableDt:
+    t0 = time.perf_counter()
+    grid = settings.grid
+
+    def check(dt: float) -> SampledStability:
+        return _stability(loops, discretize(spec, dt, method=settings.method), settings)
+
+    radii = np.full(grid.size, np.nan)
+    last_ok, first_bad, worst = float("nan"), float("inf"), -1
+    for k, dt in enumerate(grid):
+        res = check(float(dt))
+        radii[k] = res.max_radius
+        if not res.stable:
+            first_bad, worst = float(dt), res.worst_vertex
+            break
+        last_ok = float(dt)
+    if np.isfinite(first_bad) and np.isfinite(last_ok):
+        lo, hi = last_ok, first_bad
+        for _ in range(settings.bisect_steps):
+            mid = float(np.sqrt(lo * hi))
+            res = check(mid)
+            if res.stable:
+                lo = mid
+            else:
+                hi, worst = mid, res.worst_vertex
+        last_ok, first_bad = lo, hi
+    return LargestStableDt(
+        dt=last_ok,
+        first_unstable_dt=first_bad,
+        worst_vertex=worst,
+        grid=grid,
+        max_radius=radii,
+        method=settings.method,
+        delay=settings.delay,
+        timings={"total_s": time.perf_counter() - t0},
+    )
