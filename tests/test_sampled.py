@@ -143,3 +143,42 @@ def test_reduction_keeps_the_prefilter_sampled_loop(default_design):
     b = sp.sampled_stability(plain, Compensator.without(4), 0.05)
     # the compensator's own (stable) poles join the loop's: the radius is the larger of both
     assert a.max_radius == pytest.approx(max(b.max_radius, a.compensator_radius), rel=1e-9)
+
+
+@pytest.mark.parametrize("structure", ["prefilter", "two-dof"])
+@pytest.mark.parametrize("delay", [False, True])
+def test_batched_radii_equal_the_eigenvalues_of_each_loop_matrix(structure, delay):
+    """The batched radii (the prefilter's states split off as a diagonal block) equal
+    ``max |eig|`` of each vertex's full loop matrix, and ``largest_stable_dt`` agrees with a
+    plain scan-and-bisect over those full matrices."""
+    rng = np.random.default_rng(3)
+    A = np.diag([-0.3, -0.5]) + 0.05 * rng.normal(size=(2, 2))  # slower than the loops
+    nin = 1 if structure == "prefilter" else 2
+    K = Compensator.from_matrices(
+        structure, A, rng.normal(size=(2, nin)), rng.normal(size=(1, 2)), 0.2 * np.ones((1, nin))
+    )
+    loops = [_pd_loop(kp, kd) for kp, kd in [(4.0, 3.2), (9.0, 2.0), (25.0, 6.0)]]
+    settings = sp.SampledSettings(delay=delay)
+
+    def full(dt: float) -> np.ndarray:
+        disc = sp.discretize(K, dt)
+        mats = [sp.sampled_closed_loop(lp, disc, delay=delay) for lp in loops]
+        return np.array([np.abs(np.linalg.eigvals(m)).max() for m in mats])
+
+    for dt in (1e-3, 0.05, 0.3):
+        res = sp.sampled_stability(loops, K, dt, settings)
+        np.testing.assert_allclose(res.radius, full(dt), rtol=1e-10)
+        assert res.worst_vertex == int(np.argmax(full(dt)))
+    lo, hi = None, None
+    for dt in settings.grid:
+        if full(dt).max() >= 1 - settings.radius_margin:
+            hi = dt
+            break
+        lo = dt
+    for _ in range(settings.bisect_steps):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if full(mid).max() < 1 - settings.radius_margin else (lo, mid)
+    res = sp.largest_stable_dt(loops, K, settings)
+    assert res.dt == pytest.approx(lo, rel=1e-12)
+    assert res.first_unstable_dt == pytest.approx(hi, rel=1e-12)
+    assert res.worst_vertex == int(np.argmax(full(hi)))

@@ -13,6 +13,13 @@ The loop is stable when the spectral radius of its matrix is below one. :func:`s
 checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods and bisects
 the first unstable one: every period on the grid up to the reported one is stable at every
 vertex. This replaces a rule of thumb on the compensator's fastest pole.
+
+The vertices are checked together: one batched ZOH of the stacked plants and one batched
+``eigvals`` of the stacked loop matrices per period. A compensator that does not see ``q``
+(the prefilter) leaves ``Ad`` as a diagonal block of the loop matrix, so its states are split
+off exactly (the loop's eigenvalues are ``Ad``'s and those of the smaller rest). During the
+bisection the vertices already found unstable are tried first: one of them unstable decides
+that period without the others; a stable verdict always comes from every vertex.
 """
 
 from __future__ import annotations
@@ -173,25 +180,72 @@ def sampled_closed_loop(
 def _assemble(
     Phi: FloatArray, Gam: FloatArray, loop: TorqueLoop, disc: DiscreteCompensator, delay: bool
 ) -> FloatArray:
-    n = loop.n
-    nx = Phi.shape[-1]
+    stack = _LoopStack.of([loop])
+    return _assemble_batch(Phi[None], Gam[None], stack, disc, delay, split=False)[0][0]
+
+
+@dataclass(frozen=True, eq=False)
+class _LoopStack:
+    """The vertices' plants and computed-torque Jacobians, stacked once for every period."""
+
+    A_p: FloatArray  # (V, nx, nx)
+    B_p: FloatArray  # (V, nx, n)
+    J_q: FloatArray  # (V, n, n)
+    J_qd: FloatArray
+    J_yr: FloatArray
+
+    @classmethod
+    def of(cls, loops: Sequence[TorqueLoop]) -> _LoopStack:
+        return cls(*(np.stack([getattr(lp, k) for lp in loops]) for k in _STACKED))
+
+    def take(self, vertices: NDArray[np.intp]) -> _LoopStack:
+        return _LoopStack(*(getattr(self, k)[vertices] for k in _STACKED))
+
+
+_STACKED = ("A_p", "B_p", "J_q", "J_qd", "J_yr")
+
+
+def _assemble_batch(
+    Phi: FloatArray,
+    Gam: FloatArray,
+    stack: _LoopStack,
+    disc: DiscreteCompensator,
+    delay: bool,
+    *,
+    split: bool,
+) -> tuple[FloatArray, bool]:
+    """``(V, N, N)`` state matrices of the sampled loops of every vertex, and whether the
+    compensator's states were left out.
+
+    With ``split`` and a compensator that does not see ``q`` (``Bd_q = 0``, the prefilter), the
+    loop matrix is block triangular with ``Ad`` as a diagonal block: its eigenvalues are those of
+    ``Ad`` and those of the loop without the compensator's states, which is then returned alone
+    (the caller adds ``Ad``'s spectral radius).
+    """
+    n = stack.B_p.shape[-1]
+    V, nx = Phi.shape[0], Phi.shape[-1]
     Bq, Cd, Dq = _feedback(disc, n)
-    nk = disc.Ad.shape[0]
-    Kx = np.hstack([loop.J_q + loop.J_yr @ Dq, loop.J_qd])  # tau from x
-    Kk = loop.J_yr @ Cd  # tau from xK
-    sel_q = np.eye(n, nx)
+    drop = split and not np.any(Bq)
+    nk = 0 if drop else disc.Ad.shape[0]
+    Kx = np.concatenate([stack.J_q + stack.J_yr @ Dq, stack.J_qd], axis=-1)  # tau from x
+    N = nx + nk + (n if delay else 0)
+    out = np.zeros((V, N, N))
+    Kk = None
+    if nk:
+        out[:, nx : nx + nk, :n] = Bq  # xK from q
+        out[:, nx : nx + nk, nx : nx + nk] = disc.Ad
+        Kk = stack.J_yr @ Cd  # tau from xK
     if not delay:
-        top = np.hstack([Phi + Gam @ Kx, Gam @ Kk])
-        bottom = np.hstack([Bq @ sel_q, disc.Ad])
-        return np.vstack([top, bottom])
-    Z = np.zeros
-    return np.block(
-        [
-            [Phi, Z((nx, nk)), Gam],
-            [Bq @ sel_q, disc.Ad, Z((nk, n))],
-            [Kx, Kk, Z((n, n))],
-        ]
-    )
+        out[:, :nx, :nx] = Phi + Gam @ Kx
+        if Kk is not None:
+            out[:, :nx, nx:] = Gam @ Kk
+        return out, drop
+    out[:, :nx, :nx] = Phi
+    out[:, :nx, nx + nk :] = Gam
+    out[:, nx + nk :, :nx] = Kx
+    if Kk is not None:
+        out[:, nx + nk :, nx : nx + nk] = Kk
+    return out, drop
 
 
 @dataclass(frozen=True)
@@ -294,22 +348,40 @@ def sampled_stability(
 def _stability(
     loops: Sequence[TorqueLoop], disc: DiscreteCompensator, settings: SampledSettings
 ) -> SampledStability:
-    Ap = np.stack([lp.A_p for lp in loops])
-    Bp = np.stack([lp.B_p for lp in loops])
-    Phi, Gam = _zoh(Ap, Bp, disc.dt)
-    mats = np.stack(
-        [_assemble(Phi[i], Gam[i], lp, disc, settings.delay) for i, lp in enumerate(loops)]
-    )
-    radius = np.abs(np.linalg.eigvals(mats)).max(axis=1)
+    radius = _radii(_LoopStack.of(loops), disc, settings.delay)
     return SampledStability(
         dt=disc.dt,
         radius=radius,
         stable=bool(radius.max() < 1.0 - settings.radius_margin),
-        worst_vertex=int(np.argmax(radius)),
+        worst_vertex=_argmax(radius),
         compensator_radius=disc.spectral_radius,
         method=settings.method,
         delay=settings.delay,
     )
+
+
+def _argmax(radius: FloatArray) -> int:
+    """Index of the largest radius; vertices tied to rounding (``1e-12`` relative, e.g. ones
+    that differ only in a parameter the unstable mode does not see) go to the lowest index."""
+    return int(np.flatnonzero(radius >= radius.max() * (1.0 - 1e-12))[0])
+
+
+def _radii(
+    stack: _LoopStack,
+    disc: DiscreteCompensator,
+    delay: bool,
+    vertices: NDArray[np.intp] | None = None,
+) -> FloatArray:
+    """Spectral radius of the sampled loop of every vertex (or of ``vertices``): one batched
+    ZOH of the plants and one batched ``eigvals`` of the stacked loop matrices."""
+    if vertices is not None:
+        stack = stack.take(vertices)
+    Phi, Gam = _zoh(stack.A_p, stack.B_p, disc.dt)
+    mats, dropped = _assemble_batch(Phi, Gam, stack, disc, delay, split=True)
+    radius: FloatArray = np.abs(np.linalg.eigvals(mats)).max(axis=1)
+    if dropped:  # Ad is a diagonal block of the loop matrix: its eigenvalues are the loop's
+        radius = np.maximum(radius, disc.spectral_radius)
+    return radius
 
 
 @dataclass(frozen=True, eq=False)
@@ -373,29 +445,43 @@ def largest_stable_dt(
 def _largest(loops: Sequence[TorqueLoop], spec: Any, settings: SampledSettings) -> LargestStableDt:
     t0 = time.perf_counter()
     grid = settings.grid
+    stack = _LoopStack.of(loops)
+    limit = 1.0 - settings.radius_margin
+    suspects: list[int] = []  # vertices found unstable at some period: tried first
 
-    def check(dt: float) -> SampledStability:
-        return _stability(loops, discretize(spec, dt, method=settings.method), settings)
+    def check(dt: float) -> tuple[bool, float, int]:
+        """``(stable, largest radius, worst vertex)`` at ``dt``; an unstable suspect decides
+        without the other vertices (largest radius then ``nan``)."""
+        disc = discretize(spec, dt, method=settings.method)
+        if suspects:
+            idx = np.asarray(suspects)
+            r = _radii(stack, disc, settings.delay, idx)
+            if r.max() >= limit:
+                return False, float("nan"), int(idx[_argmax(r)])
+        r = _radii(stack, disc, settings.delay)
+        suspects.extend(int(i) for i in np.flatnonzero(r >= limit)[:8] if int(i) not in suspects)
+        return bool(r.max() < limit), float(r.max()), _argmax(r)
 
     radii = np.full(grid.size, np.nan)
     last_ok, first_bad, worst = float("nan"), float("inf"), -1
     for k, dt in enumerate(grid):
-        res = check(float(dt))
-        radii[k] = res.max_radius
-        if not res.stable:
-            first_bad, worst = float(dt), res.worst_vertex
+        stable, radii[k], at = check(float(dt))
+        if not stable:
+            first_bad, worst = float(dt), at
             break
         last_ok = float(dt)
     if np.isfinite(first_bad) and np.isfinite(last_ok):
         lo, hi = last_ok, first_bad
         for _ in range(settings.bisect_steps):
             mid = float(np.sqrt(lo * hi))
-            res = check(mid)
-            if res.stable:
+            stable, _, at = check(mid)
+            if stable:
                 lo = mid
             else:
-                hi, worst = mid, res.worst_vertex
+                hi, worst = mid, at
         last_ok, first_bad = lo, hi
+        # the vertex that loses stability first: the largest radius of all at first_bad
+        worst = _argmax(_radii(stack, discretize(spec, hi, method=settings.method), settings.delay))
     return LargestStableDt(
         dt=last_ok,
         first_unstable_dt=first_bad,
