@@ -254,3 +254,89 @@ def test_sr60_default_design_margins(default_design):
     Lc = loops[i_nom].input_loop(np.array([fm.nominal.delay_margin_omega]))[0]
     z = np.exp(-1j * fm.nominal.delay_margin_omega * fm.nominal.delay_margin_s)
     assert abs(np.linalg.det(np.eye(4) + Lc * z)) < 1e-6 * np.linalg.norm(np.eye(4) + Lc * z) ** 4
+
+
+def _proportional_loop(c: float, compensator: Compensator | None = None, c0: float = 0.7):
+    """The arm of the test above under the nominal law (``F0 = c0 M``) with friction ``F = c M``:
+    ``q̈ = λ0 (y_r − q) − λ1 q̇ + (c0 − c) q̇``, and for ``K_q = 0`` the scalar
+    ``S = (s² + c s) / (s² + (c + λ1 − c0) s + λ0)`` at both break points."""
+    from scara_robust.model.ctc import TorqueJacobians
+
+    R = np.random.default_rng(0).normal(size=(3, 3))
+    M = R @ R.T + 3 * np.eye(3)
+    l0, l1 = 4.0, 3.2
+    jac = TorqueJacobians(tau=np.zeros(3), dq=-l0 * M, dqd=(c0 - l1) * M, dyr=l0 * M)
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-l0 * np.eye(3), (c0 - c - l1) * np.eye(3)]])
+    B = np.vstack([np.zeros((3, 3)), l0 * np.eye(3)])
+    return mg.TorqueLoop.from_closed_loop(A, B, jac, compensator or Compensator.without(3))
+
+
+def test_family_worst_vertex_is_the_closed_form_one():
+    """Vertices with friction ``F = c M`` for several ``c``: each multiloop margin is
+    ``1 / max |S − 1/2|`` of the scalar ``S``; the screen's Frobenius bound (√3 times that)
+    must be tightened before the worst vertex is proven, and the worst is the smallest."""
+    cs = [0.7, 0.2, 1.5, 0.05, 0.9]
+    loops = [_proportional_loop(c) for c in cs]
+    s = 1j * np.geomspace(1e-3, 1e3, 200001)
+    ref = [1 / np.abs((s**2 + c * s) / (s**2 + (c + 2.5) * s + 4.0) - 0.5).max() for c in cs]
+    fm = mg.family_margins(loops, loops[0], np.asarray(cs)[:, None])
+    assert fm.worst_index == int(np.argmin(ref))
+    assert fm.worst_proven
+    assert fm.worst.torque.multiloop_lower == pytest.approx(min(ref), rel=1e-6)
+    assert fm.nominal.torque.multiloop_lower == pytest.approx(ref[0], rel=1e-6)
+    assert fm.worst.measurement.multiloop_lower == pytest.approx(min(ref), rel=1e-6)
+    np.testing.assert_allclose(fm.loop_at_a_time_min["torque"], min(ref), rtol=1e-3)
+
+
+def test_screen_sensitivities_equal_the_inverses_of_the_return_differences():
+    """The screen's ``S_i = I + C X`` and ``S_o = I + X C`` (``X = Q⁻¹ Minv``, second-order
+    plant) and its general ``2n``-state path both equal ``(I + L)⁻¹`` at each point."""
+    import dataclasses
+
+    rng = np.random.default_rng(7)
+    A = -np.diag([1.0, 2.0, 5.0]) + 0.2 * rng.normal(size=(3, 3))
+    K = Compensator.from_matrices(
+        "two-dof",
+        A,
+        rng.normal(size=(3, 6)),
+        rng.normal(size=(3, 3)),
+        0.1 * rng.normal(size=(3, 6)),
+    )
+    loops = [_proportional_loop(c, K) for c in [0.3, 1.1]]
+    w = np.geomspace(1e-2, 1e2, 7)
+    C = loops[0].effective_controller(w)
+    tilted = [dataclasses.replace(lp, A_p=lp.A_p + 1e-300 * np.eye(6)) for lp in loops]
+    assert mg._second_order(loops[0]) is not None and mg._second_order(tilted[0]) is None
+    for batch in (loops, tilted):
+        Mi, So = mg._screen_sensitivities(batch, w, C)
+        for k, lp in enumerate(loops):
+            Si = np.linalg.inv(np.eye(3) + lp.input_loop(w))
+            So_ref = np.linalg.inv(np.eye(3) + lp.output_loop(w))
+            np.testing.assert_allclose(Mi[k], Si - 0.5 * np.eye(3), atol=1e-10)
+            np.testing.assert_allclose(So[k], np.diagonal(So_ref, axis1=1, axis2=2), atol=1e-10)
+
+
+def test_rank_one_mu_is_closed_and_the_search_stops_there():
+    """``μ(a bᴴ) = Σ |a_k| |b_k|`` for a diagonal complex structure; the upper bound is exact,
+    the first start of the lower bound reaches it, and the grid bounds reuse the scalings."""
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        a = rng.normal(size=4) + 1j * rng.normal(size=4)
+        b = rng.normal(size=4) + 1j * rng.normal(size=4)
+        M = np.outer(a, b.conj())
+        exact = float(np.sum(np.abs(a) * np.abs(b)))
+        lo, hi, delta = mg.mu_diagonal_bracket(M, tight=1e-6)
+        assert hi == pytest.approx(exact, rel=1e-6)
+        assert lo == pytest.approx(exact, rel=1e-6)
+        sv = np.linalg.svd(np.eye(4) - M @ np.diag(delta), compute_uv=False)
+        assert sv[-1] < 1e-8 * sv[0]
+    # a smooth family: every grid bound is at least the lower bound there, the peak is at
+    # most ab13md's sweep and equals it where the scalings are ab13md's
+    t = np.linspace(0, 1, 40)
+    fam = np.array([M * (1 + 0.5 * np.sin(3 * x)) + 0.3 * x * np.eye(4) for x in t])
+    ub = mg.mu_upper_grid(fam)
+    sweep = np.array([mg._mu_upper(m) for m in fam])
+    for k in range(0, 40, 5):
+        assert ub[k] >= mg.mu_diagonal_bracket(fam[k], starts=2)[0] * (1 - 1e-9)
+    assert ub.max() <= sweep.max() * (1 + 1e-12)
+    assert ub.max() == pytest.approx(sweep.max(), rel=1e-6)

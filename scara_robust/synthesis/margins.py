@@ -30,6 +30,17 @@ inside ``α_lower`` is tolerated (on the frequency grid with refinement at the p
 size ``α_upper`` destabilizes. A disk margin ``α`` guarantees the gains
 ``[(2 − α)/(2 + α), (2 + α)/(2 − α)]`` and the phases ``±2 atan(α/2)``.
 
+The refinement at the peaks is a zooming local grid in ``log ω`` (every peak's points in one
+batched evaluation per round), not a continuous search; its final spacing is set by
+:class:`MarginSettings`. Where the upper bound needs ``ab13md``, the scalings it returned at
+other frequencies bound the neighbours first (:func:`mu_upper_grid`), so it is called only where
+those bounds do not settle the peak.
+
+:func:`family_margins` screens every vertex on the grid with the Frobenius norm of ``S − I/2``
+(an upper bound of μ, computed for all vertices at once from one ``n × n`` solve per vertex and
+frequency), tightens the bound of the vertices in its way to the balanced ``σ̄``, and brackets
+vertices in decreasing order of the bound until the next bound is below the worst lower μ found.
+
 The delay margin is the smallest common delay of every torque channel that destabilizes
 (``det(I + L_i(jω) e^{−jωτ}) = 0``), from the eigenvalues of ``L_i`` crossing the unit circle,
 and per channel from the loop seen by that channel alone.
@@ -37,6 +48,7 @@ and per channel from the loop seen by that channel alone.
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -52,6 +64,7 @@ from ..errors import ParameterError
 from ..model.ctc import TorqueJacobians
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
+from .reduction import decoupled_blocks
 
 __all__ = [
     "DiskMargin",
@@ -108,7 +121,7 @@ class TorqueLoop:
     J_qd: FloatArray
     J_yr: FloatArray
     compensator: Compensator
-    cache: dict[bytes, ComplexArray] = field(default_factory=dict, repr=False, compare=False)
+    cache: dict[bytes, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -123,7 +136,7 @@ class TorqueLoop:
         jacobians: TorqueJacobians,
         compensator: Compensator,
         *,
-        cache: dict[bytes, ComplexArray] | None = None,
+        cache: dict[bytes, Any] | None = None,
     ) -> TorqueLoop:
         """Open the linearized closed loop ``(A, B)`` (``y_r → [q; qd]``) at the torque.
 
@@ -179,9 +192,11 @@ class TorqueLoop:
             if c.order == 0 or not np.any(c.B_q):
                 self.cache[key] = np.broadcast_to(c.D_q.astype(complex), (w.size, n, n)).copy()
             else:
-                self.cache[key] = _response(c.A, c.B_q, c.C, c.D_q, w)
-            if len(self.cache) > 64:  # refinement evaluates single points: keep it bounded
-                self.cache.pop(next(iter(self.cache)))
+                if _BLOCKS not in self.cache:
+                    self.cache[_BLOCKS] = _blocks(c.A, c.B_q, c.C)
+                self.cache[key] = _block_response(self.cache[_BLOCKS], c.D_q, w)
+            if len(self.cache) > 64:  # refinement evaluates other points: keep it bounded
+                self.cache.pop(next(k for k in self.cache if k != _BLOCKS))
         return self.cache[key]
 
     def effective_controller(self, omega: FloatArray) -> ComplexArray:
@@ -256,6 +271,30 @@ def _response(
     return np.asarray(out, dtype=complex)
 
 
+_BLOCKS = b"blocks"  # the cache entry of the compensator's decoupled blocks (never a grid)
+Blocks = list[tuple[FloatArray, FloatArray, FloatArray, NDArray[np.intp], NDArray[np.intp]]]
+
+
+def _blocks(A: FloatArray, B: FloatArray, C: FloatArray) -> Blocks:
+    """``(A_b, B_b, C_b, inputs, outputs)`` of each decoupled block of ``(A, B, C)`` with states
+    (:func:`~scara_robust.synthesis.reduction.decoupled_blocks`)."""
+    out: Blocks = []
+    for st, ins, outs in decoupled_blocks(A, B, C, np.zeros((C.shape[0], B.shape[1]))):
+        if st.size:
+            out.append((A[np.ix_(st, st)], B[np.ix_(st, ins)], C[np.ix_(outs, st)], ins, outs))
+    return out
+
+
+def _block_response(blocks: Blocks, D: FloatArray, omega: FloatArray) -> ComplexArray:
+    """``C (jωI − A)⁻¹ B + D`` summed over the decoupled blocks of ``(A, B, C)``: a per-joint
+    compensator's resolvent is block diagonal, so each block is solved alone."""
+    w = np.asarray(omega, dtype=float)
+    out = np.broadcast_to(D.astype(complex), (w.size, *D.shape)).copy()
+    for a, b, c, ins, outs in blocks:
+        out[:, outs[:, None], ins[None, :]] += _response(a, b, c, None, w)
+    return out
+
+
 @dataclass(frozen=True)
 class MarginSettings:
     """Knobs of the margin analysis.
@@ -266,7 +305,15 @@ class MarginSettings:
         Frequency grid [rad/s] (default 400 points from 1e-3 to 1e4 rad/s); the largest peaks
         are refined between grid points.
     refine_peaks
-        How many local maxima of the grid are refined (bounded scalar search in ``log ω``).
+        How many local maxima of the grid are refined (a zooming local grid in ``log ω``).
+    refine_points, refine_rounds
+        Points per zoom round and rounds of that refinement: the final spacing is
+        ``2 / (refine_points − 1)**refine_rounds`` of the grid step (``5e-7`` with the
+        defaults; the bounded scalar search it replaces stopped at ``1e-6`` decades).
+    tight
+        The μ lower bound's phase search stops once it is within this fraction of the upper
+        bound (the bracket is then closed; the first start, from the upper bound's singular
+        vectors, usually gets there).
     lower_starts
         Random starts of the phase search of the μ lower bound (plus the power-iteration-like
         start from the eigenvector of ``M``).
@@ -284,6 +331,9 @@ class MarginSettings:
     seed: int = 0
     max_candidates: int = 12
     residual_tol: float = 1e-6
+    refine_points: int = 9
+    refine_rounds: int = 6
+    tight: float = 1e-6
 
     @property
     def grid(self) -> FloatArray:
@@ -298,18 +348,23 @@ class MarginSettings:
 
 def _mu_upper(M: ComplexArray) -> float:
     """Upper bound of complex diagonal μ: ``ab13md``'s scalings, re-verified as ``σ̄(D M D⁻¹)``."""
+    return _mu_upper_scaled(M)[0]
+
+
+def _mu_upper_scaled(M: ComplexArray) -> tuple[float, FloatArray | None]:
+    """:func:`_mu_upper` and ``ab13md``'s scaling ``d`` (``None`` when it was not usable)."""
     n = M.shape[0]
     sig = float(np.linalg.norm(M, 2))
     if n == 1:
-        return float(abs(M[0, 0]))
+        return float(abs(M[0, 0])), None
     try:
         _, d, _, _ = slycot.ab13md(np.asarray(M, complex), np.ones(n, int), 2 * np.ones(n, int))
     except Exception:  # slycot's arithmetic errors: fall back to the unstructured bound
-        return sig
+        return sig, None
     d = np.asarray(d, dtype=float)
     if d.shape != (n,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
-        return sig
-    return min(sig, float(np.linalg.norm((d[:, None] * M) / d[None, :], 2)))
+        return sig, None
+    return min(sig, float(np.linalg.norm((d[:, None] * M) / d[None, :], 2))), d
 
 
 def balanced_sigma(M: ComplexArray, iterations: int = 25) -> FloatArray:
@@ -341,26 +396,57 @@ def _sigma_max(M: ComplexArray) -> FloatArray:
     return out
 
 
-def mu_upper_grid(M: ComplexArray) -> FloatArray:
-    """Upper bounds of complex diagonal μ of every ``M[k]`` whose maximum is ``ab13md``'s.
+def mu_upper_grid(M: ComplexArray, scalings: list[FloatArray] | None = None) -> FloatArray:
+    """Upper bounds of complex diagonal μ of every ``M[k]``; at their maximum, ``ab13md``'s.
 
-    Balanced ``σ̄`` everywhere; ``ab13md`` (re-verified) in decreasing order of it until the
-    next balanced ``σ̄`` is below the largest bound found, so the peak equals the peak of an
-    ``ab13md`` sweep of the whole grid at a fraction of the calls.
+    Balanced ``σ̄`` everywhere, tightened by ``σ̄(D M D⁻¹)`` with every ``ab13md`` scaling found
+    (any positive diagonal ``D`` bounds μ; a scaling found at one frequency is close to the
+    best one at its neighbours); ``ab13md`` (re-verified) at the largest bound not yet checked
+    until no unchecked bound exceeds the largest checked one. So the peak is the peak of an
+    ``ab13md`` sweep of the whole grid (or below it where another scaling does better) at a
+    fraction of the calls. ``scalings`` (updated in place) carries them between calls.
     """
-    bal = balanced_sigma(M)
-    ub = bal.copy()
+    M = np.asarray(M)
+    ub = balanced_sigma(M)
+    found: list[FloatArray] = [] if scalings is None else scalings
+    for d in found:
+        ub = np.minimum(ub, _scaled_sigma(M, d))
+    checked = np.zeros(ub.shape, dtype=bool)
     best = 0.0
-    for k in np.argsort(-bal):
-        if bal[k] <= best:
+    while not checked.all():
+        k = int(np.argmax(np.where(checked, -np.inf, ub)))
+        if ub[k] <= best:
             break
-        ub[k] = min(bal[k], _mu_upper(M[k]))
+        val, dk = _mu_upper_scaled(M[k])
+        ub[k] = min(ub[k], val)
+        checked[k] = True
         best = max(best, float(ub[k]))
+        if dk is not None:
+            found.append(dk)
+            ub = np.minimum(ub, np.where(checked, ub, _scaled_sigma(M, dk)))
     return ub
 
 
-def _mu_lower(M: ComplexArray, starts: int, rng: np.random.Generator) -> tuple[float, ComplexArray]:
-    """``max ρ(M U)`` over diagonal unitary ``U``; returns it and the best ``U``'s diagonal."""
+def _scaled_sigma(M: ComplexArray, d: FloatArray) -> FloatArray:
+    """``σ̄(D M D⁻¹)`` of every matrix of a batch ``(..., n, n)``, ``D = diag(d)``."""
+    return _sigma_max(d[:, None] * M / d[None, :])
+
+
+def _mu_lower(
+    M: ComplexArray,
+    starts: int,
+    rng: np.random.Generator,
+    upper: float = np.inf,
+    scaling: FloatArray | None = None,
+    tight: float = 0.0,
+) -> tuple[float, ComplexArray]:
+    """``max ρ(M U)`` over diagonal unitary ``U``; returns it and the best ``U``'s diagonal.
+
+    The first start comes from the singular vectors of ``D M D⁻¹`` at the upper bound's scaling
+    (``D M D⁻¹ v = σ̄ u`` gives ``M Δ x = x`` for ``Δ = diag(v/u) / σ̄``, of size ``1/σ̄`` when
+    ``|u| = |v|``, which holds at the optimal scaling of a simple ``σ̄``). When a start reaches
+    ``(1 − tight) upper`` the bracket is closed and the phase search stops there.
+    """
     n = M.shape[0]
     if n == 1:
         return float(abs(M[0, 0])), np.ones(1, complex)
@@ -376,28 +462,38 @@ def _mu_lower(M: ComplexArray, starts: int, rng: np.random.Generator) -> tuple[f
     mv = M @ v
     first = np.angle(np.where(np.abs(mv) > 0, v / np.where(mv == 0, 1, mv), 1.0))
     x0s = [first[1:] - first[0], np.zeros(n - 1)]
+    if scaling is not None:
+        Us, _, Vh = np.linalg.svd(scaling[:, None] * M / scaling[None, :])
+        ph = np.angle(Vh[0].conj() / np.where(Us[:, 0] == 0, 1, Us[:, 0]))
+        x0s.insert(0, ph[1:] - ph[0])
     x0s += [rng.uniform(-np.pi, np.pi, n - 1) for _ in range(starts)]
     best_val, best_x = -1.0, np.zeros(n - 1)
     for x0 in x0s:
-        res = scipy.optimize.minimize(
-            lambda t: -rho(t), x0, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-12}
-        )
-        if -res.fun > best_val:
-            best_val, best_x = float(-res.fun), np.asarray(res.x, float)
+        val = rho(x0)
+        if val < upper * (1.0 - tight):
+            res = scipy.optimize.minimize(
+                lambda t: -rho(t), x0, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-12}
+            )
+            val, x0 = float(-res.fun), np.asarray(res.x, float)
+        if val > best_val:
+            best_val, best_x = float(val), np.asarray(x0, float)
+        if best_val >= upper * (1.0 - tight):
+            break
     return best_val, np.exp(1j * np.concatenate([[0.0], best_x]))
 
 
 def mu_diagonal_bracket(
-    M: ComplexArray, *, starts: int = 6, seed: int = 0
+    M: ComplexArray, *, starts: int = 6, seed: int = 0, tight: float = 0.0
 ) -> tuple[float, float, ComplexArray]:
     """``(lower, upper, delta)`` of μ of ``M`` for a diagonal complex structure.
 
     ``delta`` (``|δ_k| = 1/lower``) makes ``I − M diag(δ)`` singular: a destabilizing
-    perturbation of that size.
+    perturbation of that size. The phase search of the lower bound stops once it is within
+    ``tight`` (relative) of the upper bound (``0``: every start is searched).
     """
     M = np.asarray(M, dtype=complex)
-    upper = _mu_upper(M)
-    lower, u = _mu_lower(M, starts, np.random.default_rng(seed))
+    upper, d = _mu_upper_scaled(M)
+    lower, u = _mu_lower(M, starts, np.random.default_rng(seed), upper, d, tight)
     lam = np.linalg.eigvals(M * u[None, :])
     lam_k = lam[int(np.argmax(np.abs(lam)))]
     delta = u / lam_k if abs(lam_k) > 0 else np.zeros_like(u)
@@ -533,18 +629,45 @@ def _sensitivity(L: ComplexArray) -> ComplexArray:
     return np.asarray(np.linalg.inv(np.eye(n)[None] + L), dtype=complex)
 
 
-def _refine(f: Any, omega: FloatArray, values: FloatArray, peaks: int) -> tuple[float, float]:
-    """Largest value of ``f`` near the ``peaks`` largest local maxima of ``values`` on ``omega``."""
-    best_w, best_v = float(omega[int(np.argmax(values))]), float(values.max())
-    interior = np.flatnonzero((values[1:-1] >= values[:-2]) & (values[1:-1] >= values[2:])) + 1
-    order = interior[np.argsort(-values[interior])][:peaks]
-    for k in order:
-        lo, hi = np.log10(omega[k - 1]), np.log10(omega[k + 1])
-        res = scipy.optimize.minimize_scalar(
-            lambda t: -f(10.0**t), bounds=(lo, hi), method="bounded", options={"xatol": 1e-6}
-        )
-        if -res.fun > best_v:
-            best_w, best_v = float(10.0**res.x), float(-res.fun)
+def _refine(
+    f: Any, omega: FloatArray, values: FloatArray, settings: MarginSettings
+) -> tuple[FloatArray, FloatArray]:
+    """Per column of ``values`` ``(W, C)``, the largest value of ``f`` near its
+    ``settings.refine_peaks`` largest local maxima on ``omega``: ``(omega, value)``, each ``(C,)``.
+
+    ``f`` maps frequencies ``(m,)`` to values ``(m, C)``. Each peak is bracketed by its two grid
+    neighbours and zoomed in ``refine_rounds`` rounds of ``refine_points`` evenly spaced points
+    in ``log ω`` (every bracket of every column in one call of ``f`` per round), each round
+    keeping one spacing either side of the best point: a local grid search whose final spacing
+    is ``2 / (refine_points − 1)**refine_rounds`` of the grid step. Never below the grid's own
+    maximum.
+    """
+    values = values.reshape(omega.size, -1)
+    best_w = omega[np.argmax(values, axis=0)].astype(float)
+    best_v = values.max(axis=0).astype(float)
+    cols, lo, hi = [], [], []
+    for c in range(values.shape[1]):
+        v = values[:, c]
+        interior = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])) + 1
+        for k in interior[np.argsort(-v[interior])][: settings.refine_peaks]:
+            cols.append(c)
+            lo.append(np.log10(omega[k - 1]))
+            hi.append(np.log10(omega[k + 1]))
+    if not cols:
+        return best_w, best_v
+    col, t_lo, t_hi = np.asarray(cols), np.asarray(lo), np.asarray(hi)
+    rows = np.arange(col.size)
+    frac = np.linspace(0.0, 1.0, settings.refine_points)
+    for _ in range(settings.refine_rounds):
+        t = t_lo[:, None] + (t_hi - t_lo)[:, None] * frac[None, :]
+        vals = np.asarray(f(10.0 ** t.ravel())).reshape(col.size, frac.size, -1)[rows, :, col]
+        j = np.argmax(vals, axis=1)
+        t_best, v_best = t[rows, j], vals[rows, j]
+        for r in rows:
+            if v_best[r] > best_v[col[r]]:
+                best_w[col[r]], best_v[col[r]] = 10.0 ** t_best[r], v_best[r]
+        step = (t_hi - t_lo) / (frac.size - 1)
+        t_lo, t_hi = np.maximum(t_lo, t_best - step), np.minimum(t_hi, t_best + step)
     return best_w, best_v
 
 
@@ -556,25 +679,29 @@ def _disk(
     w = settings.grid
     S = _sensitivity(loop_fn(w))
     n = S.shape[-1]
-    M = S - 0.5 * np.eye(n)[None]
+    half = 0.5 * np.eye(n)
+    M = S - half[None]
     diag = np.abs(np.diagonal(M, axis1=1, axis2=2))  # (W, n)
     lat, lat_w = np.full(n, np.nan), np.full(n, np.nan)
-    for k in range(n if per_channel else 0):
+    if per_channel:
 
-        def mk(x: float, k: int = k) -> float:
-            Sx = _sensitivity(loop_fn(np.array([x])))[0]
-            return float(abs(Sx[k, k] - 0.5))
+        def channels(x: FloatArray) -> FloatArray:
+            return np.abs(np.diagonal(_sensitivity(loop_fn(x)), axis1=1, axis2=2) - 0.5)
 
-        lat_w[k], peak = _refine(mk, w, diag[:, k], settings.refine_peaks)
-        lat[k] = 1.0 / peak
-    ub = mu_upper_grid(M)
+        lat_w, peaks = _refine(channels, w, diag, settings)
+        lat = 1.0 / peaks
+    scalings: list[FloatArray] = []
+    ub = mu_upper_grid(M, scalings)
 
-    def mu_at(x: float) -> float:
-        return _mu_upper(_sensitivity(loop_fn(np.array([x])))[0] - 0.5 * np.eye(n))
+    def mu_at(x: FloatArray) -> FloatArray:
+        return mu_upper_grid(_sensitivity(loop_fn(x)) - half[None], scalings)[:, None]
 
-    w_peak, ub_peak = _refine(mu_at, w, ub, settings.refine_peaks)
-    M_peak = _sensitivity(loop_fn(np.array([w_peak])))[0] - 0.5 * np.eye(n)
-    lower, _, delta = mu_diagonal_bracket(M_peak, starts=settings.lower_starts, seed=rng_seed)
+    w_pk, ub_pk = _refine(mu_at, w, ub, settings)
+    w_peak, ub_peak = float(w_pk[0]), float(ub_pk[0])
+    M_peak = _sensitivity(loop_fn(np.array([w_peak])))[0] - half
+    lower, _, delta = mu_diagonal_bracket(
+        M_peak, starts=settings.lower_starts, seed=rng_seed, tight=settings.tight
+    )
     # the destabilizing perturbation, checked on the loop itself: I + L F singular
     F = (1.0 + delta / 2.0) / (1.0 - delta / 2.0)
     Lp = loop_fn(np.array([w_peak]))[0]
@@ -743,8 +870,9 @@ class FamilyMargins:
     bracketed
         Vertices whose multiloop margin was bracketed in full.
     worst_proven
-        Whether every vertex not bracketed has ``σ̄(S − I/2)`` below the worst lower μ bound
-        found (so none of them can be worse).
+        Whether every vertex not bracketed has an upper bound of μ of ``S − I/2`` (Frobenius
+        or balanced ``σ̄``) below the worst lower μ bound found, on the grid (so none of them
+        can be worse).
     timings
         Seconds spent.
     """
@@ -777,31 +905,74 @@ class FamilyMargins:
         }
 
 
-def _screen(
-    loops: Sequence[TorqueLoop], omega: FloatArray, chunk: int = 16
-) -> tuple[FloatArray, dict[str, FloatArray]]:
-    """Per vertex the balanced ``σ̄`` peak of ``S − I/2`` at the torque (an upper bound of μ),
-    and the smallest loop-at-a-time margins at both points; vertices in batches of ``chunk``."""
-    n = loops[0].n
-    sig = np.zeros(len(loops))
-    lat = {"torque": np.full(n, np.inf), "measurement": np.full(n, np.inf)}
-    C = loops[0].effective_controller(omega)  # the same controller for every vertex
+def _second_order(loop: TorqueLoop) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """``(A21, A22, Minv)`` when the plant is ``q' = qd``, ``qd' = A21 q + A22 qd + Minv tau``
+    exactly (what :meth:`TorqueLoop.from_closed_loop` recovers from a linearization), else
+    ``None``."""
+    n = loop.n
+    A, B = loop.A_p, loop.B_p
+    if A.shape != (2 * n, 2 * n) or np.any(A[:n, :n]) or np.any(B[:n]):
+        return None
+    if not np.array_equal(A[:n, n:], np.eye(n)):
+        return None
+    return A[n:, :n], A[n:, n:], B[n:]
+
+
+def _screen_sensitivities(
+    loops: Sequence[TorqueLoop], omega: FloatArray, C: ComplexArray
+) -> tuple[ComplexArray, ComplexArray]:
+    """``S_i − I/2`` at the torque ``(c, W, n, n)`` and ``diag(S_o)`` at the measurement
+    ``(c, W, n)`` of a batch of vertices, ``C = C_eff(jω)`` their common controller.
+
+    With ``P_q = D⁻¹ Minv``, ``D(s) = s² I − s A22 − A21`` (a second-order plant) and
+    ``Q = D − Minv C``: ``S_i = (I − C D⁻¹ Minv)⁻¹ = I + C X`` and ``S_o = (I − D⁻¹ Minv C)⁻¹
+    = I + X C`` with ``X = Q⁻¹ Minv``: one ``n × n`` solve per vertex and frequency. Other
+    plants go through the ``2n × 2n`` resolvent and two inverses.
+    """
+    n = C.shape[-1]
     eye = np.eye(n)
+    s = 1j * omega[None, :, None, None]
+    parts = [_second_order(lp) for lp in loops]
+    if all(p is not None for p in parts):
+        A21, A22, Minv = (np.stack([p[k] for p in parts])[:, None] for k in range(3))  # type: ignore[index]
+        Q = s * s * eye - s * A22 - A21 - Minv @ C[None]
+        X = np.linalg.solve(Q, np.broadcast_to(Minv.astype(complex), Q.shape))
+        Mi = np.asarray(C[None] @ X + 0.5 * eye, dtype=complex)
+        So = 1.0 + np.sum(X * np.swapaxes(C, -1, -2)[None], axis=-1)
+        return Mi, np.asarray(So, dtype=complex)
     nx = loops[0].A_p.shape[0]
-    s_eye = 1j * omega[None, :, None, None] * np.eye(nx)
+    Ap = np.stack([lp.A_p for lp in loops])[:, None]
+    Bp = np.stack([lp.B_p for lp in loops])[:, None].astype(complex)
+    X = np.linalg.solve(s * np.eye(nx) - Ap, np.broadcast_to(Bp, (len(loops), omega.size, nx, n)))
+    Pq = X[..., :n, :]
+    Mi = np.asarray(np.linalg.inv(eye + (-C[None] @ Pq)) - 0.5 * eye, dtype=complex)
+    So = np.diagonal(np.linalg.inv(eye - Pq @ C[None]), axis1=-2, axis2=-1)
+    return Mi, np.asarray(So, dtype=complex)
+
+
+def _screen(
+    loops: Sequence[TorqueLoop], omega: FloatArray, chunk: int = 64
+) -> tuple[FloatArray, dict[str, FloatArray], ComplexArray]:
+    """Per vertex a cheap upper bound of μ of ``S − I/2`` at the torque (the peak of its
+    Frobenius norm), the smallest loop-at-a-time margins at both points over every vertex, and
+    ``S − I/2`` itself ``(V, W, n, n)`` (for :func:`balanced_sigma` of the vertices that need a
+    tighter bound); vertices in batches of ``chunk``."""
+    n = loops[0].n
+    C = loops[0].effective_controller(omega)  # the same controller for every vertex
+    fro = np.zeros(len(loops))
+    lat = {"torque": np.full(n, np.inf), "measurement": np.full(n, np.inf)}
+    M = np.empty((len(loops), omega.size, n, n), dtype=complex)
     for start in range(0, len(loops), chunk):
-        part = loops[start : start + chunk]
-        Ap = np.stack([lp.A_p for lp in part])[:, None]
-        Bp = np.stack([lp.B_p for lp in part])[:, None].astype(complex)
-        X = np.linalg.solve(s_eye - Ap, np.broadcast_to(Bp, (len(part), omega.size, nx, n)))
-        Pq = X[..., :n, :]
-        for point, L in (("torque", -C[None] @ Pq), ("measurement", -Pq @ C[None])):
-            M = np.asarray(np.linalg.inv(eye + L) - 0.5 * eye, dtype=complex)
-            d = np.abs(np.diagonal(M, axis1=-2, axis2=-1)).max(axis=1)  # (chunk, n)
-            lat[point] = np.minimum(lat[point], (1.0 / d).min(axis=0))
-            if point == "torque":
-                sig[start : start + len(part)] = balanced_sigma(M).max(axis=1)
-    return sig, lat
+        part = slice(start, min(start + chunk, len(loops)))
+        Mi, So = _screen_sensitivities(loops[part], omega, C)
+        M[part] = Mi
+        for point, d in (
+            ("torque", np.abs(np.diagonal(Mi, axis1=-2, axis2=-1))),
+            ("measurement", np.abs(So - 0.5)),
+        ):
+            lat[point] = np.minimum(lat[point], (1.0 / d.max(axis=1)).min(axis=0))
+        fro[part] = np.sqrt((Mi.real**2 + Mi.imag**2).sum(axis=(-1, -2))).max(axis=1)
+    return fro, lat, M
 
 
 def family_margins(
@@ -812,9 +983,10 @@ def family_margins(
 ) -> FamilyMargins:
     """Margins of the nominal plant and of the worst vertex of a family.
 
-    Every vertex is screened on the grid by ``σ̄(S − I/2)`` (an upper bound of μ) at the torque
-    input; vertices are bracketed in full in decreasing ``σ̄`` order until the next one's ``σ̄``
-    is below the largest μ lower bound found, or ``max_candidates`` is reached.
+    Every vertex is screened on the grid by an upper bound of μ of ``S − I/2`` at the torque
+    input (the Frobenius norm, tightened to the balanced ``σ̄`` for every vertex that comes up);
+    vertices are bracketed in full in decreasing order of that bound until the next bound is
+    below the largest μ lower bound found (``worst_proven``), or ``max_candidates`` is reached.
 
     Parameters
     ----------
@@ -841,19 +1013,31 @@ def _family_margins(
     settings: MarginSettings,
 ) -> FamilyMargins:
     t0 = time.perf_counter()
-    sig, lat = _screen(loops, settings.grid)
-    order = np.argsort(-sig)
+    bound, lat, M = _screen(loops, settings.grid)
+    tight = np.zeros(len(loops), dtype=bool)  # bound is the balanced σ̄ peak, not Frobenius
+    heap = [(-b, i) for i, b in enumerate(bound)]
+    heapq.heapify(heap)
     results: dict[int, DiskMargin] = {}
     best_lower_mu = 0.0
-    for i in order[: settings.max_candidates]:
-        if sig[i] <= best_lower_mu:
+    proven = True
+    while heap and -heap[0][0] > best_lower_mu:
+        i = heap[0][1]
+        if not tight[i]:  # tighten before deciding: the balanced σ̄ of this vertex
+            bound[i] = min(bound[i], float(balanced_sigma(M[i]).max()))
+            tight[i] = True
+            heapq.heapreplace(heap, (-bound[i], i))
+            continue
+        if len(results) >= settings.max_candidates:
+            proven = False  # a vertex whose bound exceeds the worst lower μ is left unbracketed
             break
-        r = _disk(loops[int(i)].input_loop, "torque", settings, settings.seed, per_channel=False)
-        results[int(i)] = r
+        heapq.heappop(heap)
+        r = _disk(loops[i].input_loop, "torque", settings, settings.seed, per_channel=False)
+        results[i] = r
         best_lower_mu = max(best_lower_mu, 1.0 / r.multiloop_upper)
-    rest = [int(i) for i in order if int(i) not in results]
-    proven = all(sig[i] <= best_lower_mu for i in rest)
-    worst = min(results, key=lambda i: results[i].multiloop_lower)
+    low = min(r.multiloop_lower for r in results.values())
+    # vertices tied to rounding (e.g. differing only in a parameter the loop does not see) go
+    # to the lowest index
+    worst = min(i for i, r in results.items() if r.multiloop_lower <= low * (1.0 + 1e-9))
     return FamilyMargins(
         nominal=loop_margins(nominal, settings),
         worst=loop_margins(loops[worst], settings),
