@@ -123,3 +123,32 @@ def test_five_states_per_joint_move_the_closed_loop(default_design):
     assert all(after <= 6 for _, _, after in loose.block_orders)
     assert max(loose.relative_error) <= 0.01
     assert loose.closed_loop_deviation > 0.3 * loose.tracking_peak_before
+
+
+@pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
+def test_batched_checks_equal_the_per_vertex_references(small_design, structure):
+    """The batched stability count equals python-control-built closed loops vertex by vertex
+    (``closed_loop_poles``), the second-order plant responses equal the ``2n``-state
+    resolvent, and the lazy ``σ̄`` peak equals ``σ̄`` everywhere."""
+    design, _ = small_design
+    fam = design.family
+    comp = coerce_compensator(design.synthesis[structure].K, 4, structure)
+    # a compensator that destabilizes some vertices: the count must see them
+    wild = Compensator.from_matrices(
+        structure, comp.A, *(x for x in rd._matrices(comp)[1:3]), 30 * rd._matrices(comp)[3]
+    )
+    for c in (comp, wild):
+        K = control.ss(*rd._matrices(c))
+        ref = sum(
+            int(syn.closed_loop_poles(K, G, structure).real.max() < -1e-9) for G in fam.systems
+        )
+        assert rd._stable_count(c, fam, 1e-9) == ref
+    w = np.geomspace(1e-2, 1e3, 50)
+    G = rd._plant_responses(fam, w)
+    for v in (0, len(fam) - 1):
+        sysv = fam.systems[v]
+        ref = np.array([sysv(1j * x) for x in w])
+        np.testing.assert_allclose(G[v], ref, rtol=1e-9, atol=1e-12)
+    F = G - 0.3 * np.eye(4)
+    every = np.sqrt(np.linalg.eigvalsh(np.swapaxes(F, -1, -2).conj() @ F)[..., -1].max())
+    assert rd._peak(F) == pytest.approx(float(every), rel=1e-12)

@@ -17,6 +17,14 @@ returns NaN). :func:`reduce_compensator`
    the change of the closed loop from ``r`` to ``q``, ``max_v max_ω σ̄(T_v,reduced − T_v)``, at
    most ``max_tracking_loss`` times the worst tracking error peak ``max_v max_ω σ̄(M − T_v)``;
    while a check fails, the block with the largest error gets one more state.
+
+Every candidate block's frequency response is computed once, when its error is measured; the
+closed loops of an order choice are assembled from those responses (a block-diagonal
+compensator's response is the sum of its blocks'), so a check solves no system with the
+compensator's states. A choice is first tried on the vertices that moved most at the last full
+check: one of them beyond the limit rejects it; it is accepted only on every vertex. The
+stability of every vertex is one batched ``eigvals`` of the stacked closed-loop matrices, and
+the reported deviation and tracking peak are recomputed from the reduced compensator itself.
 """
 
 from __future__ import annotations
@@ -37,7 +45,6 @@ from ..errors import ParameterError
 from ..lti.linearize import Family
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
-from .robustness import closed_loop_poles
 
 __all__ = [
     "ReductionResult",
@@ -220,11 +227,21 @@ def _row_peaks(F: ComplexArray) -> FloatArray:
 
 
 def _peak(F: ComplexArray) -> float:
-    """Largest singular value over a batch (eigenvalues of ``Fᴴ F``: faster than SVDs)."""
+    """Largest singular value over a batch: the Frobenius norm of every matrix bounds its
+    ``σ̄``, so ``σ̄`` (eigenvalues of ``Fᴴ F``) is computed only where that bound exceeds the
+    largest ``σ̄`` found, in decreasing order of the bound (the same maximum as everywhere)."""
     if not F.size:
         return 0.0
-    G = np.swapaxes(F, -1, -2).conj() @ F
-    return float(np.sqrt(max(float(np.linalg.eigvalsh(G)[..., -1].max()), 0.0)))
+    F = F.reshape(-1, *F.shape[-2:])
+    fro = np.sqrt((F.real**2 + F.imag**2).sum(axis=(-1, -2)))
+    order = np.argsort(-fro)
+    best, start, chunk = 0.0, 0, 64
+    while start < order.size and fro[order[start]] > best:
+        idx = order[start : start + chunk]
+        G = np.swapaxes(F[idx], -1, -2).conj() @ F[idx]
+        best = max(best, float(np.sqrt(max(float(np.linalg.eigvalsh(G)[..., -1].max()), 0.0))))
+        start, chunk = start + chunk, 2 * chunk
+    return best
 
 
 def _ss(m: Matrices) -> Matrices:
@@ -263,20 +280,22 @@ def _balanced(m: Matrices, order: int, method: str = "matchdc") -> Matrices | No
     return out
 
 
-def _candidates(m: Matrices, omega: FloatArray) -> list[tuple[Matrices, float]]:
-    """Balanced truncations of every order ``0 … n`` with their relative errors."""
+def _candidates(m: Matrices, omega: FloatArray) -> list[tuple[Matrices, float, ComplexArray]]:
+    """Balanced truncations of every order ``0 … n`` with their relative errors and their
+    frequency responses on ``omega``."""
     ref = _response(m, omega)
     scale = max(_peak(ref), 1e-300)
-    out: list[tuple[Matrices, float]] = []
+    out: list[tuple[Matrices, float, ComplexArray]] = []
     for r in range(m[0].shape[0] + 1):
         cand = _balanced(m, r, "matchdc")
         if cand is None:
             cand = _balanced(m, r, "truncate")
         if cand is None:
             continue
-        out.append((cand, _peak(_response(cand, omega) - ref) / scale))
+        resp = _response(cand, omega)
+        out.append((cand, _peak(resp - ref) / scale, resp))
     if not out or out[-1][0][0].shape[0] < m[0].shape[0]:
-        out.append((m, 0.0))
+        out.append((m, 0.0, ref))
     return out
 
 
@@ -300,10 +319,21 @@ def _assemble(
 
 
 def _plant_responses(family: Family, omega: FloatArray) -> ComplexArray:
-    """``G_v(jω)`` from ``y_r`` to ``q`` of every vertex, ``(V, W, n, n)``."""
+    """``G_v(jω)`` from ``y_r`` to ``q`` of every vertex, ``(V, W, n, n)``.
+
+    A linearization is second order, ``A = [[0, I], [A21, A22]]``, ``B = [0; B2]``: then
+    ``G = (s² I − s A22 − A21)⁻¹ B2`` (one ``n × n`` solve per vertex and frequency); other
+    families go through the ``2n × 2n`` resolvent."""
     n = family.B.shape[2]
-    s = 1j * omega[None, :, None, None] * np.eye(2 * n)
-    X = np.linalg.solve(s - family.A[:, None], family.B[:, None].astype(complex))
+    A, B = family.A, family.B
+    s = 1j * omega[None, :, None, None]
+    if not (np.any(A[:, :n, :n]) or np.any(B[:, :n])) and np.array_equal(
+        A[:, :n, n:], np.broadcast_to(np.eye(n), (A.shape[0], n, n))
+    ):
+        D = s * s * np.eye(n) - s * A[:, None, n:, n:] - A[:, None, n:, :n]
+        B2 = np.broadcast_to(B[:, None, n:].astype(complex), D.shape)
+        return np.asarray(np.linalg.solve(D, B2), dtype=complex)
+    X = np.linalg.solve(s * np.eye(2 * n) - A[:, None], B[:, None].astype(complex))
     return np.asarray(X[..., :n, :], dtype=complex)
 
 
@@ -321,12 +351,18 @@ def _closed_loops(
     c = compensator
     Kr = _response((c.A, c.B_r, c.C, c.D_r), w)
     Kq = _response((c.A, c.B_q, c.C, c.D_q), w)
-    Mw = np.zeros((w.size, n, n), complex)
-    for j, m in enumerate(M):
-        Mw[:, j, j] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
+    Mw = _model_response(M, w, n)
     Gv = _plant_responses(family, w) if G is None else G
     T = np.linalg.solve(np.eye(n) - Gv @ Kq[None], Gv @ Kr[None])
     return np.asarray(T, dtype=complex), Mw
+
+
+def _model_response(M: Sequence[Any], omega: FloatArray, n: int) -> ComplexArray:
+    """``M(jω)``, the diagonal of the per-joint reference models, ``(W, n, n)``."""
+    Mw = np.zeros((omega.size, n, n), complex)
+    for j, m in enumerate(M):
+        Mw[:, j, j] = np.asarray(control.tf(m)(1j * omega)).reshape(-1)
+    return Mw
 
 
 def tracking_peak(
@@ -344,8 +380,45 @@ def tracking_peak(
 
 
 def _stable_count(c: Compensator, family: Family, tol: float) -> int:
-    K = control.ss(*_matrices(c)) if c.order else control.ss([], [], [], _matrices(c)[3])
-    return sum(int(closed_loop_poles(K, G, c.structure).real.max() < -tol) for G in family.systems)
+    """Vertices whose loop ``q = G_v y_r``, ``y_r = K [r; q]`` is stable: the eigenvalues of
+    every vertex's closed-loop matrix (plant states, then the compensator's; ``G_v = (A_v, B_v,
+    [I 0], 0)``) in one batch."""
+    n, nk = c.n, c.order
+    A, B = family.A, family.B
+    V, nx = A.shape[0], A.shape[1]
+    Acl = np.zeros((V, nx + nk, nx + nk))
+    Acl[:, :nx, :nx] = A
+    Acl[:, :nx, :n] += B @ c.D_q
+    if nk:
+        Acl[:, :nx, nx:] = B @ c.C
+        Acl[:, nx:, :n] = c.B_q
+        Acl[:, nx:, nx:] = c.A
+    return int(np.sum(np.linalg.eigvals(Acl).real.max(axis=1) < -tol))
+
+
+def _tracking_loops(K: ComplexArray, structure: str, G: ComplexArray) -> ComplexArray:
+    """``T_v(jω)`` from ``r`` to ``q`` per vertex ``(V, W, n, n)`` from the compensator's
+    response ``K`` ``(W, n, n or 2n)`` (inputs ``r`` or ``[r; q]``) and the vertices' ``G``."""
+    n = G.shape[-1]
+    Kr = K[:, :, :n]
+    if structure != "two-dof":
+        return np.asarray(G @ Kr[None], dtype=complex)
+    Kq = K[:, :, n:]
+    return np.asarray(np.linalg.solve(np.eye(n) - G @ Kq[None], G @ Kr[None]), dtype=complex)
+
+
+def _assembled_response(
+    blocks: Sequence[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]],
+    parts: Sequence[ComplexArray],
+    nu: int,
+    ny: int,
+) -> ComplexArray:
+    """The response of the compensator assembled from decoupled blocks, from theirs."""
+    W = parts[0].shape[0]
+    out = np.zeros((W, ny, nu), dtype=complex)
+    for (_, ins, outs), r in zip(blocks, parts, strict=True):
+        out[:, outs[:, None], ins[None, :]] += r
+    return out
 
 
 def _cond_and_fastest(A: FloatArray) -> tuple[float, float]:
@@ -400,24 +473,44 @@ def _reduce(
     ]
     minimal = [_minimal(m, w, settings.minreal_check) for m in originals]
     cands = [_candidates(m, w) for m in minimal]
-    pick = [next(k for k, (_, e) in enumerate(c) if e <= settings.rel_tol) for c in cands]
+    pick = [next(k for k, (_, e, _) in enumerate(c) if e <= settings.rel_tol) for c in cands]
     nu, ny = full[1].shape[1], full[2].shape[0]
+    structure = compensator.structure
     G = _plant_responses(family, w)
-    T_full, Mw = _closed_loops(compensator, family, M, w, G)
+    # every response from the blocks' own (each computed once): the closed loops need no solve
+    # with the compensator's states
+    K_full = _assembled_response(blocks, [_response(m, w) for m in originals], nu, ny)
+    T_full = _tracking_loops(K_full, structure, G)
+    Mw = _model_response(M, w, compensator.n)
     base_peak = _peak(Mw[None] - T_full)
     t1 = time.perf_counter()
     limit = settings.max_tracking_loss * base_peak
 
-    def evaluate(
-        choice: Sequence[int], check_stability: bool = True
-    ) -> tuple[Compensator, int, FloatArray, float]:
+    hot = np.arange(min(8, len(family)))  # the vertices that moved most at the last check
+
+    def rows_of(choice: Sequence[int], vertices: NDArray[np.intp] | None = None) -> FloatArray:
+        """Per output, how far the closed loop moves with the blocks' orders ``choice`` (at
+        every vertex, or at ``vertices`` only)."""
+        nonlocal hot
+        parts = [c[k][2] for c, k in zip(cands, choice, strict=True)]
+        K = _assembled_response(blocks, parts, nu, ny)
+        if vertices is not None:
+            return _row_peaks(_tracking_loops(K, structure, G[vertices]) - T_full[vertices])
+        dT = _tracking_loops(K, structure, G) - T_full
+        hot = np.argsort(-np.linalg.norm(dT, axis=-1).max(axis=(1, 2)))[: hot.size]
+        return _row_peaks(dT)
+
+    def within(choice: Sequence[int], outs: NDArray[np.intp]) -> bool:
+        """Whether the rows ``outs`` move by at most the limit at every vertex: a vertex of
+        ``hot`` beyond it decides no without the others."""
+        if rows_of(choice, hot)[outs].max() > limit:
+            return False
+        return bool(rows_of(choice)[outs].max() <= limit)
+
+    def evaluate(choice: Sequence[int]) -> tuple[Compensator, int, FloatArray]:
         parts = [c[k][0] for c, k in zip(cands, choice, strict=True)]
-        red = Compensator.from_matrices(compensator.structure, *_assemble(blocks, parts, nu, ny))
-        T_red, _ = _closed_loops(red, family, M, w, G)
-        if not check_stability:  # the search: only the closed-loop change matters
-            return red, -1, _row_peaks(T_red - T_full), float("nan")
-        stable = _stable_count(red, family, settings.stability_tol)
-        return red, stable, _row_peaks(T_red - T_full), _peak(Mw[None] - T_red)
+        red = Compensator.from_matrices(structure, *_assemble(blocks, parts, nu, ny))
+        return red, _stable_count(red, family, settings.stability_tol), rows_of(choice)
 
     # each block alone (the others minimal): the lowest order whose outputs' rows of the
     # closed loop move by at most the limit
@@ -426,10 +519,10 @@ def _reduce(
         while pick[j] < top[j]:
             choice = list(top)
             choice[j] = pick[j]
-            if evaluate(choice, check_stability=False)[2][outs].max() <= limit:
+            if within(choice, outs):
                 break
             pick[j] += 1
-    red, stable, rows, peak = evaluate(pick)
+    red, stable, rows = evaluate(pick)
     while not (stable == len(family) and rows.max() <= limit):
         # together they may add up: one more state on the block of the worst row
         worst = int(np.argmax(rows))
@@ -439,8 +532,11 @@ def _reduce(
         if not growable:
             break
         pick[growable[0]] += 1
-        red, stable, rows, peak = evaluate(pick)
-    deviation = float(rows.max())
+        red, stable, rows = evaluate(pick)
+    # the figures of the result from the assembled compensator's own response
+    T_red, _ = _closed_loops(red, family, M, w, G)
+    deviation = float(_row_peaks(T_red - T_full).max())
+    peak = _peak(Mw[None] - T_red)
     cb, fb = _cond_and_fastest(full[0])
     ca, fa = _cond_and_fastest(red.A)
     return ReductionResult(
