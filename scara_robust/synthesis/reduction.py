@@ -460,6 +460,54 @@ def reduce_compensator(
         return _reduce(compensator, family, M, settings)
 
 
+@dataclass(eq=False)
+class _Checks:
+    """The closed-loop checks of an order choice (one index into each block's candidates)."""
+
+    blocks: Sequence[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]]
+    cands: Sequence[list[tuple[Matrices, float, ComplexArray]]]
+    structure: str
+    nu: int
+    ny: int
+    G: ComplexArray
+    T_full: ComplexArray
+    family: Family
+    stability_tol: float
+    hot: NDArray[np.intp] = field(default_factory=lambda: np.arange(8))
+
+    def rows_of(
+        self, choice: Sequence[int], vertices: NDArray[np.intp] | None = None
+    ) -> FloatArray:
+        """Per output, how far the closed loop moves with the blocks' orders ``choice`` (at
+        every vertex, or at ``vertices`` only); a full check remembers the vertices that moved
+        most."""
+        parts = [c[k][2] for c, k in zip(self.cands, choice, strict=True)]
+        K = _assembled_response(self.blocks, parts, self.nu, self.ny)
+        if vertices is not None:
+            T = _tracking_loops(K, self.structure, self.G[vertices])
+            return _row_peaks(T - self.T_full[vertices])
+        dT = _tracking_loops(K, self.structure, self.G) - self.T_full
+        self.hot = np.argsort(-np.linalg.norm(dT, axis=-1).max(axis=(1, 2)))[:8]
+        return _row_peaks(dT)
+
+    def within(self, choice: Sequence[int], outs: NDArray[np.intp], limit: float) -> bool:
+        """Whether the rows ``outs`` move by at most ``limit`` at every vertex: one of the
+        vertices that moved most beyond it decides no without the others."""
+        hot = self.hot[self.hot < self.G.shape[0]]
+        if self.rows_of(choice, hot)[outs].max() > limit:
+            return False
+        return bool(self.rows_of(choice)[outs].max() <= limit)
+
+    def evaluate(self, choice: Sequence[int]) -> tuple[Compensator, int, FloatArray]:
+        """The compensator of ``choice``, its number of stable vertices and its rows."""
+        parts = [c[k][0] for c, k in zip(self.cands, choice, strict=True)]
+        red = Compensator.from_matrices(
+            self.structure, *_assemble(self.blocks, parts, self.nu, self.ny)
+        )
+        stable = _stable_count(red, self.family, self.stability_tol)
+        return red, stable, self.rows_of(choice)
+
+
 def _reduce(
     compensator: Compensator, family: Family, M: Sequence[Any], settings: ReductionSettings
 ) -> ReductionResult:
@@ -486,32 +534,8 @@ def _reduce(
     t1 = time.perf_counter()
     limit = settings.max_tracking_loss * base_peak
 
-    hot = np.arange(min(8, len(family)))  # the vertices that moved most at the last check
-
-    def rows_of(choice: Sequence[int], vertices: NDArray[np.intp] | None = None) -> FloatArray:
-        """Per output, how far the closed loop moves with the blocks' orders ``choice`` (at
-        every vertex, or at ``vertices`` only)."""
-        nonlocal hot
-        parts = [c[k][2] for c, k in zip(cands, choice, strict=True)]
-        K = _assembled_response(blocks, parts, nu, ny)
-        if vertices is not None:
-            return _row_peaks(_tracking_loops(K, structure, G[vertices]) - T_full[vertices])
-        dT = _tracking_loops(K, structure, G) - T_full
-        hot = np.argsort(-np.linalg.norm(dT, axis=-1).max(axis=(1, 2)))[: hot.size]
-        return _row_peaks(dT)
-
-    def within(choice: Sequence[int], outs: NDArray[np.intp]) -> bool:
-        """Whether the rows ``outs`` move by at most the limit at every vertex: a vertex of
-        ``hot`` beyond it decides no without the others."""
-        if rows_of(choice, hot)[outs].max() > limit:
-            return False
-        return bool(rows_of(choice)[outs].max() <= limit)
-
-    def evaluate(choice: Sequence[int]) -> tuple[Compensator, int, FloatArray]:
-        parts = [c[k][0] for c, k in zip(cands, choice, strict=True)]
-        red = Compensator.from_matrices(structure, *_assemble(blocks, parts, nu, ny))
-        return red, _stable_count(red, family, settings.stability_tol), rows_of(choice)
-
+    chk = _Checks(blocks, cands, structure, nu, ny, G, T_full, family, settings.stability_tol)
+    evaluate = chk.evaluate
     # each block alone (the others minimal): the lowest order whose outputs' rows of the
     # closed loop move by at most the limit
     top = [len(c) - 1 for c in cands]
@@ -519,7 +543,7 @@ def _reduce(
         while pick[j] < top[j]:
             choice = list(top)
             choice[j] = pick[j]
-            if within(choice, outs):
+            if chk.within(choice, outs, limit):
                 break
             pick[j] += 1
     red, stable, rows = evaluate(pick)
