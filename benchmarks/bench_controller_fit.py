@@ -1,0 +1,110 @@
+"""Time of the controller stage of a design, ``fit_controllers`` (printed, never asserted).
+
+Target (issue 13): the stage <= 1 s for both structures of the bundled SR 60 (243 vertices) on
+the 2-core machine. The baseline is the code before issue 13 (``_fit_baseline/``: margins,
+reduction and the sampled loop vertex by vertex), timed in the same process on the same inputs,
+interleaved with the new code; the median of ``--repeat`` runs is shown, wall clock and process
+CPU time (the CPU time is less sensitive to other load on the machine), per structure and per
+step (margins, reduction, sampled loop) from ``ControllerFit.timings``.
+
+The inputs are those of ``reproduce``: the design is run up to the synthesis (``run_design``
+with its robustness step replaced by one that records its arguments and stops the design: the
+controller stage needs nothing from it). Both paths' figures are printed side by side; they
+must agree to the precision ``summary.json`` reports.
+
+Run: ``python benchmarks/bench_controller_fit.py [--repeat 1] [--levels 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from scara_robust.app import controller_fit, pipeline
+from scara_robust.cases import sr60 as paper
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _fit_baseline import controller_fit as baseline
+
+
+class _Stop(Exception):
+    """Raised by the recording robustness step: the design stops after the synthesis."""
+
+
+def fit_inputs(levels: int) -> tuple[Any, ...]:
+    """``(robot, box, gains, family, synthesis, M)`` as ``run_design`` passes them."""
+    got: dict[str, Any] = {}
+
+    def record(robot, box, gains, lin, results, weights, settings):
+        got["args"] = (robot, box, gains, lin.family, results, weights.M)
+        raise _Stop
+
+    real = pipeline._robustness_step
+    pipeline._robustness_step = record  # type: ignore[assignment]
+    try:
+        pipeline.run_design(paper.sr60_robot(), paper.table1_box(), levels=levels)
+    except _Stop:
+        pass
+    finally:
+        pipeline._robustness_step = real  # type: ignore[assignment]
+    return got["args"]
+
+
+def _timed(fn: Callable[[], Any]) -> tuple[float, float, Any]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - w0, time.process_time() - c0, out
+
+
+def figures(fits: Any) -> dict[str, str]:
+    """The stage's figures as ``summary.json`` reports them, per structure."""
+    out = {}
+    for s, f in fits.items():
+        m, r = f.margins, f.reduction
+        out[s] = (
+            f"dt {1e3 * f.stable_dt.dt:.3g} ms | disk nominal {m.nominal.torque.multiloop_lower:.3g}"
+            f" worst {m.worst.torque.multiloop_lower:.3g} (proven {m.worst_proven}) | measurement "
+            f"{m.nominal.measurement.multiloop_lower:.3g} | delay {1e3 * m.nominal.delay_margin_s:.3g}"
+            f" ms | order {r.order_before}->{r.order_after} (minimal {r.order_minimal}), "
+            f"{r.stable_vertices}/{r.vertices} stable, deviation {r.closed_loop_deviation:.3g}"
+        )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--levels", type=int, default=3)
+    args = ap.parse_args()
+    inputs = fit_inputs(args.levels)
+    print(f"inputs: {len(inputs[3])} vertices, structures {', '.join(inputs[4])}")
+    runs: dict[str, list[tuple[float, float, Any]]] = {"baseline": [], "new": []}
+    for _ in range(args.repeat):
+        runs["baseline"].append(_timed(lambda: baseline.fit_controllers(*inputs)))
+        runs["new"].append(_timed(lambda: controller_fit.fit_controllers(*inputs)))
+    med = {k: (statistics.median(r[0] for r in v), statistics.median(r[1] for r in v))
+           for k, v in runs.items()}  # fmt: skip
+    print(f"{'':<34}{'baseline':>12}{'new':>12}{'ratio':>9}")
+    for i, what in enumerate(("wall [s]", "CPU [s]")):
+        b, n = med["baseline"][i], med["new"][i]
+        print(f"{'fit_controllers, ' + what:<34}{b:12.3f}{n:12.3f}{b / n:9.1f}")
+    last = {k: v[-1][2] for k, v in runs.items()}
+    for s in last["new"]:
+        for step in ("margins_s", "reduction_s", "sampled_s"):
+            b = statistics.median(r[2][s].timings[step] for r in runs["baseline"])
+            n = statistics.median(r[2][s].timings[step] for r in runs["new"])
+            print(f"{s + ' ' + step[:-2] + ' [s]':<34}{b:12.3f}{n:12.3f}{b / n:9.1f}")
+    print(f"target: the stage <= 1 s (new: {med['new'][0]:.2f} s wall)")
+    fb, fn = figures(last["baseline"]), figures(last["new"])
+    for s in fn:
+        print(f"{s} baseline: {fb[s]}\n{s} new:      {fn[s]}")
+        print(f"{s}: {'the same figures' if fb[s] == fn[s] else 'FIGURES DIFFER'}")
+
+
+if __name__ == "__main__":
+    main()
