@@ -17,9 +17,13 @@ vertex. This replaces a rule of thumb on the compensator's fastest pole.
 The vertices are checked together: one batched ZOH of the stacked plants and one batched
 ``eigvals`` of the stacked loop matrices per period. A compensator that does not see ``q``
 (the prefilter) leaves ``Ad`` as a diagonal block of the loop matrix, so its states are split
-off exactly (the loop's eigenvalues are ``Ad``'s and those of the smaller rest). During the
-bisection the vertices already found unstable are tried first: one of them unstable decides
-that period without the others; a stable verdict always comes from every vertex.
+off exactly (the loop's eigenvalues are ``Ad``'s and those of the smaller rest). The
+bisection decides on the vertices found unstable so far (the suspects): one of them unstable
+decides a period; its stable end is then checked on every vertex, and a vertex unstable there
+joins the suspects and the bisection is run again. So ``dt`` is stable at every vertex and
+``first_unstable_dt`` unstable at one; the periods in between are, as before, not all checked
+(for a vertex whose radius grows with the period, the same bisection as one that checks every
+vertex at every step).
 """
 
 from __future__ import annotations
@@ -447,38 +451,34 @@ def _largest(loops: Sequence[TorqueLoop], spec: Any, settings: SampledSettings) 
     grid = settings.grid
     stack = _LoopStack.of(loops)
     limit = 1.0 - settings.radius_margin
-    suspects: list[int] = []  # vertices found unstable at some period: tried first
+    suspects: list[int] = []  # vertices found unstable at some period
 
-    def check(dt: float) -> tuple[bool, float, int]:
-        """``(stable, largest radius, worst vertex)`` at ``dt``; an unstable suspect decides
-        without the other vertices (largest radius then ``nan``)."""
-        disc = discretize(spec, dt, method=settings.method)
-        if suspects:
-            idx = np.asarray(suspects)
-            r = _radii(stack, disc, settings.delay, idx)
-            if r.max() >= limit:
-                return False, float("nan"), int(idx[_argmax(r)])
-        r = _radii(stack, disc, settings.delay)
+    def full(dt: float) -> tuple[bool, float, int]:
+        """``(stable, largest radius, worst vertex)`` at ``dt`` over every vertex."""
+        r = _radii(stack, discretize(spec, dt, method=settings.method), settings.delay)
         suspects.extend(int(i) for i in np.flatnonzero(r >= limit)[:8] if int(i) not in suspects)
         return bool(r.max() < limit), float(r.max()), _argmax(r)
+
+    def suspect_stable(dt: float) -> bool:
+        disc = discretize(spec, dt, method=settings.method)
+        return bool(_radii(stack, disc, settings.delay, np.asarray(suspects)).max() < limit)
 
     radii = np.full(grid.size, np.nan)
     last_ok, first_bad, worst = float("nan"), float("inf"), -1
     for k, dt in enumerate(grid):
-        stable, radii[k], at = check(float(dt))
+        stable, radii[k], worst = full(float(dt))
         if not stable:
-            first_bad, worst = float(dt), at
+            first_bad = float(dt)
             break
         last_ok = float(dt)
     if np.isfinite(first_bad) and np.isfinite(last_ok):
-        lo, hi = last_ok, first_bad
-        for _ in range(settings.bisect_steps):
-            mid = float(np.sqrt(lo * hi))
-            stable, _, at = check(mid)
-            if stable:
-                lo = mid
-            else:
-                hi, worst = mid, at
+        while True:  # bisect on the suspects; the stable end is then checked on every vertex
+            lo, hi = last_ok, first_bad
+            for _ in range(settings.bisect_steps):
+                mid = float(np.sqrt(lo * hi))
+                lo, hi = (mid, hi) if suspect_stable(mid) else (lo, mid)
+            if lo == last_ok or full(lo)[0]:
+                break  # else a vertex unstable at lo joined the suspects: bisect again
         last_ok, first_bad = lo, hi
         # the vertex that loses stability first: the largest radius of all at first_bad
         worst = _argmax(_radii(stack, discretize(spec, hi, method=settings.method), settings.delay))
