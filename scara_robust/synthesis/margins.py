@@ -308,8 +308,9 @@ class MarginSettings:
         How many local maxima of the grid are refined (a zooming local grid in ``log ω``).
     refine_points, refine_rounds
         Points per zoom round and rounds of that refinement: the final spacing is
-        ``2 / (refine_points − 1)**refine_rounds`` of the grid step (``5e-7`` with the
-        defaults; the bounded scalar search it replaces stopped at ``1e-6`` decades).
+        ``(2 / (refine_points − 1))**refine_rounds`` of the grid step (``2.4e-4`` with the
+        defaults, ``4e-6`` decades on the default grid; the bounded scalar search it replaces
+        stopped at ``1e-6`` decades).
     tight
         The μ lower bound's phase search stops once it is within this fraction of the upper
         bound (the bracket is then closed; the first start, from the upper bound's singular
@@ -639,8 +640,8 @@ def _refine(
     neighbours and zoomed in ``refine_rounds`` rounds of ``refine_points`` evenly spaced points
     in ``log ω`` (every bracket of every column in one call of ``f`` per round), each round
     keeping one spacing either side of the best point: a local grid search whose final spacing
-    is ``2 / (refine_points − 1)**refine_rounds`` of the grid step. Never below the grid's own
-    maximum.
+    is ``(2 / (refine_points − 1))**refine_rounds`` of the grid step. Never below the grid's
+    own maximum.
     """
     values = values.reshape(omega.size, -1)
     best_w = omega[np.argmax(values, axis=0)].astype(float)
