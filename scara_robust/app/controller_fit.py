@@ -16,6 +16,7 @@ and :meth:`ControllerFit.design_record` into ``design.json`` fields of each cont
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ from ..io.files import to_plain
 from ..lti.linearize import Family, linearize_vertex
 from ..model.ctc import ComputedTorque, TrackingGains
 from ..model.robot import Robot
-from ..model.structure import coerce_compensator
+from ..model.structure import Compensator, coerce_compensator
 from ..model.uncertainty import UncertaintyBox
 from ..realtime.sampled import (
     LargestStableDt,
@@ -137,31 +138,33 @@ def fit_controllers(
     nominal = robot.plant(box)
     q0 = family.q0[0]
     jac = ComputedTorque(nominal.model, nominal.friction, gains).jacobians(q0)
-    nom_loop_AB = _nominal_closed_loop(robot, box, gains, family)
     i_nom = _nominal_index(box, family)
+    # the plants at the torque, recovered once: each compensator is then swapped in
+    plain = Compensator.without(robot.n)
+    plants = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, plain)
+        for A, B in zip(family.A, family.B, strict=True)
+    ]
+    nominal_plant = (
+        plants[i_nom]
+        if i_nom is not None
+        else mg.TorqueLoop.from_closed_loop(
+            *_nominal_closed_loop(robot, box, gains, family), jac, plain
+        )
+    )
     out = {}
     for s, res in synthesis.items():
         t0 = time.perf_counter()
         comp = coerce_compensator(res.K, robot.n, s)
-        cache: dict[bytes, Any] = {}
-        loops = [
-            mg.TorqueLoop.from_closed_loop(A, B, jac, comp, cache=cache)
-            for A, B in zip(family.A, family.B, strict=True)
-        ]
+        loops = _with_compensator(plants, comp)
         nominal_loop = (
-            loops[i_nom]
-            if i_nom is not None
-            else mg.TorqueLoop.from_closed_loop(*nom_loop_AB, jac, comp, cache=cache)
+            loops[i_nom] if i_nom is not None else _with_compensator([nominal_plant], comp)[0]
         )
         margins = mg.family_margins(loops, nominal_loop, family.params)
         t1 = time.perf_counter()
         red = reduce_compensator(comp, family, M)
         t2 = time.perf_counter()
-        rcache: dict[bytes, Any] = {}
-        rloops = [
-            mg.TorqueLoop.from_closed_loop(A, B, jac, red.compensator, cache=rcache)
-            for A, B in zip(family.A, family.B, strict=True)
-        ]
+        rloops = _with_compensator(plants, red.compensator)
         settings = SampledSettings()
         stable_dt = largest_stable_dt(rloops, red.compensator, settings)
         at_dt = None if dt is None else sampled_stability(rloops, red.compensator, dt, settings)
@@ -179,6 +182,12 @@ def fit_controllers(
             },
         )
     return out
+
+
+def _with_compensator(plants: Sequence[mg.TorqueLoop], comp: Compensator) -> list[mg.TorqueLoop]:
+    """The loops of ``plants`` closed by ``comp`` (one frequency-response cache for them all)."""
+    cache: dict[bytes, Any] = {}
+    return [dataclasses.replace(p, compensator=comp, cache=cache) for p in plants]
 
 
 def _nominal_index(box: UncertaintyBox, family: Family) -> int | None:

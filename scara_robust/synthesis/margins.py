@@ -833,10 +833,18 @@ def loop_margins(loop: TorqueLoop, settings: MarginSettings | None = None) -> Lo
     settings
         Grid and search knobs (:class:`MarginSettings`).
     """
-    settings = settings or MarginSettings()
+    return _loop_margins(loop, settings or MarginSettings())
+
+
+def _loop_margins(
+    loop: TorqueLoop, settings: MarginSettings, torque: DiskMargin | None = None
+) -> LoopMargins:
+    """:func:`loop_margins`, with the torque's disk margins when already computed (by the same
+    :func:`_disk` call)."""
     t0 = time.perf_counter()
     pole = float(np.linalg.eigvals(loop.closed_loop_matrix()).real.max())
-    torque = _disk(loop.input_loop, "torque", settings, settings.seed)
+    if torque is None:
+        torque = _disk(loop.input_loop, "torque", settings, settings.seed)
     meas = _disk(loop.output_loop, "measurement", settings, settings.seed + 1)
     t1 = time.perf_counter()
     dm, dm_w = _delay_margin(loop.input_loop, settings.grid)
@@ -1032,7 +1040,7 @@ def _family_margins(
             proven = False  # a vertex whose bound exceeds the worst lower μ is left unbracketed
             break
         heapq.heappop(heap)
-        r = _disk(loops[i].input_loop, "torque", settings, settings.seed, per_channel=False)
+        r = _disk(loops[i].input_loop, "torque", settings, settings.seed)  # as loop_margins
         results[i] = r
         best_lower_mu = max(best_lower_mu, 1.0 / r.multiloop_upper)
     low = min(r.multiloop_lower for r in results.values())
@@ -1040,8 +1048,8 @@ def _family_margins(
     # to the lowest index
     worst = min(i for i, r in results.items() if r.multiloop_lower <= low * (1.0 + 1e-9))
     return FamilyMargins(
-        nominal=loop_margins(nominal, settings),
-        worst=loop_margins(loops[worst], settings),
+        nominal=_loop_margins(nominal, settings),
+        worst=_loop_margins(loops[worst], settings, results[worst]),
         worst_index=worst,
         worst_params=np.asarray(params, dtype=float)[worst],
         loop_at_a_time_min=lat,
