@@ -353,6 +353,8 @@ def _closed_loops(
     Kq = _response((c.A, c.B_q, c.C, c.D_q), w)
     Mw = _model_response(M, w, n)
     Gv = _plant_responses(family, w) if G is None else G
+    if not (np.any(c.B_q) or np.any(c.D_q)):  # nothing fed back (the prefilter): T = G K_r
+        return np.asarray(Gv @ Kr[None], dtype=complex), Mw
     T = np.linalg.solve(np.eye(n) - Gv @ Kq[None], Gv @ Kr[None])
     return np.asarray(T, dtype=complex), Mw
 
