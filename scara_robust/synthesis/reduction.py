@@ -222,7 +222,8 @@ def _response(m: Matrices, omega: FloatArray) -> ComplexArray:
 
 def _row_peaks(F: ComplexArray) -> FloatArray:
     """``max`` over everything but the output of the norm of each output's row: ``(n,)``."""
-    out: FloatArray = np.linalg.norm(F, axis=-1).reshape(-1, F.shape[-2]).max(axis=0)
+    norms = np.sqrt((F.real**2 + F.imag**2).sum(axis=-1))
+    out: FloatArray = norms.reshape(-1, F.shape[-2]).max(axis=0)
     return out
 
 
@@ -489,8 +490,10 @@ class _Checks:
             T = _tracking_loops(K, self.structure, self.G[vertices])
             return _row_peaks(T - self.T_full[vertices])
         dT = _tracking_loops(K, self.structure, self.G) - self.T_full
-        self.hot = np.argsort(-np.linalg.norm(dT, axis=-1).max(axis=(1, 2)))[:8]
-        return _row_peaks(dT)
+        norms = np.sqrt((dT.real**2 + dT.imag**2).sum(axis=-1))  # (V, W, n): each row's norm
+        self.hot = np.argsort(-norms.max(axis=(1, 2)))[:8]
+        out: FloatArray = norms.max(axis=(0, 1))
+        return out
 
     def within(self, choice: Sequence[int], outs: NDArray[np.intp], limit: float) -> bool:
         """Whether the rows ``outs`` move by at most ``limit`` at every vertex: one of the
