@@ -23,8 +23,9 @@ closed loops of an order choice are assembled from those responses (a block-diag
 compensator's response is the sum of its blocks'), so a check solves no system with the
 compensator's states. A choice is first tried on the vertices that moved most at the last full
 check: one of them beyond the limit rejects it; it is accepted only on every vertex. The
-stability of every vertex is one batched ``eigvals`` of the stacked closed-loop matrices, and
-the reported deviation and tracking peak are recomputed from the reduced compensator itself.
+stability of every vertex is one batched ``eigvals`` of the stacked closed-loop matrices. The
+assembled choice (stability and closed-loop change) is checked, and its deviation and tracking
+peak are reported, from the reduced compensator's own response.
 """
 
 from __future__ import annotations
@@ -503,14 +504,18 @@ class _Checks:
             return False
         return bool(self.rows_of(choice)[outs].max() <= limit)
 
-    def evaluate(self, choice: Sequence[int]) -> tuple[Compensator, int, FloatArray]:
-        """The compensator of ``choice``, its number of stable vertices and its rows."""
+    def evaluate(
+        self, choice: Sequence[int], omega: FloatArray
+    ) -> tuple[Compensator, int, FloatArray, ComplexArray]:
+        """The compensator of ``choice``, its number of stable vertices, its rows and its
+        closed loops, these from the assembled compensator's own response."""
         parts = [c[k][0] for c, k in zip(self.cands, choice, strict=True)]
         red = Compensator.from_matrices(
             self.structure, *_assemble(self.blocks, parts, self.nu, self.ny)
         )
         stable = _stable_count(red, self.family, self.stability_tol)
-        return red, stable, self.rows_of(choice)
+        T = _tracking_loops(_response(_matrices(red), omega), self.structure, self.G)
+        return red, stable, _row_peaks(T - self.T_full), T
 
 
 def _reduce(
@@ -551,7 +556,7 @@ def _reduce(
             if chk.within(choice, outs, limit):
                 break
             pick[j] += 1
-    red, stable, rows = evaluate(pick)
+    red, stable, rows, T_red = evaluate(pick, w)
     while not (stable == len(family) and rows.max() <= limit):
         # together they may add up: one more state on the block of the worst row
         worst = int(np.argmax(rows))
@@ -561,10 +566,8 @@ def _reduce(
         if not growable:
             break
         pick[growable[0]] += 1
-        red, stable, rows = evaluate(pick)
-    # the figures of the result from the assembled compensator's own response
-    T_red, _ = _closed_loops(red, family, M, w, G)
-    deviation = float(_row_peaks(T_red - T_full).max())
+        red, stable, rows, T_red = evaluate(pick, w)
+    deviation = float(rows.max())
     peak = _peak(Mw[None] - T_red)
     cb, fb = _cond_and_fastest(full[0])
     ca, fa = _cond_and_fastest(red.A)
