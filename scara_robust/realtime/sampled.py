@@ -301,7 +301,7 @@ class SampledStability:
     stable
         Whether every radius is below ``1 − radius_margin``.
     worst_vertex
-        Index of the largest radius.
+        Index of the largest radius (of the lowest index among radii equal to ``1e-12``).
     compensator_radius
         Spectral radius of the discretized compensator alone.
     method, delay
@@ -400,7 +400,8 @@ class LargestStableDt:
     first_unstable_dt
         The smallest unstable period found [s] (``inf`` if none on the grid).
     worst_vertex
-        The vertex that loses stability first.
+        The vertex that loses stability first: the largest radius at ``first_unstable_dt``
+        (the lowest index among radii equal to ``1e-12``).
     grid, max_radius
         Scanned periods [s] and the largest spectral radius at each.
     method, delay

@@ -870,7 +870,7 @@ class FamilyMargins:
         :class:`LoopMargins` of the nominal plant and of the vertex with the smallest
         guaranteed multiloop disk margin at the torque input.
     worst_index
-        Index of that vertex in the family.
+        Index of that vertex in the family (the lowest among margins equal to ``1e-9``).
     worst_params
         Its parameter vector.
     loop_at_a_time_min
