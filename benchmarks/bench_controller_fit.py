@@ -47,7 +47,7 @@ def fit_inputs(levels: int) -> tuple[Any, ...]:
     real = pipeline._robustness_step
     pipeline._robustness_step = record  # type: ignore[assignment]
     try:
-        pipeline.run_design(paper.sr60_robot(), paper.table1_box(), levels=levels)
+        pipeline.run_design(paper.sr60_robot(), paper.table1_box(), levels=levels, progress=False)
     except _Stop:
         pass
     finally:
