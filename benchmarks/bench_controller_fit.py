@@ -1,8 +1,8 @@
 """Time of the controller stage of a design, ``fit_controllers`` (printed, never asserted).
 
 Target (issue 13): the stage <= 1 s for both structures of the bundled SR 60 (243 vertices) on
-the 2-core machine. The baseline is the code before issue 13 (``_fit_baseline/``: margins,
-reduction and the sampled loop vertex by vertex), timed in the same process on the same inputs,
+the 2-core machine. The baseline is the code before issue 13 (commit ``27869c5``, read from git
+by ``_git_baseline.py``: margins, reduction and the sampled loop vertex by vertex), timed in the same process on the same inputs,
 interleaved with the new code; the median of ``--repeat`` runs is shown, wall clock and process
 CPU time (the CPU time is less sensitive to other load on the machine), per structure and per
 step (margins, reduction, sampled loop) from ``ControllerFit.timings``.
@@ -29,7 +29,20 @@ from scara_robust.app import controller_fit, pipeline
 from scara_robust.cases import sr60 as paper
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _fit_baseline import controller_fit as baseline
+from _git_baseline import load_baseline
+
+#: The last commit before issue 13's controller-stage work, whose modules are the baseline.
+BASELINE_COMMIT = "27869c5"
+baseline = load_baseline(
+    BASELINE_COMMIT,
+    {
+        "scara_robust.synthesis.margins": "margins",
+        "scara_robust.synthesis.reduction": "reduction",
+        "scara_robust.realtime.sampled": "sampled",
+        "scara_robust.app.controller_fit": "controller_fit",
+    },
+    "_fit_baseline",
+).controller_fit
 
 
 class _Stop(Exception):
