@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+import slycot
 from numpy.typing import NDArray
 
 from ..errors import ParameterError, VerificationError
 from ..lti.lft import UncertainLoop
-from .hinf import hinf_norm
-from .mu import mu_upper_dg
+from .hinf import freqresp, hinf_norm, sigma_max_batch
 
 __all__ = ["WorstCaseGain", "worst_case_gain"]
 
@@ -49,8 +49,8 @@ class WorstCaseGain:
     nominal
         H∞ gain of the nominal loop.
     omega, upper_curve
-        Frequencies [rad/s] and the bound proven at each (worst frequencies are bisected, the
-        others only checked against the running peak: there the curve holds the peak).
+        Frequencies [rad/s] and the bound proven at each (tight near the peak; elsewhere the
+        bound that earlier scalings prove, at most the peak).
     timings
         Seconds per bound.
     """
@@ -90,51 +90,118 @@ def _group_matrix(loop: UncertainLoop, N: NDArray[np.complex128], g: int) -> Any
     return Ng, ch.size, nblock, itype
 
 
+Scalings = tuple[FloatArray, FloatArray]
+
+
+def _dg_scalings(S: NDArray[np.complex128], nblock: list[int], itype: list[int]) -> Scalings:
+    """``(ψ, g)`` of SLICOT ``ab13md`` on ``S``: ``Ψ = diag(ψ) = D²`` and ``G = diag(g)``, ``G``
+    zeroed on the full complex block (where it is not a valid scaling)."""
+    n = S.shape[0]
+    if len(nblock) == 1:
+        return np.ones(n), np.zeros(n)
+    _, d, g, _ = slycot.ab13md(S, np.asarray(nblock, np.int64), np.asarray(itype, np.int64))
+    d = np.asarray(d, float)
+    if not np.all(np.isfinite(d)) or np.any(d <= 0):
+        raise VerificationError("ab13md returned non-positive D scalings.")
+    g = np.asarray(g, float).copy()
+    g[n - nblock[-1] :] = 0.0
+    return d**2, g
+
+
+def _gamma_proven(M: NDArray[np.complex128], nw: int, sc: Scalings) -> float:
+    """The smallest ``γ`` that fixed scalings prove at one frequency, re-checked.
+
+    With ``Ψ = diag(ψ)``, ``G = diag(g)`` (zero on the performance block) and ``t = 1/γ²`` the
+    test ``μ(diag(I, I/γ) M) ≤ 1`` reads ``F(t) = F0 + t H ⪯ 0``, ``F0 = Mᴴ diag(ψ_w, 0) M +
+    j(G M − Mᴴ G) − Ψ``, ``H = M_eᴴ diag(ψ_e) M_e ⪰ 0``: affine in ``t``. With ``−F0 = L Lᴴ``
+    (which also proves robust stability, ``μ(M_ww) < 1``, there) the largest ``t`` is
+    ``1/λmax(L⁻¹ H L⁻ᴴ)``. ``inf`` when ``F0`` is not negative definite.
+    """
+    psi, g = sc
+    Mw, Me = M[:nw], M[nw:]
+    Mh = M.conj().T
+    F0 = Mw.conj().T @ (psi[:nw, None] * Mw) + 1j * (g[:, None] * M - Mh * g[None, :])
+    F0 = 0.5 * (F0 + F0.conj().T) - np.diag(psi)
+    H = Me.conj().T @ (psi[nw:, None] * Me)
+    try:
+        L = np.linalg.cholesky(-F0)
+    except np.linalg.LinAlgError:
+        return math.inf
+    X = np.linalg.solve(L, H)  # (scipy's complex solve_triangular is far slower here)
+    Y = np.linalg.solve(L, X.conj().T)
+    lam = float(np.linalg.eigvalsh(0.5 * (Y + Y.conj().T)).max())
+    if lam <= 0.0:
+        return 0.0
+    gamma = math.sqrt(lam) * (1.0 + 1e-6)
+    if np.linalg.eigvalsh(F0 + H / gamma**2).max() > 0.0:  # re-check in numpy
+        return math.inf
+    return gamma
+
+
 def _gamma_at(
     M: NDArray[np.complex128],
     nw: int,
     blocks: tuple[list[int], list[int]],
-    gamma0: float,
+    start: tuple[float, float],
     tol: float,
-) -> float:
-    """Smallest ``γ >= gamma0`` (to ``tol``) with ``μ(diag(I, I/γ) M) ≤ 1``."""
+    pool: list[Scalings],
+) -> tuple[float, Scalings | None]:
+    """A proven ``γ`` at one frequency and the scalings proving it.
 
-    def ok(gamma: float) -> bool:
+    ``start = (peak, γ0)``: scalings already found (``pool``, newest first) are tried in numpy
+    and accepted when they prove ``γ ≤ peak`` (the running peak; this frequency does not raise
+    it). Otherwise ``ab13md`` at ``γ0`` and then at the ``γ`` its scalings prove, until that
+    ``γ`` moves by less than ``tol`` (relative) or falls below the peak; the smallest ``γ``
+    proven is returned (``inf``: nothing proven, not even robust stability).
+    """
+    peak, gamma = start
+    best, best_sc = math.inf, None
+    for sc in pool[::-1]:
+        gk = _gamma_proven(M, nw, sc)
+        if gk < best:
+            best, best_sc = gk, sc
+        if best <= peak:
+            return best, best_sc
+    gamma = max(gamma, peak, 1e-9)
+    for _ in range(40):
         S = M.copy()
         S[nw:] /= gamma
-        return mu_upper_dg(S, *blocks) <= 1.0
-
-    if ok(gamma0):
-        return gamma0
-    lo, hi = gamma0, max(2.0 * gamma0, 1e-6)
-    while not ok(hi):
-        lo, hi = hi, 2.0 * hi
-        if hi > 1e8:
-            return math.inf
-    while hi - lo > tol * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+        sc = _dg_scalings(S, *blocks)
+        gk = _gamma_proven(M, nw, sc)
+        if gk < best:
+            best, best_sc = gk, sc
+        if best <= peak or (math.isfinite(gk) and abs(gk - gamma) <= tol * gamma):
+            break
+        gamma = gk if math.isfinite(gk) else 4.0 * gamma
+        if gamma > 1e8:
+            break
+    return best, best_sc
 
 
-def _upper(loop: UncertainLoop, omega: FloatArray, tol: float) -> tuple[float, float, FloatArray]:
+def _upper(
+    loop: UncertainLoop, omega: FloatArray, tol: float, order: NDArray[np.complex128]
+) -> tuple[float, float, FloatArray]:
+    """The frequency-wise bound: per group, frequencies in decreasing gain of the group's
+    joints in ``order`` (the frequency response of the worst loop found, a lower estimate),
+    each proven by earlier scalings when they suffice."""
     N = loop.transfer(omega)
-    nz = loop.n_channels
-    n = len(loop.joint_names)
-    nominal = np.linalg.norm(N[:, nz + n :, nz:], ord=2, axis=(1, 2))
     curve = np.zeros(omega.size)
     best, w_best = 0.0, math.nan
     for g in range(len(loop.groups)):
         Ng, nw, nb, it = _group_matrix(loop, N, g)
-        rs = max(mu_upper_dg(Ng[k, :nw, :nw]) for k in range(omega.size)) if nw else 0.0
-        if rs >= 1.0:
-            return math.inf, math.nan, np.full(omega.size, np.inf)
+        pool: list[Scalings] = []
         peak = 0.0
-        for k in np.argsort(-nominal):
-            gk = _gamma_at(Ng[k], nw, (nb, it), max(peak, 1e-9), tol)
+        joints = np.asarray(loop.groups[g], dtype=np.intp)
+        low = sigma_max_batch(order[:, joints][:, :, joints])
+        for k in np.argsort(-low):
+            gk, sc = _gamma_at(Ng[k], nw, (nb, it), (peak, float(low[k])), tol, pool)
+            if not math.isfinite(gk):
+                return math.inf, math.nan, np.full(omega.size, np.inf)
+            if sc is not None and all(sc is not p for p in pool):
+                pool.append(sc)
+                del pool[:-4]
             curve[k] = max(curve[k], gk)
-            if gk > peak:
-                peak = gk
+            peak = max(peak, gk)
             if gk > best:
                 best, w_best = gk, float(omega[k])
     return best, w_best, curve
@@ -197,7 +264,7 @@ def worst_case_gain(
     omega
         Frequency grid of the upper bound [rad/s] (default ``geomspace(1e-2, 1e3, 41)``).
     tol
-        Relative tolerance of the bisections on ``γ``.
+        Relative change of ``γ`` at which the ``ab13md`` iteration at one frequency stops.
     n_random, seed, maxfev
         Random points beside the corners, their seed, and the local search's evaluations.
 
@@ -206,18 +273,18 @@ def worst_case_gain(
     VerificationError
         The bounds contradict each other, or a loop in the box is unstable.
     """
-    _n_out(loop)
+    n = _n_out(loop)
     w = np.geomspace(1e-2, 1e3, 41) if omega is None else np.sort(np.asarray(omega, float))
     t0 = time.perf_counter()
     lower, delta = _lower(loop, n_random, seed, maxfev)
     t1 = time.perf_counter()
-    upper, w_peak, curve = _upper(loop, w, tol)
+    A, B, C, D = loop.sample(delta)
+    w_worst = _peak_frequency(A, B, C, D, n)
+    if omega is None and 0.0 < w_worst < math.inf:  # the worst loop's own peak joins the grid
+        w = np.unique(np.append(w, w_worst))
+    order = freqresp(A, B, C[n:], D[n:], w)
+    upper, w_peak, curve = _upper(loop, w, tol, order)
     t2 = time.perf_counter()
-    if upper < lower and omega is None:
-        # the grid missed the worst loop's peak: add it and bound again
-        A, B, C, D = loop.sample(delta)
-        w = np.unique(np.append(w, _peak_frequency(A, B, C, D, len(loop.joint_names))))
-        upper, w_peak, curve = _upper(loop, w, tol)
     if upper < lower * (1 - 1e-3):
         raise VerificationError(
             f"worst-case gain: upper bound {upper:.6g} below a realized gain {lower:.6g}; "
