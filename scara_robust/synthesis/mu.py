@@ -285,6 +285,9 @@ def _clarabel_solve(
     settings.max_threads = 1
     settings.chordal_decomposition_enable = False
     settings.presolve_enable = False
+    # Clarabel's Ruiz equilibration of this dense LMI costs iterations and ends feasible
+    # problems near the margin in NumericalError (SR 60 two-dof: 1.7048 instead of 1.7315)
+    settings.equilibrate_enable = False
     nvar = q.size
     P = sp.csc_matrix((nvar, nvar))
     solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, cones, settings)
