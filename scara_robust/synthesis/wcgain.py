@@ -218,7 +218,32 @@ def _hinf(loop: UncertainLoop, delta: FloatArray) -> float:
     return float(hinf_norm(A, B, C[n:], D[n:])[0])
 
 
-def _lower(loop: UncertainLoop, n_random: int, seed: int, maxfev: int) -> tuple[float, FloatArray]:
+def _grid_gain(loop: UncertainLoop, delta: FloatArray, omega: FloatArray) -> float:
+    """Largest ``σ̄`` of ``r -> e`` over ``omega`` at ``δ`` (``inf`` where the loop is unstable
+    or not well posed): from the modal form (one eigendecomposition, then ``O(n)`` per
+    frequency) when its eigenvectors are well conditioned. Ranks and steers the search only:
+    the gains reported are ``ab13dd``'s."""
+    n = len(loop.joint_names)
+    try:
+        A, B, C, D = loop.sample(delta)
+    except ParameterError:
+        return math.inf
+    lam, V = np.linalg.eig(A)
+    if lam.real.max() >= 0:
+        return math.inf
+    if np.linalg.cond(V) > 1e8:
+        return float(sigma_max_batch(freqresp(A, B, C[n:], D[n:], omega)).max())
+    CV, VB = C[n:] @ V, np.linalg.solve(V, B)
+    F = (CV[None] / (1j * omega[:, None, None] - lam[None, None, :])) @ VB[None] + D[n:][None]
+    return float(sigma_max_batch(F).max())
+
+
+def _lower(
+    loop: UncertainLoop, n_random: int, seed: int, maxfev: int, n_exact: int = 3
+) -> tuple[float, FloatArray]:
+    """The corners and random points ranked by their gain on a frequency grid, the ``n_exact``
+    best measured with ``ab13dd``, a bounded Nelder–Mead from the worst on the gain over a
+    band about its peak, and the result measured with ``ab13dd`` again."""
     P = len(loop.parameters)
     scaled = np.array([p.scaled for p in loop.parameters])
     if not scaled.all():
@@ -226,15 +251,23 @@ def _lower(loop: UncertainLoop, n_random: int, seed: int, maxfev: int) -> tuple[
     corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * P, indexing="ij")).reshape(P, -1).T
     rng = np.random.default_rng(seed)
     pts = np.vstack([corners, rng.uniform(-1.0, 1.0, (n_random, P))])
-    gains = np.array([_hinf(loop, d) for d in pts])
-    if np.isinf(gains).any():
-        i = int(np.argmax(np.isinf(gains)))
+    alpha = loop.max_real_poles(pts)[0]
+    if np.any(alpha >= 0):
+        i = int(np.argmax(alpha >= 0))
         raise VerificationError(
             f"a loop in the box is unstable at {loop.physical(pts[i])}: no finite worst-case gain."
         )
-    i = int(np.argmax(gains))
+    grid = np.geomspace(1e-2, 1e3, 80)
+    estimate = np.array([_grid_gain(loop, d, grid) for d in pts])
+    top = np.argsort(-estimate)[:n_exact]
+    exact = np.array([_hinf(loop, pts[i]) for i in top])
+    i = int(top[int(np.argmax(exact))])
+    g_i = float(exact.max())
+    A, B, C, D = loop.sample(pts[i])
+    w_peak = _peak_frequency(A, B, C, D, len(loop.joint_names))
+    band = w_peak * np.geomspace(0.5, 2.0, 25) if 0 < w_peak < math.inf else grid
     res = scipy.optimize.minimize(
-        lambda d: -_hinf(loop, np.clip(d, -1.0, 1.0)),
+        lambda d: -_grid_gain(loop, np.clip(d, -1.0, 1.0), band),
         pts[i],
         method="Nelder-Mead",
         bounds=[(-1.0, 1.0)] * P,
@@ -242,7 +275,7 @@ def _lower(loop: UncertainLoop, n_random: int, seed: int, maxfev: int) -> tuple[
     )
     x = np.clip(np.asarray(res.x, float), -1.0, 1.0)
     g = _hinf(loop, x)
-    return (g, x) if g > gains[i] else (float(gains[i]), pts[i])
+    return (g, x) if g > g_i else (g_i, pts[i])
 
 
 def worst_case_gain(
