@@ -7,6 +7,7 @@ Interconnection convention (public contract): ``K`` has inputs ``r1..rn`` (prefi
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -219,6 +220,38 @@ def _mu_upper(Z: NDArray[np.complex128], nblock: Array, itype: Array) -> float:
     return float(bound)
 
 
+def _two_block_mu(Z: NDArray[np.complex128], n: int, iters: int = 60) -> Array:
+    """μ upper bound of every matrix of a stack ``(k, N, N)`` for two full complex blocks
+    (sizes ``n`` and ``N - n``): ``min_d σ̄(diag(d I, I) Z diag(I/d, I))``.
+
+    ``log σ̄`` of a D-scaled matrix is convex in ``log d`` (Sezginer and Overton), so a
+    golden-section search over ``log d`` in ``[-14, 14]`` (all frequencies at once) converges to
+    the minimum; every value is the ``σ̄`` of a scaled matrix, hence an upper bound, and never
+    above ``σ̄(Z)`` (``d = 1``).
+    """
+
+    def f(x: Array) -> Array:
+        S = Z.copy()
+        d = np.exp(x)[:, None, None]
+        S[:, :n, n:] *= d
+        S[:, n:, :n] /= d
+        return sigma_max_batch(S)
+
+    r = 0.5 * (math.sqrt(5.0) - 1.0)
+    a, b = np.full(Z.shape[0], -14.0), np.full(Z.shape[0], 14.0)
+    c, e = b - r * (b - a), a + r * (b - a)
+    fc, fe = f(c), f(e)
+    for _ in range(iters):
+        left = fc <= fe  # the minimum lies in [a, e], else in [c, b]
+        a, b = np.where(left, a, c), np.where(left, e, b)
+        keep, f_keep = np.where(left, c, e), np.where(left, fc, fe)
+        new = np.where(left, b - r * (b - a), a + r * (b - a))
+        f_new = f(new)
+        c, fc = np.where(left, new, keep), np.where(left, f_new, f_keep)
+        e, fe = np.where(left, keep, new), np.where(left, f_keep, f_new)
+    return np.asarray(np.minimum(np.minimum(fc, fe), sigma_max_batch(Z)), float)
+
+
 def mu_analysis(
     result: SynthesisResult,
     *,
@@ -252,19 +285,23 @@ def mu_analysis(
     Acl, Bcl, Ccl, Dcl = closed_loop(
         _ss_arrays(result.plant), (result.A, result.B, result.C, result.D), nmeas, n
     )
+    # a diagonal similarity by powers of 2 (exact): without it the LU of (jω - A) of a
+    # compensator with entries over 60 decades is ~200x slower (SR 60 two-dof)
+    _, (sc, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
+    Acl, Bcl, Ccl = Acl * sc[None, :] / sc[:, None], Bcl / sc[:, None], Ccl * sc[None, :]
     N = freqresp(Acl, Bcl, Ccl, Dcl, w)  # (k, n + 2n, n + n_perf_in)
     n_perf = max(N.shape[1], N.shape[2]) - n  # square performance block (zero padding)
     Z = np.zeros((w.size, n + n_perf, n + n_perf), complex)
     Z[:, : N.shape[1], : N.shape[2]] = N
     if unc == "full":
         rs = sigma_max_batch(N[:, :n, :n])
-        nb, it = np.array([n, n_perf]), np.array([2, 2])
+        rp = _two_block_mu(Z, n)
     else:
         nb_rs, it_rs = np.ones(n, int), 2 * np.ones(n, int)
         rs = np.array([_mu_upper(N[k, :n, :n], nb_rs, it_rs) for k in range(w.size)])
         nb = np.concatenate([np.ones(n, int), [n_perf]])
         it = 2 * np.ones(n + 1, int)
-    rp = np.array([_mu_upper(Z[k], nb, it) for k in range(w.size)])
+        rp = np.array([_mu_upper(Z[k], nb, it) for k in range(w.size)])
     ks, kp = int(np.argmax(rs)), int(np.argmax(rp))
     return MuResult(
         omega=w,
