@@ -171,6 +171,22 @@ def _realify(H: ComplexArray) -> FloatArray:
     return np.block([[H.real, -H.imag], [H.imag, H.real]])
 
 
+def _realify_stack(H: ComplexArray) -> FloatArray:
+    """:func:`_realify` of every matrix of a stack ``(k, n, n)``."""
+    top = np.concatenate([H.real, -H.imag], axis=2)
+    return np.concatenate([top, np.concatenate([H.imag, H.real], axis=2)], axis=1)
+
+
+def _svec_stack(S: FloatArray) -> FloatArray:
+    """:func:`_svec` of every matrix of a stack ``(k, m, m)``: shape ``(k, m (m + 1) / 2)``."""
+    m = S.shape[1]
+    iu = np.triu_indices(m)
+    order = np.lexsort((iu[0], iu[1]))
+    rows, cols = iu[0][order], iu[1][order]
+    w = np.where(rows == cols, 1.0, math.sqrt(2.0))
+    return np.asarray(S[:, rows, cols] * w[None], float)
+
+
 def _hermitian_basis(idx: NDArray[np.intp], n: int) -> list[ComplexArray]:
     """A real basis of the Hermitian matrices supported on ``idx x idx``."""
     out = []
@@ -240,11 +256,12 @@ def _lmi_solve(
         ) from exc
     n = cache["n"]
     weight = np.where(cache["scaled"], tau, 1.0)
-    basis = [E for Bs in cache["D"] for E in Bs]
+    basis = cache.setdefault("basis", np.array([E for Bs in cache["D"] for E in Bs]))
     nb = len(basis)
-    cols = [_svec(_realify(weight[:, None] * E - M.conj().T @ E @ M)) for E in basis]
-    cols += [_svec(_realify(-1j * (E @ M - M.conj().T @ E))) for E in basis]
-    rows_a = [-np.column_stack(cols)]
+    Mh = M.conj().T
+    lhs_d = weight[None, :, None] * basis - Mh[None] @ basis @ M[None]
+    lhs_g = -1j * (basis @ M[None] - Mh[None] @ basis)
+    rows_a = [-_svec_stack(_realify_stack(np.concatenate([lhs_d, lhs_g]))).T]
     rows_b = [_svec(_realify(-cache["margin"] * np.eye(n, dtype=complex)))]
     cones = [clarabel.PSDTriangleConeT(2 * n)]
     col = 0
@@ -259,8 +276,8 @@ def _lmi_solve(
     x = _clarabel_solve(np.vstack(rows_a), np.concatenate(rows_b), cones, np.zeros(2 * nb))
     if x is None:
         return None
-    D = sum((x[k] * basis[k] for k in range(nb)), np.zeros((n, n), complex))
-    G = sum((x[nb + k] * basis[k] for k in range(nb)), np.zeros((n, n), complex))
+    D = np.tensordot(x[:nb], basis, axes=1)
+    G = np.tensordot(x[nb:], basis, axes=1)
     return D, G
 
 
