@@ -497,17 +497,27 @@ def _have_clarabel() -> bool:
 
 
 def _lmi_step(
-    state: dict[str, Any], M: ComplexArray, dg: tuple[ComplexArray, ComplexArray] | None
+    state: dict[str, Any],
+    M: ComplexArray,
+    dg: tuple[ComplexArray, ComplexArray] | None,
+    prev: tuple[ComplexArray, ComplexArray] | None = None,
 ) -> tuple[float, tuple[ComplexArray, ComplexArray] | None, bool]:
     """Prove the current margin at one frequency: ``(k, D–G used, whether k was lowered)``.
 
-    Scalings already found (``dg``, then the last few solved) are tried first in numpy; an LMI
-    is solved only when none of them proves the margin here.
+    Scalings already found are tried first in numpy: ``dg`` (the neighbour's), their linear
+    extrapolation from ``prev`` (the neighbour's neighbour: scalings vary smoothly along a
+    log-spaced grid), then the last few solved; an LMI is solved only when none of them proves
+    the margin here.
     """
     cache, k_cur = state["cache"], state["k"]
     tau = 1.0 / k_cur**2
     pool = state.setdefault("pool", [])
-    for cand in ([dg] if dg is not None else []) + pool[::-1]:
+    cands = [dg] if dg is not None else []
+    if dg is not None and prev is not None:
+        cands += [
+            (dg[0] + a * (dg[0] - prev[0]), dg[1] + a * (dg[1] - prev[1])) for a in (1.0, 0.5)
+        ]
+    for cand in cands + pool[::-1]:
         if dg_proves(cache, M, tau, cand):
             return k_cur, cand, False
     state["solves"] = state.get("solves", 0) + 1
@@ -551,9 +561,11 @@ def _lmi_sweep(
     ks = np.full(grid.size, state["k"])
     bind, dg0 = i0, cache.get("last")
     for step in (1, -1):
-        dg, i = dg0, i0 + step
+        dg, prev, i = dg0, None, i0 + step
         while 0 <= i < grid.size:
-            ks[i], dg, lowered = _lmi_step(state, Ms[i], dg)
+            prev_i = dg
+            ks[i], dg, lowered = _lmi_step(state, Ms[i], dg, prev)
+            prev = prev_i
             bind = i if lowered else bind
             i += step
     w_all, k_all = list(grid), list(ks)
