@@ -539,9 +539,10 @@ def _lmi_sweep(
     loop: UncertainLoop, g: int, grid: FloatArray, start: tuple[float, float], settings: MuSettings
 ) -> tuple[FloatArray, FloatArray, float]:
     """The LMI margin over the grid: a bisection at ``start = (ω, k upper bound)`` (the ray's
-    crossing), then outward, each frequency proven by its neighbour's D, G when they suffice
-    (numpy check), else by a new LMI at the current margin, else by a bisection that lowers it;
-    then log-midpoints around the binding frequency.
+    crossing), then ω = ∞, the grid from its top down to the start and from the start down,
+    and ω = 0, each frequency proven by its neighbour's D, G (or their extrapolation) when
+    they suffice (numpy check), else by a new LMI at the current margin, else by a bisection
+    that lowers it; then log-midpoints around the binding frequency.
 
     Lowering ``k`` only enlarges the LMI's right-hand side, so every frequency proven earlier
     stays proven; ``k`` per frequency is the margin proven there (a lower bound).
@@ -560,22 +561,23 @@ def _lmi_sweep(
     )
     ks = np.full(grid.size, state["k"])
     bind, dg0 = i0, cache.get("last")
-    for step in (1, -1):
-        dg, prev, i = dg0, None, i0 + step
-        while 0 <= i < grid.size:
+    w_peak = float(grid[i0])
+    # ω = ∞ first (well-posedness: poles through infinity): its D, G start the sweep down from
+    # the top of the grid, where M(jω) approaches Dzw
+    k_inf, dg_inf, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)].astype(complex), dg0)
+    w_peak = math.inf if low_inf else w_peak
+    for indices, dg in ((range(grid.size - 1, i0, -1), dg_inf), (range(i0 - 1, -1, -1), dg0)):
+        prev = None
+        for i in indices:
             prev_i = dg
             ks[i], dg, lowered = _lmi_step(state, Ms[i], dg, prev)
             prev = prev_i
-            bind = i if lowered else bind
-            i += step
-    w_all, k_all = list(grid), list(ks)
-    k0, _, low0 = _lmi_step(state, loop.freqresp([0.0])[0][np.ix_(idx, idx)], dg0)
-    w_all.append(0.0)  # the static gain: real-pole crossings
-    k_all.append(k0)
-    k_inf, _, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)].astype(complex), dg0)
-    w_all.append(math.inf)  # well-posedness: poles through infinity
-    k_all.append(k_inf)
-    w_peak = math.inf if low_inf else (0.0 if low0 else float(grid[bind]))
+            if lowered:
+                bind, w_peak = i, float(grid[i])
+    k0, _, low0 = _lmi_step(state, loop.freqresp([0.0])[0][np.ix_(idx, idx)], dg)
+    w_peak = 0.0 if low0 else w_peak
+    w_all = [*grid, 0.0, math.inf]  # the static gain: real-pole crossings
+    k_all = [*ks, k0, k_inf]
     left, right = grid[max(bind - 1, 0)], grid[min(bind + 1, grid.size - 1)]
     for _ in range(2 * settings.refine_peaks if 0 < w_peak < math.inf else 0):
         wb = w_peak
