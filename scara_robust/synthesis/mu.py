@@ -339,20 +339,23 @@ def skewed_margin_lmi(
     k_tol: float = 1e-4,
     margin: float = 1e-7,
     cache: dict[str, Any] | None = None,
+    hint_infeasible: bool = False,
 ) -> float:
     """Largest ``k`` the D–G LMI proves at one frequency: ``det(I − M Δ) ≠ 0`` for every
     ``Δ = diag(δ_p)`` with ``|δ| ≤ k`` on scaled channels and ``|δ| ≤ 1`` on the others.
 
     A verified lower bound of the skewed margin at this frequency (``inf`` when ``M`` = 0 on the
     scaled part). ``k_hint``: when the LMI is feasible there, it is returned at once (a sweep only
-    needs the frequencies that lower the margin).
+    needs the frequencies that lower the margin); ``hint_infeasible``: the hint is not tried
+    (a destabilizing scale at its crossing frequency: the LMI cannot prove it there), the search
+    starts just below it.
     """
     c = cache if cache is not None else _lmi_cache(channel_param, scaled, margin)
 
     def ok(k: float) -> bool:
         return _lmi_feasible(c, M, 1.0 / k**2)
 
-    if k_hint is not None and ok(k_hint):
+    if k_hint is not None and not hint_infeasible and ok(k_hint):
         return k_hint
     hi = k_hint if k_hint is not None else 1.0
     lo = 0.0
@@ -362,7 +365,7 @@ def skewed_margin_lmi(
             if hi > 1e6:
                 return math.inf
     if lo == 0.0:  # a lower bracket close below hi first: the margin rarely drops far
-        for f in (0.99, 0.95, 0.8, 0.5, 0.2, 0.05):
+        for f in (0.999, 0.99, 0.95, 0.8, 0.5, 0.2, 0.05):
             if ok(f * hi):
                 lo = f * hi
                 break
@@ -556,8 +559,9 @@ def _lmi_sweep(
     Ms = loop.freqresp(grid)[:, idx][:, :, idx]
     i0 = int(np.searchsorted(grid, start[0]))
     hint = start[1] if math.isfinite(start[1]) else None
+    # the hint is a destabilizing scale with its crossing here: not worth a solve
     state["k"] = skewed_margin_lmi(
-        Ms[i0], cp_, scaled, k_hint=hint, k_tol=settings.k_tol, cache=cache
+        Ms[i0], cp_, scaled, k_hint=hint, k_tol=settings.k_tol, cache=cache, hint_infeasible=True
     )
     ks = np.full(grid.size, state["k"])
     bind, dg0 = i0, cache.get("last")
