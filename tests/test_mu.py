@@ -168,3 +168,17 @@ def test_sr60_frozen_computed_torque_bracket(sr60, box):
 def test_settings_are_checked():
     with pytest.raises(ParameterError, match="omega"):
         _ = mu.MuSettings(omega=(-1.0, 2.0)).grid
+
+
+@pytest.mark.parametrize("hint", [3.0, 3.3, 5.0])
+def test_lmi_bisection_from_below_a_destabilizing_hint(hint):
+    """At the crossing frequency of the damping loss (ω = sqrt(k0), exact margin c0/wc = 3,
+    stiffness fixed) the search that skips the hint itself still ends within its tolerance
+    below the exact margin, never above it."""
+    loop = _oscillator(0.75, 0.25, 3.0, 2.0, scaled_k=False)
+    M = loop.freqresp([math.sqrt(3.0)])[0]
+    scaled = np.array([True, False])
+    k = mu.skewed_margin_lmi(
+        M, loop.channel_param, scaled, k_hint=hint, k_tol=1e-4, hint_infeasible=True
+    )
+    assert 3.0 * (1 - 2e-3) <= k <= 3.0 * (1 + 1e-6)
