@@ -123,6 +123,10 @@ def test_sr60_default_design_reference_figures(sr60):
     assert 1 / groups[("joint3",)].k_lower == pytest.approx(0.213, rel=0.03)
     assert certs.worst_case_gain["two-dof"].lower == pytest.approx(0.172, rel=0.03)
     assert certs.worst_case_gain["without"].lower == pytest.approx(1.61, rel=0.03)
+    # the frequency-wise bound meets the realized gain (the worst loop's peak is on its grid)
+    for s, tight in (("without", 1e-3), ("prefilter", 1e-3), ("two-dof", 0.02)):
+        g = certs.worst_case_gain[s]
+        assert g.lower <= g.upper <= g.lower * (1 + tight)
     assert all(v.passed for v in design.verifications if v.name.startswith("certificate"))
     # frozen joint-2 sweep: the μ peak stays within the measured 0.540-0.575
     K = design.synthesis["two-dof"].K
@@ -138,6 +142,9 @@ def test_sr60_default_design_reference_figures(sr60):
     c = over.certificates["two-dof"]
     assert over.configuration and c.passed
     assert "joint2" in c.configuration_range and c.k_lower >= 1.5
+    # measured 1.7311 against the destabilizing 1.7424 (1.7048 while Clarabel's equilibration
+    # ended feasible LMIs near the margin in NumericalError)
+    assert 1.72 <= c.k_lower <= c.k_upper
     assert c.k_lower <= two.k_lower * (1 + 1e-9)  # more configurations cannot widen it
 
 
