@@ -538,6 +538,20 @@ def _lmi_step(
     return k, cache.get("last"), True
 
 
+def _interpolated(used: dict[float, Any], w: float) -> tuple[ComplexArray, ComplexArray] | None:
+    """The D, G of the nearest proven frequencies on either side of ``w``, interpolated
+    linearly in ``log ω`` (a candidate for the numpy check; ``None`` without both sides)."""
+    below = [v for v in used if 0 < v < w and used[v] is not None]
+    above = [v for v in used if w < v < math.inf and used[v] is not None]
+    if not below or not above:
+        side = below or above
+        return used[min(side, key=lambda v: abs(math.log(v / w)))] if side else None
+    lo, hi = max(below), min(above)
+    t = math.log(w / lo) / math.log(hi / lo)
+    (D0, G0), (D1, G1) = used[lo], used[hi]
+    return (1 - t) * D0 + t * D1, (1 - t) * G0 + t * G1
+
+
 def _lmi_sweep(
     loop: UncertainLoop, g: int, grid: FloatArray, start: tuple[float, float], settings: MuSettings
 ) -> tuple[FloatArray, FloatArray, float]:
@@ -545,7 +559,8 @@ def _lmi_sweep(
     crossing), then ω = ∞, the grid from its top down to the start and from the start down,
     and ω = 0, each frequency proven by its neighbour's D, G (or their extrapolation) when
     they suffice (numpy check), else by a new LMI at the current margin, else by a bisection
-    that lowers it; then log-midpoints around the binding frequency.
+    that lowers it; then log-midpoints around the binding frequency (first tried with the D, G
+    of the proven frequencies on either side, interpolated).
 
     Lowering ``k`` only enlarges the LMI's right-hand side, so every frequency proven earlier
     stays proven; ``k`` per frequency is the margin proven there (a lower bound).
@@ -570,11 +585,13 @@ def _lmi_sweep(
     # the top of the grid, where M(jω) approaches Dzw
     k_inf, dg_inf, low_inf = _lmi_step(state, loop.Dzw[np.ix_(idx, idx)].astype(complex), dg0)
     w_peak = math.inf if low_inf else w_peak
+    used: dict[float, Any] = {float(grid[i0]): dg0}  # frequency -> the D, G proving it
     for indices, dg in ((range(grid.size - 1, i0, -1), dg_inf), (range(i0 - 1, -1, -1), dg0)):
         prev = None
         for i in indices:
             prev_i = dg
             ks[i], dg, lowered = _lmi_step(state, Ms[i], dg, prev)
+            used[float(grid[i])] = dg
             prev = prev_i
             if lowered:
                 bind, w_peak = i, float(grid[i])
@@ -586,7 +603,8 @@ def _lmi_sweep(
     for _ in range(2 * settings.refine_peaks if 0 < w_peak < math.inf else 0):
         wb = w_peak
         for w in (math.sqrt(left * wb), math.sqrt(wb * right)):
-            k, _, lowered = _lmi_step(state, loop.freqresp([w])[0][np.ix_(idx, idx)], dg0)
+            M = loop.freqresp([w])[0][np.ix_(idx, idx)]
+            k, used[w], lowered = _lmi_step(state, M, _interpolated(used, w) or dg0)
             w_all.append(w)
             k_all.append(k)
             if lowered:
