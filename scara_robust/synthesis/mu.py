@@ -241,6 +241,22 @@ def dg_proves(
     return bool(np.linalg.eigvalsh(_lmi_q(cache, M, tau, D, G)).min() >= 0.0)
 
 
+def _lmi_static(cache: dict[str, Any], clarabel: Any) -> tuple[list[Any], list[Any], list[Any]]:
+    """The rows, right-hand sides and cones of ``D_b ⪰ I`` per repeated block."""
+    nb = sum(len(Bs) for Bs in cache["D"])
+    n = cache["n"]
+    rows_a, rows_b, cones, col = [], [], [], 0
+    for idx, Bs in zip(cache["blocks"], cache["D"], strict=True):
+        sub = np.ix_(np.r_[idx, idx + n], np.r_[idx, idx + n])
+        Ablk = np.zeros((len(idx) * (2 * len(idx) + 1), 2 * nb))
+        Ablk[:, col : col + len(Bs)] = -np.column_stack([_svec(_realify(E)[sub]) for E in Bs])
+        rows_a.append(Ablk)
+        rows_b.append(-_svec(np.eye(2 * len(idx))))
+        cones.append(clarabel.PSDTriangleConeT(2 * len(idx)))
+        col += len(Bs)
+    return rows_a, rows_b, cones
+
+
 def _lmi_solve(
     cache: dict[str, Any], M: ComplexArray, tau: float
 ) -> tuple[ComplexArray, ComplexArray] | None:
@@ -262,22 +278,17 @@ def _lmi_solve(
     lhs_d = weight[None, :, None] * basis - Mh[None] @ basis @ M[None]
     lhs_g = -1j * (basis @ M[None] - Mh[None] @ basis)
     rows_a = [-_svec_stack(_realify_stack(np.concatenate([lhs_d, lhs_g]))).T]
-    rows_b = [_svec(_realify(-cache["margin"] * np.eye(n, dtype=complex)))]
-    cones = [clarabel.PSDTriangleConeT(2 * n)]
-    col = 0
-    for idx, Bs in zip(cache["blocks"], cache["D"], strict=True):
-        sub = np.ix_(np.r_[idx, idx + n], np.r_[idx, idx + n])
-        Ablk = np.zeros((len(idx) * (2 * len(idx) + 1), 2 * nb))
-        Ablk[:, col : col + len(Bs)] = -np.column_stack([_svec(_realify(E)[sub]) for E in Bs])
-        rows_a.append(Ablk)
-        rows_b.append(-_svec(np.eye(2 * len(idx))))
-        cones.append(clarabel.PSDTriangleConeT(2 * len(idx)))
-        col += len(Bs)
+    static = cache.get("static")
+    if static is None:  # the D_b ⪰ I rows and cones do not depend on M or τ
+        static = cache["static"] = _lmi_static(cache, clarabel)
+    rows_a += static[0]
+    rows_b = [_svec(_realify(-cache["margin"] * np.eye(n, dtype=complex))), *static[1]]
+    cones = [clarabel.PSDTriangleConeT(2 * n), *static[2]]
     x = _clarabel_solve(np.vstack(rows_a), np.concatenate(rows_b), cones, np.zeros(2 * nb))
     if x is None:
         return None
-    D = np.tensordot(x[:nb], basis, axes=1)
-    G = np.tensordot(x[nb:], basis, axes=1)
+    D = np.einsum("k,kij->ij", x[:nb], basis)
+    G = np.einsum("k,kij->ij", x[nb:], basis)
     return D, G
 
 
