@@ -6,9 +6,10 @@
   ``ab13md`` per decoupled joint group, re-checked on its D, G, and a bisection on ``γ``. The
   peak over the grid (worst frequencies first, one test per frequency once the peak is known)
   is the bound. Frozen configuration ``q0``.
-* **Lower bound**: the H∞ norm (SLICOT ``ab13dd``) of concrete loops at the box corners and
-  random points, refined by a bounded local search from the worst: a real parameter with that
-  gain.
+* **Lower bound**: the H∞ norm (SLICOT ``ab13dd``) of concrete loops: the box corners and
+  random points ranked by their gain on a frequency grid, the best few measured with
+  ``ab13dd``, refined by a bounded local search from the worst (measured again): a real
+  parameter with that gain.
 """
 
 from __future__ import annotations
