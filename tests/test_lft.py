@@ -143,3 +143,23 @@ def test_bad_inputs(sr60, box):
         lft.configuration_range(sr60, 1, (1.0, -1.0))
     assert lft.configuration_range(sr60, 1) == pytest.approx((-2.618, 2.618))
     assert math.isfinite(loop.form.residual)
+
+
+def test_state_blocks_are_never_coupled_and_the_poles_are_the_blocks(sr60, box):
+    """The closed-loop matrix at any δ is block diagonal over ``state_blocks`` (exact zeros),
+    and the batched largest pole equals the one of the whole matrix's eigenvalues."""
+    loop = lft.uncertain_loop(sr60, box, configuration=True)
+    blocks = loop.state_blocks()
+    assert len(blocks) == 2  # joints {1, 2, 4} and joint 3
+    assert sorted(np.concatenate(blocks).tolist()) == list(range(loop.A.shape[0]))
+    rng = np.random.default_rng(3)
+    deltas = rng.uniform(-2.0, 2.0, (40, len(loop.parameters)))
+    for d in deltas[:5]:
+        A = loop.sample(d)[0]
+        for i, b1 in enumerate(blocks):
+            for b2 in blocks[i + 1 :]:
+                assert not np.any(A[np.ix_(b1, b2)]) and not np.any(A[np.ix_(b2, b1)])
+    alpha, pole = loop.max_real_poles(deltas)
+    ref = np.array([np.linalg.eigvals(loop.sample(d)[0]).real.max() for d in deltas])
+    assert alpha == pytest.approx(ref, abs=1e-9)
+    assert np.array_equal(pole.real, alpha)

@@ -558,9 +558,33 @@ class UncertainLoop:
         if nw and ok.any():
             rhs = np.broadcast_to(self.Cz, (int(ok.sum()), *self.Cz.shape))
             X[ok] = Dl[ok, :, None] * np.linalg.solve(W[ok], rhs)
-        poles = np.linalg.eigvals(self.A[None] + self.Bw[None] @ X)
-        top = poles[np.arange(R), np.argmax(poles.real, axis=1)]
+        Acl = self.A[None] + self.Bw[None] @ X
+        top = np.full(R, -np.inf + 0j, dtype=complex)
+        for idx in self.state_blocks():  # block diagonal up to a permutation, for every δ
+            poles = np.linalg.eigvals(Acl[:, idx][:, :, idx])
+            best = poles[np.arange(R), np.argmax(poles.real, axis=1)]
+            top = np.where(best.real > top.real, best, top)
         return np.where(ok, top.real, np.inf), top
+
+    def state_blocks(self) -> list[NDArray[np.intp]]:
+        """State index sets that ``A + Bw X(δ)`` couples for no ``δ`` (exact zeros).
+
+        ``X(δ) = Δ (I − Dzw Δ)⁻¹ Cz`` connects channels only within the components of
+        ``Dzw``'s pattern, so ``Bw X Cz``'s pattern is that of ``|Bw| S |Cz|``, ``S`` the
+        same-component relation; with ``A``'s exact zeros this is a structural property: the
+        closed-loop matrix is block diagonal up to a permutation at every ``δ`` and its
+        eigenvalues are the blocks'.
+        """
+        nw = self.n_channels
+        pat = self.A != 0
+        if nw:
+            ch = np.abs(self.Dzw) > 0
+            _, lab = connected_components(ch | ch.T, directed=False)
+            same = (lab[:, None] == lab[None, :]).astype(float)
+            bw, cz = (self.Bw != 0).astype(float), (self.Cz != 0).astype(float)
+            pat = pat | (bw @ same @ cz > 0)
+        n, labels = connected_components(pat | pat.T, directed=False)
+        return [np.flatnonzero(labels == c) for c in range(n)]
 
     def physical(self, delta: Sequence[float] | FloatArray) -> dict[str, float]:
         """Physical values (name -> value) of a normalized vector; configurations as
