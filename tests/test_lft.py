@@ -146,10 +146,10 @@ def test_bad_inputs(sr60, box):
 
 
 def test_state_blocks_are_never_coupled_and_the_poles_are_the_blocks(sr60, box):
-    """The closed-loop matrix at any δ is block diagonal over ``state_blocks`` (exact zeros),
+    """At any δ the closed-loop matrix couples no two state blocks both ways (exact zeros),
     and the batched largest pole equals the one of the whole matrix's eigenvalues."""
     loop = lft.uncertain_loop(sr60, box, configuration=True)
-    blocks = loop.state_blocks()
+    blocks = [b for b, _ in loop.state_blocks()]
     assert len(blocks) == 2  # joints {1, 2, 4} and joint 3
     assert sorted(np.concatenate(blocks).tolist()) == list(range(loop.A.shape[0]))
     rng = np.random.default_rng(3)
@@ -158,8 +158,26 @@ def test_state_blocks_are_never_coupled_and_the_poles_are_the_blocks(sr60, box):
         A = loop.sample(d)[0]
         for i, b1 in enumerate(blocks):
             for b2 in blocks[i + 1 :]:
-                assert not np.any(A[np.ix_(b1, b2)]) and not np.any(A[np.ix_(b2, b1)])
+                assert not np.any(A[np.ix_(b1, b2)]) or not np.any(A[np.ix_(b2, b1)])
     alpha, pole = loop.max_real_poles(deltas)
     ref = np.array([np.linalg.eigvals(loop.sample(d)[0]).real.max() for d in deltas])
     assert alpha == pytest.approx(ref, abs=1e-9)
     assert np.array_equal(pole.real, alpha)
+
+
+def test_a_feedforward_filter_is_a_fixed_block(sr60, box):
+    """A stable prefilter only feeds the loop: its states form blocks no δ reaches, whose
+    poles are the filter's own, and the largest pole still equals the whole matrix's."""
+    K = control.ss(control.tf([1.0], [0.1, 1.0])).append(control.ss(control.tf([2.0], [0.5, 1.0])))
+    K = control.append(
+        K, control.ss(control.tf([1.0], [0.2, 1.0])), control.ss(control.tf([1.0], [0.3, 1.0]))
+    )
+    loop = lft.uncertain_loop(sr60, box, K=K, structure="prefilter")
+    fixed = [b for b, varies in loop.state_blocks() if not varies]
+    assert sum(b.size for b in fixed) >= 4
+    fixed_poles = np.sort(np.concatenate([np.linalg.eigvals(loop.A[np.ix_(b, b)]) for b in fixed]))
+    assert fixed_poles.real == pytest.approx(np.sort([-10.0, -2.0, -5.0, -1 / 0.3]), rel=1e-9)
+    rng = np.random.default_rng(4)
+    deltas = rng.uniform(-2.0, 2.0, (20, len(loop.parameters)))
+    ref = np.array([np.linalg.eigvals(loop.sample(d)[0]).real.max() for d in deltas])
+    assert loop.max_real_poles(deltas)[0] == pytest.approx(ref, abs=1e-9)

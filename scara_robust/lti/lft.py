@@ -560,31 +560,36 @@ class UncertainLoop:
             X[ok] = Dl[ok, :, None] * np.linalg.solve(W[ok], rhs)
         Acl = self.A[None] + self.Bw[None] @ X
         top = np.full(R, -np.inf + 0j, dtype=complex)
-        for idx in self.state_blocks():  # block diagonal up to a permutation, for every δ
-            poles = np.linalg.eigvals(Acl[:, idx][:, :, idx])
-            best = poles[np.arange(R), np.argmax(poles.real, axis=1)]
+        for idx, varies in self.state_blocks():  # block triangular up to a permutation
+            if varies:
+                poles = np.linalg.eigvals(Acl[:, idx][:, :, idx])
+                best = poles[np.arange(R), np.argmax(poles.real, axis=1)]
+            else:  # no δ reaches this block: its poles are the nominal ones
+                p0 = np.linalg.eigvals(self.A[np.ix_(idx, idx)])
+                best = np.full(R, p0[np.argmax(p0.real)])
             top = np.where(best.real > top.real, best, top)
         return np.where(ok, top.real, np.inf), top
 
-    def state_blocks(self) -> list[NDArray[np.intp]]:
-        """State index sets that ``A + Bw X(δ)`` couples for no ``δ`` (exact zeros).
+    def state_blocks(self) -> list[tuple[NDArray[np.intp], bool]]:
+        """The strongly connected components of the states under ``A + Bw X(δ)`` for every
+        ``δ`` (exact zeros), and whether ``δ`` enters each one's diagonal block.
 
         ``X(δ) = Δ (I − Dzw Δ)⁻¹ Cz`` connects channels only within the components of
-        ``Dzw``'s pattern, so ``Bw X Cz``'s pattern is that of ``|Bw| S |Cz|``, ``S`` the
-        same-component relation; with ``A``'s exact zeros this is a structural property: the
-        closed-loop matrix is block diagonal up to a permutation at every ``δ`` and its
-        eigenvalues are the blocks'.
+        ``Dzw``'s pattern, so ``Bw X``'s pattern is that of ``|Bw| S |Cz|``, ``S`` the
+        same-component relation. Ordered by the components, the closed-loop matrix is block
+        triangular at every ``δ`` (the condensation of a graph is acyclic), so its eigenvalues
+        are those of the diagonal blocks.
         """
         nw = self.n_channels
-        pat = self.A != 0
+        cross = np.zeros(self.A.shape, dtype=bool)
         if nw:
             ch = np.abs(self.Dzw) > 0
             _, lab = connected_components(ch | ch.T, directed=False)
             same = (lab[:, None] == lab[None, :]).astype(float)
-            bw, cz = (self.Bw != 0).astype(float), (self.Cz != 0).astype(float)
-            pat = pat | (bw @ same @ cz > 0)
-        n, labels = connected_components(pat | pat.T, directed=False)
-        return [np.flatnonzero(labels == c) for c in range(n)]
+            cross = (self.Bw != 0).astype(float) @ same @ (self.Cz != 0).astype(float) > 0
+        n, labels = connected_components((self.A != 0) | cross, directed=True, connection="strong")
+        blocks = [np.flatnonzero(labels == c) for c in range(n)]
+        return [(b, bool(cross[np.ix_(b, b)].any())) for b in blocks]
 
     def physical(self, delta: Sequence[float] | FloatArray) -> dict[str, float]:
         """Physical values (name -> value) of a normalized vector; configurations as
