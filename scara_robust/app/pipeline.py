@@ -33,7 +33,7 @@ from ..lti.tf import tf_coeffs
 from ..model.ctc import TrackingGains
 from ..model.robot import Robot
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
-from ..parallel import ForkedCall, ParallelSettings
+from ..parallel import ForkedCall, ParallelSettings, limit_blas_threads
 from ..realtime.sampled import check_dt
 from ..synthesis import certificate as cert_mod
 from .controller_fit import ControllerFit, fit_checks, fit_controllers
@@ -572,25 +572,28 @@ def run_design(
         "controller",
     ]
     clock = _StageClock(names, progress, "design")
+    blas = (settings.parallel or ParallelSettings()).blas_threads
     try:
-        with clock.stage("linearize"):
-            lin = _linearize_step(robot, box, gains, settings)
-        with clock.stage("cover"):
-            cov = _cover_step(lin, settings)
-        syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
-        draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results, cov)
+        # small matrices throughout: BLAS threads only contend (ParallelSettings.blas_threads)
+        with limit_blas_threads(blas):
+            with clock.stage("linearize"):
+                lin = _linearize_step(robot, box, gains, settings)
+            with clock.stage("cover"):
+                cov = _cover_step(lin, settings)
+            syn_step = _synthesis_step(robot, box, gains, lin.family, cov, weights, settings, clock)
+            draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results, cov)
 
-        def late() -> tuple[_Robustness, Any, dict[str, float]]:
-            return _late_stages(draft, lin, weights, settings)
+            def late() -> tuple[_Robustness, Any, dict[str, float]]:
+                return _late_stages(draft, lin, weights, settings)
 
-        if alongside is None:
-            robust, fits, late_s = late()
-        else:  # the late stages in a forked child while ``alongside`` runs here
-            with ForkedCall(late, inline=not _may_fork(settings)) as child:
-                alongside(draft)
-                robust, fits, late_s = child.result()
-        for name, seconds in late_s.items():
-            clock.record(name, seconds)
+            if alongside is None:
+                robust, fits, late_s = late()
+            else:  # the late stages in a forked child while ``alongside`` runs here
+                with ForkedCall(late, inline=not _may_fork(settings)) as child:
+                    alongside(draft)
+                    robust, fits, late_s = child.result()
+            for name, seconds in late_s.items():
+                clock.record(name, seconds)
     finally:
         clock.close()
     checks = (
