@@ -196,7 +196,13 @@ def test_reproduce_fails_and_names_the_checks(design, tmp_path, monkeypatch, cap
         design,
         verifications=(*design.verifications[:-1], replace(design.verifications[-1], passed=False)),
     )
-    monkeypatch.setattr(reproduce, "run_design", lambda *a, **k: bad)
+
+    def run_design(*args, alongside=None, **kwargs):
+        if alongside is not None:  # what reproduce simulates meanwhile
+            alongside(bad)
+        return bad
+
+    monkeypatch.setattr(reproduce, "run_design", run_design)
     real = simulations.run_simulations
     monkeypatch.setattr(
         reproduce,
