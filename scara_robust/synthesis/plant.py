@@ -90,6 +90,7 @@ class TorqueChannel:
                 "disk margin of 2 is an infinite gain margin and cannot be asked for"
             )
         n = l0.size
+        jac: tuple[Array, ...]
         if self.jacobians is None:
             jac = (-np.diag(l0), -np.diag(l1), np.diag(l0))
         else:
