@@ -60,7 +60,9 @@ from .hinf import (
     settings_with,
     sigma_max_batch,
 )
+from .musyn import RobustLevel, TorqueLayout, robust_level, skewed_plant
 from .plant import (
+    TorqueChannel,
     _check_diagonal_inputs,
     _check_mimo_inputs,
     _scaled,
@@ -88,6 +90,9 @@ class _Subproblem:
     sol: HinfSolution | None = None
     plain: HinfSolution | None = None
     n_solves: int = 0
+    base: Matrices | None = None  # the plant without the torque block (with one)
+    layout: TorqueLayout | None = None
+    robust: RobustLevel | None = None
 
     def scaled(self, d: Array) -> Matrices:
         dd = d[self.d_index]
@@ -267,6 +272,18 @@ class SynthesisSettings:
     reduce_order : int or None
         Balanced truncation of each per-joint controller (of the MIMO controller for
         ``method="mimo"``) to this order, re-verified.
+    torque_disk_margin : float or None
+        Beyond the paper (``docs/robust_design.md``): the balanced multiloop disk margin at the
+        torque input the nominal loop must have (e.g. 0.4). The augmented plant then carries the
+        torque block of :class:`~.plant.TorqueChannel` (``synthesize(..., torque=...)`` gives
+        the gains and the computed-torque Jacobians), and the problem becomes robust
+        performance: the smallest level ``ρ`` such that ``‖diag(I, D) N_ρ diag(I, D⁻¹)‖∞ <= 1``
+        with one ``d_k`` per torque channel (:mod:`.musyn`). ``gamma`` of the result is then
+        the verified level of that normalized problem (``<= 1``) and ``performance_level`` is
+        ``ρ``. The D–K of the cover channel is not run (its ``d`` is 1). ``None``: the paper's
+        problem.
+    rp_level_tol : float
+        Relative accuracy of the bisection on ``ρ`` (with ``torque_disk_margin``).
     """
 
     # the solver's tolerances, with the solver's defaults (HinfSettings is their one place)
@@ -284,8 +301,17 @@ class SynthesisSettings:
     omega: Any = None
     method: str = "auto"
     reduce_order: int | None = None
+    torque_disk_margin: float | None = None
+    rp_level_tol: float = 0.02
 
     def __post_init__(self) -> None:
+        a = self.torque_disk_margin
+        if a is not None and not (np.isfinite(a) and 0.0 < a < 2.0):
+            raise ParameterError(
+                f"torque_disk_margin must be in (0, 2) (a balanced disk margin), got {a}"
+            )
+        if not (0.0 < self.rp_level_tol < 1.0):
+            raise ParameterError(f"rp_level_tol must be in (0, 1), got {self.rp_level_tol}")
         if self.uncertainty not in ("full", "diagonal"):
             raise ParameterError(
                 f"uncertainty must be 'full' or 'diagonal', got {self.uncertainty!r}"
@@ -338,6 +364,7 @@ def _build_problem(
     structure: str,
     disturbance: Any,
     s: SynthesisSettings,
+    torque: TorqueChannel | None = None,
 ) -> _Problem:
     """Validate the inputs and build the per-joint (or MIMO) subproblems."""
     if not isinstance(weights, PerformanceWeights):
@@ -353,11 +380,21 @@ def _build_problem(
         raise ParameterError("method='per-joint' needs G0, W1, W2 given per joint (diagonal)")
     nmeas = 1 if structure == "prefilter" else 2
     full = s.uncertainty == "full"
+    n_perf = 3 if disturbance is not None else 2
     if s.method == "mimo" or not per_joint_input:
         plant = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance)
         _check_mimo_inputs(plant, n)
         index = np.zeros(n, int) if full else np.arange(n)
-        subs = [_Subproblem(_ss_arrays(plant), nmeas * n, n, n, index)]
+        sub = _Subproblem(_ss_arrays(plant), nmeas * n, n, n, index)
+        if torque is not None:
+            Pt = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance, torque)
+            sub = dataclasses.replace(
+                sub,
+                mats=_ss_arrays(Pt),
+                base=sub.mats,
+                layout=TorqueLayout(n_perf * n, 3 * n, n),
+            )
+        subs = [sub]
         return _Problem(n, structure, nmeas, subs, [(subs, 1 if full else n)], plant, True)
     G0t, W1t, W2t = (_per_joint_tfs(x, nm, n) for x, nm in ((G0, "G0"), (W1, "W1"), (W2, "W2")))
     _check_diagonal_inputs(G0t, W1t, W2t, weights, structure)
@@ -374,11 +411,19 @@ def _build_problem(
         P = build_augmented_plant(
             G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure, Dyt[j]
         )
-        subs.append(_Subproblem(_ss_arrays(P), nmeas, 1, 1, np.zeros(1, int)))
+        sub = _Subproblem(_ss_arrays(P), nmeas, 1, 1, np.zeros(1, int))
+        if torque is not None:
+            Pt = build_augmented_plant(
+                G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure,
+                Dyt[j], torque.joint(j),
+            )  # fmt: skip
+            sub.base, sub.mats = sub.mats, _ss_arrays(Pt)
+            sub.layout = TorqueLayout(n_perf, 3, 1)
+        subs.append(sub)
     groups = [(subs, 1)] if full else [([sub], 1) for sub in subs]
     ins, outs = _signal_names(n, structure, disturbance is not None)
     plant = control.ss(
-        *_stack_joints([sub.mats for sub in subs]),
+        *_stack_joints([sub.mats if sub.base is None else sub.base for sub in subs]),
         inputs=ins,
         outputs=outs,
         name=f"P_{structure}",
@@ -397,6 +442,8 @@ class _Solved:
 
 def _solve(prob: _Problem, s: SynthesisSettings) -> _Solved:
     """Plain solves and D–K per group, then the optional reduction of every subproblem."""
+    if prob.subs[0].layout is not None:
+        return _solve_robust(prob, s)
     plain_s = dscale_s = 0.0
     d_of_sub: list[Array] = []
     histories: list[list[float]] = []
@@ -420,12 +467,41 @@ def _solve(prob: _Problem, s: SynthesisSettings) -> _Solved:
         assert sub.sol is not None
         sol = sub.sol
         if s.reduce_order is not None:
-            sol = _reverify_reduced(sub, dd, sol, s.reduce_order, s.verify_tol, s.stability_tol)
+            scaled = _scaled(sub.mats, dd, 1.0 / dd)
+            sol = _reverify_reduced(scaled, sub, sol, s.reduce_order, s.verify_tol, s.stability_tol)
         final.append(sol)
     # D-K histories: pad to the longest one with the last value, combine with max over groups.
     length = max(len(h) for h in histories)
     dk_gammas = tuple(max(h[min(i, len(h) - 1)] for h in histories) for i in range(length))
     return _Solved(final, d_of_sub, dk_gammas, plain_s, dscale_s)
+
+
+def _solve_robust(prob: _Problem, s: SynthesisSettings) -> _Solved:
+    """The robust-performance problem of every subproblem (:func:`.musyn.robust_level`)."""
+    t0 = time.perf_counter()
+    final: list[HinfSolution] = []
+    for sub in prob.subs:
+        assert sub.layout is not None
+        rl = robust_level(
+            sub.mats,
+            sub.nmeas,
+            sub.ncon,
+            sub.layout,
+            omega=s.omega_grid(),
+            d_bounds=s.d_bounds,
+            dk_max_iter=s.dk_max_iter,
+            level_tol=s.rp_level_tol,
+            hinf_kw=s.hinf(),
+        )
+        sub.robust, sub.plain, sub.sol, sub.n_solves = rl, rl.solution, rl.solution, rl.n_solves
+        sol = rl.solution
+        if s.reduce_order is not None:
+            scaled = skewed_plant(sub.mats, sub.layout, rl.level, rl.d)
+            sol = _reverify_reduced(scaled, sub, sol, s.reduce_order, s.verify_tol, s.stability_tol)
+        final.append(sol)
+    levels = tuple(max(sub.robust.level for sub in prob.subs if sub.robust) for _ in (0,))
+    ones = [np.ones(1) for _ in prob.subs]
+    return _Solved(final, ones, levels, time.perf_counter() - t0, 0.0)
 
 
 @dataclass
@@ -455,7 +531,8 @@ def _assemble_and_check(prob: _Problem, sv: _Solved, s: SynthesisSettings) -> _C
     K = control.ss(*mats, inputs=list(in_names), outputs=list(out_names), name=f"K_{structure}")
     plain_norms, n11s = [], []
     for sub, sol in zip(prob.subs, sv.final, strict=True):
-        cl = closed_loop(sub.mats, (sol.A, sol.B, sol.C, sol.D), sub.nmeas, sub.ncon)
+        base = sub.mats if sub.base is None else sub.base
+        cl = closed_loop(base, (sol.A, sol.B, sol.C, sol.D), sub.nmeas, sub.ncon)
         plain_norms.append(hinf_norm(*cl)[0])
         k = sub.n_unc
         n11s.append(hinf_norm(cl[0], cl[1][:, :k], cl[2][:k], cl[3][:k, :k])[0])
@@ -506,6 +583,7 @@ def synthesize(
     structure: str = "two-dof",
     *,
     disturbance: Any = None,
+    torque: TorqueChannel | None = None,
     settings: SynthesisSettings | None = None,
     **options: Any,
 ) -> SynthesisResult:
@@ -530,6 +608,13 @@ def synthesize(
         disturbance, so without it nothing asks the two-dof feedback to keep the sensitivity
         small at DC, and it may amplify the gravity mismatch the linearization drops. ``None``
         is the paper's formulation.
+    torque : TorqueChannel, optional
+        Beyond the paper: the torque-input channel (gains and computed-torque Jacobians) whose
+        disk margin ``settings.torque_disk_margin`` (default: the channel's ``alpha``) the
+        nominal loop must keep; the problem becomes robust performance (:mod:`.musyn`,
+        ``docs/robust_design.md``). With ``method="per-joint"`` (the default for diagonal
+        inputs) every joint sees only the diagonal of the Jacobians, which is exact only when
+        they are diagonal; ``method="mimo"`` uses the coupled channel.
     settings : SynthesisSettings, optional
         Tolerances and options (defaults: ``SynthesisSettings()``).
     **options
@@ -556,7 +641,23 @@ def synthesize(
     t_start = time.perf_counter()
     check_structure(structure)
     s = settings_with(SynthesisSettings, settings, options, "synthesis")
-    prob = _build_problem(G0, W1, W2, weights, structure, disturbance, s)
+    if s.torque_disk_margin is not None and torque is None:
+        raise ParameterError(
+            "torque_disk_margin needs the torque channel: synthesize(..., torque="
+            "TorqueChannel(lambda0, lambda1, jacobians=(J_q, J_qd, J_yr)))"
+        )
+    if torque is not None:
+        if not isinstance(torque, TorqueChannel):
+            raise ParameterError(f"torque must be a TorqueChannel, got {type(torque).__name__}")
+        if s.torque_disk_margin is None:
+            s = dataclasses.replace(s, torque_disk_margin=torque.alpha)
+        elif torque.alpha != s.torque_disk_margin:
+            torque = dataclasses.replace(torque, alpha=s.torque_disk_margin)
+        if torque.n_joints != weights.n_joints:
+            raise ParameterError(
+                f"the torque channel has {torque.n_joints} joints, the weights {weights.n_joints}"
+            )
+    prob = _build_problem(G0, W1, W2, weights, structure, disturbance, s, torque)
     t_build = time.perf_counter() - t_start
     sv = _solve(prob, s)
     t_v = time.perf_counter()
@@ -596,6 +697,12 @@ def synthesize(
         plant=prob.plant,
         gamma_tol=s.gamma_tol,
         verify_tol=s.verify_tol,
+        torque_disk_margin=s.torque_disk_margin,
+        performance_level=_level(prob, lambda r: r.level),
+        torque_dscaling=tuple(
+            float(x) for sub in prob.subs if sub.robust is not None for x in sub.robust.d
+        ),
+        torque_peak=_level(prob, lambda r: r.torque_peak),
         timings=SynthesisTimings(
             build_s=t_build,
             plain_s=sv.plain_s,
@@ -606,20 +713,26 @@ def synthesize(
     )
 
 
+def _level(prob: _Problem, what: Any) -> float | None:
+    """Largest ``what(robust)`` over the subproblems, ``None`` without a torque block."""
+    vals = [float(what(sub.robust)) for sub in prob.subs if sub.robust is not None]
+    return max(vals) if vals else None
+
+
 def _reverify_reduced(
+    P: Matrices,
     s: _Subproblem,
-    dd: Array,
     sol: HinfSolution,
     order: int,
     verify_tol: float,
     stability_tol: float,
 ) -> HinfSolution:
+    """Balanced truncation of ``sol`` to ``order``, re-verified on the scaled plant ``P``."""
     if order < 0:
         raise ParameterError(f"reduce_order must be >= 0, got {order}")
     if order >= sol.order:
         return sol
     Kr = _reduce(sol, order)
-    P = _scaled(s.mats, dd, 1.0 / dd)
     Acl, Bcl, Ccl, Dcl = closed_loop(P, Kr, s.nmeas, s.ncon)
     pole = float(np.linalg.eigvals(Acl).real.max())
     norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0] if pole < -stability_tol else float("inf")

@@ -124,6 +124,17 @@ class SynthesisResult:
         Tolerances used.
     timings : SynthesisTimings
         Wall times.
+    torque_disk_margin : float or None
+        With a torque block (``docs/robust_design.md``): the disk margin at the torque input
+        the nominal loop was designed for; ``gamma <= 1`` then certifies it together with the
+        performance level.
+    performance_level : float or None
+        The robust-performance level ``ρ``: the performance norm (``[wΔ; r (; wdist)] →
+        [zΔ; ze; zu]``) stays below ``ρ`` for every torque perturbation inside the disk.
+    torque_dscaling : tuple of float
+        D-scaling of every torque channel.
+    torque_peak : float or None
+        Peak of the D-scaled torque block alone on the D step's grid (``<= 1``).
     """
 
     structure: str
@@ -153,6 +164,10 @@ class SynthesisResult:
     gamma_tol: float
     verify_tol: float
     timings: SynthesisTimings
+    torque_disk_margin: float | None = None
+    performance_level: float | None = None
+    torque_dscaling: tuple[float, ...] = ()
+    torque_peak: float | None = None
 
     def __post_init__(self) -> None:
         # frozen is shallow: keep private read-only copies of the arrays as well
