@@ -60,9 +60,10 @@ from .hinf import (
     settings_with,
     sigma_max_batch,
 )
-from .musyn import RobustLevel, TorqueLayout, robust_level, skewed_plant
+from .musyn import RobustLevel, RobustSettings, TorqueLayout, robust_level, skewed_plant
 from .plant import (
     TorqueChannel,
+    _augmented_plant,
     _check_diagonal_inputs,
     _check_mimo_inputs,
     _scaled,
@@ -413,7 +414,7 @@ def _build_problem(
         )
         sub = _Subproblem(_ss_arrays(P), nmeas, 1, 1, np.zeros(1, int))
         if torque is not None:
-            Pt = build_augmented_plant(
+            Pt = _augmented_plant(
                 G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure,
                 Dyt[j], torque.joint(j),
             )  # fmt: skip
@@ -482,17 +483,14 @@ def _solve_robust(prob: _Problem, s: SynthesisSettings) -> _Solved:
     final: list[HinfSolution] = []
     for sub in prob.subs:
         assert sub.layout is not None
-        rl = robust_level(
-            sub.mats,
-            sub.nmeas,
-            sub.ncon,
-            sub.layout,
+        rs = RobustSettings(
             omega=s.omega_grid(),
             d_bounds=s.d_bounds,
             dk_max_iter=s.dk_max_iter,
             level_tol=s.rp_level_tol,
             hinf_kw=s.hinf(),
         )
+        rl = robust_level(sub.mats, sub.nmeas, sub.ncon, sub.layout, rs)
         sub.robust, sub.plain, sub.sol, sub.n_solves = rl, rl.solution, rl.solution, rl.n_solves
         sol = rl.solution
         if s.reduce_order is not None:

@@ -30,7 +30,14 @@ from numpy.typing import NDArray
 from ..errors import InfeasibleSynthesisError, ParameterError
 from .hinf import Array, HinfSolution, Matrices, closed_loop, freqresp, hinfsyn, sigma_max_batch
 
-__all__ = ["RobustLevel", "TorqueLayout", "robust_level", "skewed_peak", "skewed_plant"]
+__all__ = [
+    "RobustLevel",
+    "RobustSettings",
+    "TorqueLayout",
+    "robust_level",
+    "skewed_peak",
+    "skewed_plant",
+]
 
 
 @dataclass(frozen=True)
@@ -84,6 +91,43 @@ def skewed_peak(
     R[:, layout.t_out, :] *= d[None, :, None]
     R[:, :, layout.t_in] /= d[None, None, :]
     return float(sigma_max_batch(R).max())
+
+
+@dataclass(frozen=True)
+class RobustSettings:
+    """Knobs of :func:`robust_level`.
+
+    Attributes
+    ----------
+    omega : ndarray or None
+        Grid of the D step [rad/s]; ``None``: ``logspace(-3, 4, 200)``.
+    d_bounds : (float, float)
+        Range of every ``d_k``.
+    dk_max_iter : int
+        D steps per level.
+    level_tol : float
+        Relative width at which the bisection on ``ρ`` stops.
+    level_max : float
+        Largest level tried: if even that is not achieved, the torque target alone is out of
+        reach (:class:`InfeasibleSynthesisError`).
+    hinf_kw : dict or None
+        Options of :func:`~.hinf.hinfsyn`.
+    """
+
+    omega: Any = None
+    d_bounds: tuple[float, float] = (1e-3, 1e3)
+    dk_max_iter: int = 3
+    level_tol: float = 0.02
+    level_max: float = 1e6
+    hinf_kw: Any = None
+
+    def __post_init__(self) -> None:
+        if not (0 < self.level_tol < 1) or self.level_max <= 1 or self.dk_max_iter < 0:
+            raise ParameterError("need 0 < level_tol < 1, level_max > 1 and dk_max_iter >= 0")
+
+    def grid(self) -> Array:
+        """The D step's grid [rad/s]."""
+        return np.logspace(-3, 4, 200) if self.omega is None else np.asarray(self.omega, float)
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,47 +229,35 @@ def robust_level(
     nmeas: int,
     ncon: int,
     layout: TorqueLayout,
-    *,
-    omega: Array,
-    d_bounds: tuple[float, float] = (1e-3, 1e3),
-    dk_max_iter: int = 3,
-    level_tol: float = 0.02,
-    level_max: float = 1e6,
-    hinf_kw: dict[str, Any] | None = None,
+    settings: RobustSettings | None = None,
 ) -> RobustLevel:
     """Smallest robust-performance level ``ρ`` with a verified controller (bisection on ``log ρ``).
 
     Parameters
     ----------
     mats : tuple of ndarray
-        Generalized plant with a torque block (:func:`~.plant.build_augmented_plant` with
+        Generalized plant with a torque block (:func:`~.plant.build_augmented_plant_mimo` with
         ``torque=``).
     nmeas, ncon : int
         Measurements and controls (the last outputs and inputs).
     layout : TorqueLayout
         Where the channels are.
-    omega : ndarray
-        Grid of the D step [rad/s].
-    d_bounds : (float, float)
-        Range of every ``d_k``.
-    dk_max_iter : int
-        D steps per level.
-    level_tol : float
-        Relative width at which the bisection stops.
-    level_max : float
-        Largest level tried: if even that is not achieved, the torque target alone is out of
-        reach (:class:`InfeasibleSynthesisError`).
-    hinf_kw : dict, optional
-        Options of :func:`~.hinf.hinfsyn`.
+    settings : RobustSettings, optional
+        Grid, bounds and tolerances.
 
     Returns
     -------
     RobustLevel
+
+    Raises
+    ------
+    InfeasibleSynthesisError
+        Not even ``level_max`` is achieved with the torque block.
     """
-    if not (0 < level_tol < 1) or level_max <= 1:
-        raise ParameterError("need 0 < level_tol < 1 and level_max > 1")
-    search = _Search(mats, nmeas, ncon, layout, np.asarray(omega, float), d_bounds, dk_max_iter,
-                     dict(hinf_kw or {}))  # fmt: skip
+    st = RobustSettings() if settings is None else settings
+    level_max, level_tol = st.level_max, st.level_tol
+    search = _Search(mats, nmeas, ncon, layout, st.grid(), st.d_bounds, st.dk_max_iter,
+                     dict(st.hinf_kw or {}))  # fmt: skip
     d = np.ones(layout.n_torque)
     tried: list[tuple[float, bool]] = []
     lo, hi, kept = 0.0, 10.0, None

@@ -291,6 +291,41 @@ def build_augmented_plant(
     Wu: Any,
     structure: str = "two-dof",
     Dy: Any = None,
+) -> control.StateSpace:
+    """Generalized plant of the mixed-sensitivity problem with the uncertainty channel.
+
+    ``zΔ = W1 G0 u``, ``y = G0 u + W2 wΔ (+ Dy wdist)``, ``ze = We (M r − y)``, ``zu = Wu u``.
+    (:func:`build_augmented_plant_mimo` with ``torque=`` adds the torque channel.)
+
+    Parameters
+    ----------
+    G0, W1, W2, M, We, Wu : control.TransferFunction, control.StateSpace or (num, den)
+        All SISO (one joint) or all ``n x n`` LTI objects (MIMO; ``(num, den)`` only for SISO).
+    structure : {"prefilter", "two-dof"}, optional
+        Measurements ``r`` (prefilter) or ``[r; y]`` (two-dof).
+    Dy : same kind as the other blocks, optional
+        Path of a (weighted) disturbance ``wdist`` to the joint output ``y``; adds the input
+        ``wdist`` after ``r``. ``None`` (default) is the paper's formulation.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``[wΔ; r; u]`` (names ``wd``, ``r``, ``u``, numbered for MIMO), outputs
+        ``[zΔ; ze; zu; r_meas (; y)]``. The last ``n`` inputs are the control, the last ``n``
+        (prefilter) or ``2 n`` (two-dof) outputs the measurements.
+    """
+    return _augmented_plant(G0, W1, W2, M, We, Wu, structure, Dy)
+
+
+def _augmented_plant(
+    G0: Any,
+    W1: Any,
+    W2: Any,
+    M: Any,
+    We: Any,
+    Wu: Any,
+    structure: str = "two-dof",
+    Dy: Any = None,
     torque: TorqueChannel | None = None,
 ) -> control.StateSpace:
     """Generalized plant of the mixed-sensitivity problem with the uncertainty channel.

@@ -1,0 +1,167 @@
+"""The torque disk-margin channel and the robust-performance synthesis (``synthesis/musyn.py``).
+
+References are independent of the code under test: the closed-form loop of one computed-torque
+joint, the torque loop of :mod:`scara_robust.synthesis.margins` (built from the closed loop and
+the Jacobians, not from the augmented plant), and re-computed norms.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from scara_robust.errors import ParameterError
+from scara_robust.model.ctc import TorqueJacobians
+from scara_robust.model.structure import coerce_compensator
+from scara_robust.synthesis import PerformanceWeights, SynthesisResult, synthesize
+from scara_robust.synthesis import margins as mg
+from scara_robust.synthesis.hinf import closed_loop, freqresp, hinf_norm
+from scara_robust.synthesis.plant import (
+    TorqueChannel,
+    _ss_arrays,
+    build_augmented_plant,
+    build_augmented_plant_mimo,
+)
+
+L0, L1 = 4.0, 3.2
+OMEGA = np.geomspace(1e-2, 1e3, 400)
+
+
+def tc1(alpha: float) -> TorqueChannel:
+    return TorqueChannel([L0], [L1], alpha)
+
+
+def _g0() -> control.TransferFunction:
+    return control.tf([L0], [1.0, L1, L0])
+
+
+def _weights(n: int = 1, we_gain: float = 30.0) -> PerformanceWeights:
+    M = [control.tf([9.0], [1.0, 4.2, 9.0])] * n
+    We = [control.tf([we_gain], [1.0, 0.05])] * n
+    Wu = [control.tf([0.05], [1.0])] * n
+    return PerformanceWeights(M=M, We=We, Wu=Wu)
+
+
+def _siso_plant(alpha: float, kq: float) -> tuple[np.ndarray, np.ndarray]:
+    """wt -> zt of the plant with the static K = [0.7, kq], and the closed form alpha (S - 1/2)."""
+    W1 = control.tf([0.2, 0.1], [1.0, 1.0])
+    W2 = control.tf([1.0, 2.0], [1.0, 3.0])
+    w = _weights()
+    P = build_augmented_plant_mimo([_g0()], [W1], [W2], w, "two-dof", None, tc1(alpha))
+    assert P.input_labels == ["wd", "r", "wt", "u"]
+    assert P.output_labels == ["zd", "ze", "zu", "zt", "r_meas", "y"]
+    K = (np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[0.7, kq]]))
+    F = freqresp(*closed_loop(_ss_arrays(P), K, 2, 1), OMEGA)
+    s = 1j * OMEGA
+    L = (L0 * (1.0 - kq) + L1 * s) / s**2  # the loop broken at the torque, closed form
+    return F[:, 3, 2], alpha * (1.0 / (1.0 + L) - 0.5)
+
+
+@pytest.mark.parametrize("kq", [0.3, -0.5, 0.9])
+def test_torque_channel_is_the_scaled_sensitivity_of_the_closed_form_loop(kq: float) -> None:
+    got, want = _siso_plant(0.5, kq)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+def test_unit_norm_of_the_channel_is_the_disk_margin_of_margins_py() -> None:
+    # the normalization: ||alpha (S - 1/2)|| = alpha / disk margin, the disk margin measured
+    # by synthesis/margins.py on the same scalar loop
+    kq = 0.6
+    got, _ = _siso_plant(1.0, kq)
+    L = control.tf([L1, L0 * (1.0 - kq)], [1.0, 0.0, 0.0])
+    dm = mg.disk_margin(L)
+    assert dm.multiloop_lower == pytest.approx(1.0 / np.abs(got).max(), rel=1e-3)
+
+
+def _coupled_case() -> tuple[TorqueJacobians, np.ndarray, np.ndarray]:
+    Mh = np.array([[2.0, 0.8], [0.8, 1.0]])
+    Fh = np.diag([0.5, 0.3])
+    l0, l1 = np.diag([L0, 5.0]), np.diag([L1, 4.0])
+    jac = TorqueJacobians(tau=np.zeros(2), dq=-Mh @ l0, dqd=Fh - Mh @ l1, dyr=Mh @ l0)
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-l0, -l1]])
+    B = np.vstack([np.zeros((2, 2)), l0])
+    return jac, A, B
+
+
+def test_coupled_channel_matches_the_torque_loop_of_margins_py() -> None:
+    jac, A, B = _coupled_case()
+    lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
+    tc = TorqueChannel(lam0, lam1, 0.5, (jac.dq, jac.dqd, jac.dyr))
+    assert tc.coupled
+    G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
+    W1 = [control.tf([0.2, 0.1], [1.0, 1.0])] * 2
+    W2 = [control.tf([1.0, 2.0], [1.0, 3.0])] * 2
+    P = build_augmented_plant_mimo(G0, W1, W2, _weights(2), "two-dof", None, tc)
+    # a dynamic, coupled feedback part K_q, so that nothing is diagonal
+    Kq = control.ss([[-2.0]], [[1.0, 0.5]], [[0.4], [-0.3]], [[0.2, 0.1], [-0.1, 0.3]])
+    Kr = np.eye(2)
+    Km = (
+        Kq.A,
+        np.hstack([np.zeros((1, 2)), Kq.B]),
+        Kq.C,
+        np.hstack([Kr, Kq.D]),
+    )
+    F = freqresp(*closed_loop(_ss_arrays(P), Km, 4, 2), OMEGA)
+    K = control.ss(*Km, inputs=["r1", "r2", "q1", "q2"], outputs=["yr1", "yr2"])
+    loop = mg.TorqueLoop.from_closed_loop(A, B, jac, coerce_compensator(K, 2, "two-dof"))
+    S = np.linalg.inv(np.eye(2)[None] + loop.input_loop(OMEGA))
+    np.testing.assert_allclose(F[:, 6:8, 4:6], 0.5 * (S - 0.5 * np.eye(2)), atol=1e-10)
+
+
+def test_torque_channel_rejects_bad_input() -> None:
+    with pytest.raises(ParameterError, match="alpha"):
+        TorqueChannel([L0], [L1], 2.5)
+    with pytest.raises(ParameterError, match="lambda0"):
+        TorqueChannel([L0, 1.0], [L1], 0.4)
+    with pytest.raises(ParameterError, match="jacobians"):
+        TorqueChannel([L0], [L1], 0.4, (np.eye(2), np.eye(2), np.eye(2)))
+    w = _weights()
+    wrong = control.tf([5.0], [1.0, L1, 5.0])
+    with pytest.raises(ParameterError, match="not the nominal computed-torque loop"):
+        build_augmented_plant_mimo(
+            [wrong], [([0.1], [1.0])], [([1.0], [1.0])], w, "two-dof", None, tc1(0.4)
+        )
+    with pytest.raises(ParameterError, match="needs the torque channel"):
+        synthesize([_g0()], [([0.1], [1.0])], [([1.0], [1.0])], w, torque_disk_margin=0.4)
+
+
+def _siso_problem() -> tuple[list[control.TransferFunction], list, list, PerformanceWeights]:
+    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])]
+    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])]
+    return [_g0()], W1, W2, _weights(we_gain=200.0)
+
+
+def _measured_margin(res: SynthesisResult) -> float:
+    """Disk margin of the synthesized loop at the torque, by margins.py (closed form plant)."""
+    kq = (res.A, res.B[:, 1:2], res.C, res.D[:, 1:2])
+
+    def loop(omega: np.ndarray) -> np.ndarray:
+        s = 1j * np.asarray(omega, float)
+        Kq = freqresp(*kq, np.asarray(omega, float))[:, 0, 0]
+        # L = (lambda0 (1 - K_q) + lambda1 s) / s^2, the closed form of one joint
+        return ((L0 * (1.0 - Kq) + L1 * s) / s**2)[:, None, None]
+
+    return float(mg.disk_margin(loop).multiloop_lower)
+
+
+@pytest.mark.slow
+def test_robust_synthesis_meets_the_torque_target_and_states_the_performance_level() -> None:
+    G0, W1, W2, w = _siso_problem()
+    plain = synthesize(G0, W1, W2, w, dscale=False)
+    target = 1.4
+    assert _measured_margin(plain) < target  # the target is active: the test can fail
+    res = synthesize(G0, W1, W2, w, torque=TorqueChannel([L0], [L1]), torque_disk_margin=target)
+    assert res.torque_disk_margin == target
+    assert res.gamma <= 1.0 + 1e-9
+    assert _measured_margin(res) >= target * (1 - 1e-3)
+    # robust performance: the nominal performance norm, recomputed on the paper's plant, is
+    # below the level rho (it is the value at delta = 0 of the robust bound)
+    P = build_augmented_plant(G0[0], W1[0], W2[0], w.M[0], w.We[0], w.Wu[0], "two-dof")
+    Km = (res.A, res.B, res.C, res.D)
+    perf = hinf_norm(*closed_loop(_ss_arrays(P), Km, 2, 1))[0]
+    assert res.performance_level is not None
+    assert perf <= res.performance_level * (1 + 1e-3)
+    assert res.plain_norm == pytest.approx(perf, rel=1e-6)
+    # the price of the margin: the robust level is above the plain optimum
+    assert res.performance_level >= plain.gamma * (1 - 1e-3)
