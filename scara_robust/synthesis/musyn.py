@@ -203,25 +203,39 @@ class _Search:
         d = 10.0 ** np.clip(t_best, lo, hi)
         return d, cost(np.log10(d))
 
+    def solve(self, level: float, d: Array, gamma: float | None) -> HinfSolution | None:
+        """Verified controller of the scaled plant at ``gamma`` (``None``: the optimum)."""
+        plant = skewed_plant(self.mats, self.layout, level, d)
+        try:
+            if gamma is None:
+                sol = hinfsyn(plant, self.nmeas, self.ncon, gamma_hint=1.0, **self.hinf_kw)
+            else:
+                sol = hinfsyn(plant, self.nmeas, self.ncon, gamma=gamma, **self.hinf_kw)
+        except InfeasibleSynthesisError:
+            return None
+        self.n_solves += sol.n_solves
+        return sol
+
     def attempt(self, level: float, d: Array) -> tuple[HinfSolution | None, Array]:
-        """D–K at a fixed level: a verified controller with ``gamma <= 1`` or ``None``."""
-        best: tuple[float, HinfSolution, Array] | None = None
+        """D–K at a fixed level: a verified controller with ``gamma <= 1`` or ``None``.
+
+        Each step first asks for the level 1 directly (one Riccati solve and its check); only
+        when that fails is the optimum computed, to take the D step from its closed loop.
+        """
         for _ in range(self.dk_max_iter + 1):
-            try:
-                sol = hinfsyn(skewed_plant(self.mats, self.layout, level, d), self.nmeas,
-                              self.ncon, **self.hinf_kw)  # fmt: skip
-            except InfeasibleSynthesisError:
-                return None, d
-            self.n_solves += sol.n_solves
-            if best is None or sol.gamma < best[0]:
-                best = (sol.gamma, sol, d.copy())
-            if sol.gamma <= 1.0:
+            sol = self.solve(level, d, 1.0)
+            if sol is not None:
                 return sol, d
-            d_new, peak = self.best_d(self.response(sol), level, d)
-            if peak > 0.99 * sol.gamma:
-                break
+            opt = self.solve(level, d, None)
+            if opt is None:
+                return None, d
+            if opt.gamma <= 1.0:
+                return opt, d
+            d_new, peak = self.best_d(self.response(opt), level, d)
+            if peak > 0.99 * opt.gamma or peak > 1.5:
+                break  # the D step cannot bring this level within reach
             d = d_new
-        return None, best[2] if best is not None else d
+        return None, d
 
 
 def robust_level(
