@@ -171,6 +171,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--validation", type=int, default=200, help="random interior samples for the checks"
     )
     _add_design_file_options(p)
+    p.add_argument(
+        "--torque-disk-margin",
+        type=float,
+        metavar="ALPHA",
+        help="robust design (docs/robust_design.md): the multiloop disk margin at the torque "
+        "every vertex must keep, e.g. 0.4 (default: the paper's problem)",
+    )
+    p.add_argument(
+        "--stability-margin",
+        type=float,
+        metavar="K",
+        help="target of the certified stability margin, checked (e.g. 1.5)",
+    )
     p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

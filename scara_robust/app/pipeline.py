@@ -30,12 +30,15 @@ from ..io.design import ControllerSpec, Design, RobotSpec
 from ..lti import gains as gains_mod
 from ..lti import linearize
 from ..lti.tf import tf_coeffs
-from ..model.ctc import TrackingGains
+from ..model.ctc import ComputedTorque, TorqueJacobians, TrackingGains
 from ..model.robot import Robot
+from ..model.structure import coerce_compensator
 from ..model.uncertainty import MAX_GRID_VERTICES, UncertaintyBox
 from ..parallel import ParallelSettings
 from ..realtime.sampled import check_dt
 from ..synthesis import certificate as cert_mod
+from ..synthesis import margins as margins_mod
+from ..synthesis.plant import TorqueChannel
 from .controller_fit import ControllerFit, fit_checks, fit_controllers
 from .setting import resolve_setting
 
@@ -152,6 +155,16 @@ class DesignSettings:
         discretized compensator must keep every vertex stable in the sampled loop at it (a
         verification), and ``load_controller`` uses it by default. Margins, reduction and the
         largest stable period are computed either way (:mod:`.controller_fit`).
+    torque_disk_margin
+        Beyond the paper (``docs/robust_design.md``): the multiloop disk margin at the torque
+        input every grid vertex must keep (e.g. 0.4). The two-dof compensator is then the
+        robust-performance design of :mod:`~scara_robust.synthesis.musyn` (MIMO, the coupled
+        torque channel of the nominal loop); if a vertex falls short, the design margin is
+        raised by the shortfall and the design repeated (at most ``emphasis_steps`` times).
+        The worst vertex's margin is a verification. ``None``: the paper's problem.
+    stability_margin
+        Target of the certified stability margin (``k_lower`` of the certificate: the box
+        scaled by ``k`` is still stable), a verification of every structure when set.
     """
 
     levels: int | tuple[int, ...] = 3
@@ -174,6 +187,8 @@ class DesignSettings:
     parallel: ParallelSettings | None = None
     certificate: str = "configuration"
     dt: float | None = None
+    torque_disk_margin: float | None = None
+    stability_margin: float | None = None
 
     def __post_init__(self) -> None:
         levels = self.levels
@@ -205,6 +220,13 @@ class DesignSettings:
             )
         if self.dt is not None:
             object.__setattr__(self, "dt", check_dt(self.dt))
+        if self.torque_disk_margin is not None and not (0.0 < self.torque_disk_margin < 2.0):
+            raise ParameterError(
+                f"torque_disk_margin must be in (0, 2) (a balanced disk margin), got "
+                f"{self.torque_disk_margin}."
+            )
+        if self.stability_margin is not None and not self.stability_margin > 0.0:
+            raise ParameterError(f"stability_margin must be > 0, got {self.stability_margin}.")
         if self.disturbance not in (None, "residual", "offset"):
             raise ParameterError(
                 f"unknown disturbance model '{self.disturbance}'; use 'residual', 'offset' or None."
@@ -547,6 +569,7 @@ def run_design(
         *(_synthesis_check(s, res) for s, res in syn_step.results.items()),
         *_robustness_checks(robust),
         *(Verification(*c) for c in fit_checks(fits)),
+        *_target_checks(settings, fits, robust.certificates),
     )
     bound = syn_step.disturbance_bound
     return DesignResult(
@@ -680,6 +703,11 @@ def _synthesis_step(
             dist = None
             if s == "two-dof" and dist_bound is not None:
                 dist = [float(b) * lp for b, lp in zip(dist_bound, loop, strict=True)]
+            if s == "two-dof" and settings.torque_disk_margin is not None:
+                results[s], dist_scale[s], emphasis[s] = _synthesize_torque_target(
+                    robot, box, gains, family, g0_joint, cov, weights, dist, settings
+                )
+                continue
             results[s], dist_scale[s], emphasis[s] = _synthesize_stable_on_grid(
                 g0_joint,
                 cov,
@@ -692,6 +720,67 @@ def _synthesis_step(
                 max_steps=settings.emphasis_steps,
             )
     return _Synthesized(results, dist_scale, emphasis, dist_bound)
+
+
+def _nominal_jacobians(
+    robot: Robot, box: UncertaintyBox, gains: TrackingGains, family: linearize.Family
+) -> TorqueJacobians:
+    nominal = robot.plant(box)
+    return ComputedTorque(nominal.model, nominal.friction, gains).jacobians(family.q0[0])
+
+
+def _worst_torque_margin(
+    K: control.StateSpace, structure: str, family: linearize.Family, jac: TorqueJacobians
+) -> float:
+    """Smallest multiloop disk margin at the torque over the grid (lower bound, margins.py)."""
+    comp = coerce_compensator(K, family.A[0].shape[1] // 2, structure)
+    cache: dict[bytes, Any] = {}
+    loops = [
+        margins_mod.TorqueLoop.from_closed_loop(A, B, jac, comp, cache=cache)
+        for A, B in zip(family.A, family.B, strict=True)
+    ]
+    fm = margins_mod.family_margins(loops, loops[0], family.params)
+    return float(min(fm.worst.torque.multiloop_lower, fm.nominal.torque.multiloop_lower))
+
+
+def _synthesize_torque_target(
+    robot: Robot,
+    box: UncertaintyBox,
+    gains: TrackingGains,
+    family: linearize.Family,
+    g0_joint: Sequence[control.TransferFunction],
+    cov: cover_mod.CoverResult,
+    weights: syn.PerformanceWeights,
+    dist: Sequence[control.TransferFunction] | None,
+    settings: DesignSettings,
+) -> tuple[syn.SynthesisResult, float, float]:
+    """The two-dof robust-performance design whose torque margin holds at every grid vertex.
+
+    The synthesis certifies the margin of the nominal loop; the vertices' margins are
+    measured (:func:`_worst_torque_margin`), and while one falls short the design margin is
+    raised by the shortfall (``alpha <- alpha * target / worst``, at most 1.9).
+    """
+    target = float(settings.torque_disk_margin or 0.0)
+    jac = _nominal_jacobians(robot, box, gains, family)
+    alpha = target
+    for _ in range(settings.emphasis_steps + 1):
+        out = _synthesize_stable_on_grid(
+            g0_joint,
+            cov,
+            weights,
+            "two-dof",
+            family,
+            dscale=settings.dscale,
+            disturbance=dist,
+            growth=settings.emphasis_growth,
+            max_steps=settings.emphasis_steps,
+            torque=TorqueChannel.from_jacobians(gains, jac, alpha),
+        )
+        worst = _worst_torque_margin(out[0].K, "two-dof", family, jac)
+        if worst >= target or alpha >= 1.9:
+            break
+        alpha = min(1.9, 1.02 * alpha * target / max(worst, 1e-3))
+    return out
 
 
 def _robustness_step(
@@ -808,6 +897,39 @@ def _robustness_checks(robust: _Robustness) -> list[Verification]:
     return checks + _certificate_checks(robust.certificates)
 
 
+def _target_checks(
+    settings: DesignSettings,
+    fits: Mapping[str, ControllerFit],
+    certs: cert_mod.DesignCertificates | None,
+) -> list[Verification]:
+    """The user's robustness targets (``torque_disk_margin``, ``stability_margin``), if set."""
+    out = []
+    a = settings.torque_disk_margin
+    if a is not None and "two-dof" in fits:
+        m = fits["two-dof"].margins
+        worst = min(m.worst.torque.multiloop_lower, m.nominal.torque.multiloop_lower)
+        out.append(
+            Verification(
+                "target_torque_disk_margin",
+                bool(worst >= a),
+                f"two-dof: multiloop disk margin at the torque {worst:.3g} at the worst vertex "
+                f"(target {a:g})",
+            )
+        )
+    k = settings.stability_margin
+    if k is not None and certs is not None and not certs.skipped:
+        for s, c in certs.certificates.items():
+            if s != "without":
+                out.append(
+                    Verification(
+                        f"target_stability_margin_{s}",
+                        bool(c.k_lower >= k),
+                        f"{s}: certified stability margin {c.k_lower:.4g} (target {k:g})",
+                    )
+                )
+    return out
+
+
 def _certificate_checks(certs: cert_mod.DesignCertificates | None) -> list[Verification]:
     """Each structure's certificate survives its sampled check and covers the box (k >= 1)."""
     if certs is None:
@@ -865,6 +987,7 @@ def _synthesize_stable_on_grid(
     disturbance: Sequence[control.TransferFunction] | None,
     growth: float,
     max_steps: int,
+    torque: TorqueChannel | None = None,
 ) -> tuple[syn.SynthesisResult, float, float]:
     """Synthesize K; for the two-dof structure, back off until every grid vertex is stable.
 
@@ -884,6 +1007,11 @@ def _synthesize_stable_on_grid(
         dist = None
         if structure == "two-dof" and disturbance is not None and alpha > 0:
             dist = [alpha * d for d in disturbance]
+        if torque is not None:  # the coupled torque channel needs the MIMO problem
+            return syn.synthesize(
+                g0_joint, W1, cov.W2, weights, structure, disturbance=dist, torque=torque,
+                method="mimo",
+            )  # fmt: skip
         return syn.synthesize(
             g0_joint, W1, cov.W2, weights, structure, dscale=dscale, disturbance=dist
         )

@@ -16,7 +16,7 @@ from .hinf import (
     sigma_max_batch,
     sweep_norm,
 )
-from .plant import build_augmented_plant, build_augmented_plant_mimo
+from .plant import TorqueChannel, build_augmented_plant, build_augmented_plant_mimo
 from .results import JointSynthesis, SynthesisResult, SynthesisTimings
 from .robustness import (
     MuResult,
@@ -40,6 +40,7 @@ __all__ = [
     "SynthesisResult",
     "SynthesisSettings",
     "SynthesisTimings",
+    "TorqueChannel",
     "WorstCaseResult",
     "build_augmented_plant",
     "build_augmented_plant_mimo",

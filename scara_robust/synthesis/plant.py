@@ -29,6 +29,7 @@ import scipy.linalg
 import scipy.optimize
 
 from ..errors import ParameterError, SynthesisError
+from ..model.ctc import TorqueJacobians, TrackingGains
 from ..model.structure import check_structure
 from .hinf import (
     Array,
@@ -105,6 +106,16 @@ class TorqueChannel:
         object.__setattr__(self, "lambda0", l0)
         object.__setattr__(self, "lambda1", l1)
         object.__setattr__(self, "jacobians", jac)
+
+    @classmethod
+    def from_jacobians(
+        cls, gains: TrackingGains, jacobians: TorqueJacobians, alpha: float = 0.4
+    ) -> TorqueChannel:
+        """The channel of computed torque with ``gains`` linearized as ``jacobians``
+        (:meth:`~scara_robust.model.ctc.ComputedTorque.jacobians` at the operating point)."""
+        return cls(
+            gains.lambda0, gains.lambda1, alpha, (jacobians.dq, jacobians.dqd, jacobians.dyr)
+        )
 
     @property
     def n_joints(self) -> int:

@@ -57,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         max_vertices=args.max_vertices,
         certificate=args.certificate,
         dt=args.dt,
+        torque_disk_margin=args.torque_disk_margin,
+        stability_margin=args.stability_margin,
     )
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
