@@ -165,3 +165,27 @@ def test_robust_synthesis_meets_the_torque_target_and_states_the_performance_lev
     assert res.plain_norm == pytest.approx(perf, rel=1e-6)
     # the price of the margin: the robust level is above the plain optimum
     assert res.performance_level >= plain.gamma * (1 - 1e-3)
+
+
+@pytest.mark.slow
+def test_mimo_robust_synthesis_meets_the_multiloop_target_measured_by_margins_py() -> None:
+    jac, A, B = _coupled_case()
+    lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
+    G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
+    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
+    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
+    w = _weights(2, we_gain=200.0)
+    tc = TorqueChannel(lam0, lam1, 0.4, (jac.dq, jac.dqd, jac.dyr))
+
+    def multiloop(res: SynthesisResult) -> float:
+        comp = coerce_compensator(res.K, 2, "two-dof")
+        loop = mg.TorqueLoop.from_closed_loop(A, B, jac, comp)
+        return float(mg.loop_margins(loop).torque.multiloop_lower)
+
+    plain = synthesize(G0, W1, W2, w, method="mimo", dscale=False)
+    target = 1.3
+    assert multiloop(plain) < target  # the target is active
+    res = synthesize(G0, W1, W2, w, torque=tc, torque_disk_margin=target, method="mimo")
+    assert res.gamma <= 1.0 + 1e-9 and res.torque_disk_margin == target
+    assert len(res.torque_dscaling) == 2
+    assert multiloop(res) >= target * (1 - 1e-3)
