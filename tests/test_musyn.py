@@ -11,6 +11,7 @@ import control
 import numpy as np
 import pytest
 
+from scara_robust.app.pipeline import DesignSettings
 from scara_robust.errors import ParameterError
 from scara_robust.model.ctc import TorqueJacobians
 from scara_robust.model.structure import coerce_compensator
@@ -189,3 +190,12 @@ def test_mimo_robust_synthesis_meets_the_multiloop_target_measured_by_margins_py
     assert res.gamma <= 1.0 + 1e-9 and res.torque_disk_margin == target
     assert len(res.torque_dscaling) == 2
     assert multiloop(res) >= target * (1 - 1e-3)
+
+
+def test_design_settings_check_the_targets() -> None:
+    assert DesignSettings().torque_disk_margin is None  # the paper's problem by default
+    assert DesignSettings(torque_disk_margin=0.4, stability_margin=1.5).stability_margin == 1.5
+    with pytest.raises(ParameterError, match="torque_disk_margin"):
+        DesignSettings(torque_disk_margin=2.0)
+    with pytest.raises(ParameterError, match="stability_margin"):
+        DesignSettings(stability_margin=0.0)
