@@ -159,7 +159,8 @@ class DesignSettings:
         Beyond the paper (``docs/robust_design.md``): the multiloop disk margin at the torque
         input every grid vertex must keep (e.g. 0.4). The two-dof compensator is then the
         robust-performance design of :mod:`~scara_robust.synthesis.musyn` (MIMO, the coupled
-        torque channel of the nominal loop); if a vertex falls short, the design margin is
+        torque channel of the nominal loop; 2 D steps per level and the level to 5 %: one
+        MIMO solve takes seconds); if a vertex falls short, the design margin is
         raised by the shortfall and the design repeated (at most ``emphasis_steps`` times).
         The worst vertex's margin is a verification. ``None``: the paper's problem.
     stability_margin
@@ -1010,7 +1011,7 @@ def _synthesize_stable_on_grid(
         if torque is not None:  # the coupled torque channel needs the MIMO problem
             return syn.synthesize(
                 g0_joint, W1, cov.W2, weights, structure, disturbance=dist, torque=torque,
-                method="mimo",
+                method="mimo", dk_max_iter=2, rp_level_tol=0.05,
             )  # fmt: skip
         return syn.synthesize(
             g0_joint, W1, cov.W2, weights, structure, dscale=dscale, disturbance=dist
