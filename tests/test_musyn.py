@@ -18,6 +18,7 @@ from scara_robust.model.structure import coerce_compensator
 from scara_robust.synthesis import PerformanceWeights, SynthesisResult, synthesize
 from scara_robust.synthesis import margins as mg
 from scara_robust.synthesis.hinf import closed_loop, freqresp, hinf_norm
+from scara_robust.synthesis.musyn import TorqueLayout, skewed_peak, skewed_plant
 from scara_robust.synthesis.plant import (
     TorqueChannel,
     _ss_arrays,
@@ -199,3 +200,25 @@ def test_design_settings_check_the_targets() -> None:
         DesignSettings(torque_disk_margin=2.0)
     with pytest.raises(ParameterError, match="stability_margin"):
         DesignSettings(stability_margin=0.0)
+
+
+def test_skewed_plant_scales_the_closed_loop_as_the_bound_says() -> None:
+    # the closed loop of the scaled plant is diag(I, D) [N_pp/rho, N_pt; N_tp/rho, N_tt]
+    # diag(I, 1/D), entry by entry, for a static controller (the scaling commutes with K)
+    W1 = control.tf([0.2, 0.1], [1.0, 1.0])
+    W2 = control.tf([1.0, 2.0], [1.0, 3.0])
+    P = _ss_arrays(
+        build_augmented_plant_mimo([_g0()], [W1], [W2], _weights(), "two-dof", None, tc1(0.5))
+    )
+    lay = TorqueLayout(2, 3, 1)
+    K = (np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[0.7, 0.3]]))
+    rho, d = 7.0, np.array([2.5])
+    N = freqresp(*closed_loop(P, K, 2, 1), OMEGA)
+    Ns = freqresp(*closed_loop(skewed_plant(P, lay, rho, d), K, 2, 1), OMEGA)
+    want = N.copy()
+    want[:, :, :2] /= rho
+    want[:, 3, :] *= 2.5
+    want[:, :, 2] /= 2.5
+    np.testing.assert_allclose(Ns, want, rtol=1e-9, atol=1e-12)
+    sv = np.linalg.svd(want, compute_uv=False)[:, 0].max()
+    assert skewed_peak(N, lay, rho, d) == pytest.approx(sv, rel=1e-9)
