@@ -763,6 +763,9 @@ def _synthesize_torque_target(
     """
     target = float(settings.torque_disk_margin or 0.0)
     jac = _nominal_jacobians(robot, box, gains, family)
+    # each joint's own optimum of the paper's problem: the robust level is a factor over it
+    ref = syn.synthesize(g0_joint, cov.W1, cov.W2, weights, "two-dof", disturbance=dist)
+    levels = tuple(j.gamma for j in ref.per_joint)
     alpha = target
     for _ in range(settings.emphasis_steps + 1):
         out = _synthesize_stable_on_grid(
@@ -776,6 +779,7 @@ def _synthesize_torque_target(
             growth=settings.emphasis_growth,
             max_steps=settings.emphasis_steps,
             torque=TorqueChannel.from_jacobians(gains, jac, alpha),
+            joint_levels=levels,
         )
         worst = _worst_torque_margin(out[0].K, "two-dof", family, jac)
         if worst >= target or alpha >= 1.9:
@@ -989,6 +993,7 @@ def _synthesize_stable_on_grid(
     growth: float,
     max_steps: int,
     torque: TorqueChannel | None = None,
+    joint_levels: tuple[float, ...] | None = None,
 ) -> tuple[syn.SynthesisResult, float, float]:
     """Synthesize K; for the two-dof structure, back off until every grid vertex is stable.
 
@@ -1011,7 +1016,7 @@ def _synthesize_stable_on_grid(
         if torque is not None:  # the coupled torque channel needs the MIMO problem
             return syn.synthesize(
                 g0_joint, W1, cov.W2, weights, structure, disturbance=dist, torque=torque,
-                method="mimo", dk_max_iter=2, rp_level_tol=0.05,
+                method="mimo", dk_max_iter=2, rp_level_tol=0.05, joint_levels=joint_levels,
             )  # fmt: skip
         return syn.synthesize(
             g0_joint, W1, cov.W2, weights, structure, dscale=dscale, disturbance=dist

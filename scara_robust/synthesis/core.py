@@ -285,6 +285,12 @@ class SynthesisSettings:
         problem.
     rp_level_tol : float
         Relative accuracy of the bisection on ``ρ`` (with ``torque_disk_margin``).
+    joint_levels : tuple of float or None
+        With ``torque_disk_margin`` and the MIMO problem: the performance outputs (``zΔ``,
+        ``ze``, ``zu``) of joint ``j`` are divided by ``joint_levels[j]`` (e.g. each joint's
+        optimum of the paper's per-joint problem), so that ``ρ`` is the factor by which every
+        joint may exceed its own level. Without it one ``ρ`` bounds all joints together and
+        the joints far below the worst one get no performance pressure at all.
     """
 
     # the solver's tolerances, with the solver's defaults (HinfSettings is their one place)
@@ -304,6 +310,7 @@ class SynthesisSettings:
     reduce_order: int | None = None
     torque_disk_margin: float | None = None
     rp_level_tol: float = 0.02
+    joint_levels: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         a = self.torque_disk_margin
@@ -311,6 +318,11 @@ class SynthesisSettings:
             raise ParameterError(
                 f"torque_disk_margin must be in (0, 2) (a balanced disk margin), got {a}"
             )
+        if self.joint_levels is not None:
+            lv = np.asarray(self.joint_levels, float)
+            if lv.ndim != 1 or not np.all(np.isfinite(lv) & (lv > 0)):
+                raise ParameterError(f"joint_levels must be positive, got {self.joint_levels}")
+            object.__setattr__(self, "joint_levels", tuple(float(x) for x in lv))
         if not (0.0 < self.rp_level_tol < 1.0):
             raise ParameterError(f"rp_level_tol must be in (0, 1), got {self.rp_level_tol}")
         if self.uncertainty not in ("full", "diagonal"):
@@ -391,7 +403,7 @@ def _build_problem(
             Pt = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance, torque)
             sub = dataclasses.replace(
                 sub,
-                mats=_ss_arrays(Pt),
+                mats=_joint_scaled(_ss_arrays(Pt), s.joint_levels, n),
                 base=sub.mats,
                 layout=TorqueLayout(n_perf * n, 3 * n, n),
             )
@@ -430,6 +442,20 @@ def _build_problem(
         name=f"P_{structure}",
     )
     return _Problem(n, structure, nmeas, subs, groups, plant, False)
+
+
+def _joint_scaled(mats: Matrices, levels: tuple[float, ...] | None, n: int) -> Matrices:
+    """Rows ``zΔ_j, ze_j, zu_j`` of a stacked plant divided by ``levels[j]``."""
+    if levels is None:
+        return mats
+    if len(levels) != n:
+        raise ParameterError(f"joint_levels has {len(levels)} entries for {n} joints")
+    row = np.tile(1.0 / np.asarray(levels, float), 3)
+    A, B, C, D = mats
+    C, D = C.copy(), D.copy()
+    C[: 3 * n] *= row[:, None]
+    D[: 3 * n] *= row[:, None]
+    return A, B, C, D
 
 
 @dataclass
