@@ -15,7 +15,12 @@ from scara_robust.app.pipeline import DesignSettings
 from scara_robust.errors import ParameterError
 from scara_robust.model.ctc import TorqueJacobians
 from scara_robust.model.structure import coerce_compensator
-from scara_robust.synthesis import PerformanceWeights, SynthesisResult, synthesize
+from scara_robust.synthesis import (
+    PerformanceWeights,
+    SynthesisResult,
+    SynthesisSettings,
+    synthesize,
+)
 from scara_robust.synthesis import margins as mg
 from scara_robust.synthesis.hinf import closed_loop, freqresp, hinf_norm
 from scara_robust.synthesis.musyn import TorqueLayout, skewed_peak, skewed_plant
@@ -222,3 +227,13 @@ def test_skewed_plant_scales_the_closed_loop_as_the_bound_says() -> None:
     np.testing.assert_allclose(Ns, want, rtol=1e-9, atol=1e-12)
     sv = np.linalg.svd(want, compute_uv=False)[:, 0].max()
     assert skewed_peak(N, lay, rho, d) == pytest.approx(sv, rel=1e-9)
+
+
+def test_joint_levels_are_checked() -> None:
+    assert SynthesisSettings(joint_levels=[2, 3]).joint_levels == (2.0, 3.0)
+    with pytest.raises(ParameterError, match="joint_levels"):
+        SynthesisSettings(joint_levels=(1.0, -1.0))
+    with pytest.raises(ParameterError, match="rp_level_tol"):
+        SynthesisSettings(rp_level_tol=0.0)
+    with pytest.raises(ParameterError, match="torque_disk_margin"):
+        SynthesisSettings(torque_disk_margin=2.0)
