@@ -108,7 +108,9 @@ _URDF_HELP = "URDF file, URDF text, example-robot-data:NAME, or .xacro (with --a
 
 
 def _add_design_file_options(p: argparse.ArgumentParser) -> None:
-    """What ``design`` proves and writes: the certificate, the summary, the control period."""
+    """What ``design`` proves and writes: the certificate, the summary, the control period,
+    the robust design's targets."""
+    _add_target_options(p)
     p.add_argument(
         "--certificate",
         choices=["configuration", "frozen", "off"],
@@ -123,6 +125,23 @@ def _add_design_file_options(p: argparse.ArgumentParser) -> None:
         metavar="SECONDS",
         help="control period the controller is made for: the reduced, discretized compensator "
         "must keep every vertex stable in the sampled loop at it (load_controller's default)",
+    )
+
+
+def _add_target_options(p: argparse.ArgumentParser) -> None:
+    """The robust design's targets (``docs/robust_design.md``)."""
+    p.add_argument(
+        "--torque-disk-margin",
+        type=float,
+        metavar="ALPHA",
+        help="robust design (docs/robust_design.md): the multiloop disk margin at the torque "
+        "every vertex must keep, e.g. 0.4 (default: the paper's problem)",
+    )
+    p.add_argument(
+        "--stability-margin",
+        type=float,
+        metavar="K",
+        help="target of the certified stability margin, checked (e.g. 1.5)",
     )
 
 
@@ -171,19 +190,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--validation", type=int, default=200, help="random interior samples for the checks"
     )
     _add_design_file_options(p)
-    p.add_argument(
-        "--torque-disk-margin",
-        type=float,
-        metavar="ALPHA",
-        help="robust design (docs/robust_design.md): the multiloop disk margin at the torque "
-        "every vertex must keep, e.g. 0.4 (default: the paper's problem)",
-    )
-    p.add_argument(
-        "--stability-margin",
-        type=float,
-        metavar="K",
-        help="target of the certified stability margin, checked (e.g. 1.5)",
-    )
     p.add_argument("--force", action="store_true", help="design even if the robot is no SCARA")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
