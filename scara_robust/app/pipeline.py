@@ -522,13 +522,46 @@ def _late_stages(
     settings: DesignSettings,
 ) -> tuple[_Robustness, Any, dict[str, float]]:
     """The robustness and controller stages and their seconds (no progress bar: this may run
-    in a child process)."""
+    in a child process).
+
+    The certificates (the largest part) are made in a forked child of their own while this
+    process does the rest of the robustness stage and the controller stage (both cores; see
+    :func:`_may_fork`). ``robustness`` is its own time plus the wait for the certificates.
+    """
     robot, box, gains = draft.robot, draft.box, draft.gains
     t0 = time.perf_counter()
-    robust = _robustness_step(robot, box, gains, lin, draft.synthesis, weights, settings)
-    t1 = time.perf_counter()
-    fits = fit_controllers(robot, box, gains, lin.family, draft.synthesis, weights.M, settings.dt)
-    return robust, fits, {"robustness": t1 - t0, "controller": time.perf_counter() - t1}
+    with ForkedCall(
+        lambda: _certificates(draft, lin, weights, settings), inline=not _may_fork(settings)
+    ) as certifying:
+        robust = _robustness_step(robot, box, gains, lin, draft.synthesis, weights, settings)
+        t1 = time.perf_counter()
+        fits = fit_controllers(
+            robot, box, gains, lin.family, draft.synthesis, weights.M, settings.dt
+        )
+        t2 = time.perf_counter()
+        robust = replace(robust, certificates=certifying.result())
+    waited = time.perf_counter() - t2
+    return robust, fits, {"robustness": t1 - t0 + waited, "controller": t2 - t1}
+
+
+def _certificates(
+    draft: SynthesizedDesign,
+    lin: _Linearized,
+    weights: syn.PerformanceWeights,
+    settings: DesignSettings,
+) -> cert_mod.DesignCertificates | None:
+    """The design's certificates (``None`` when ``settings.certificate`` is ``"off"``)."""
+    if settings.certificate == "off" or not draft.synthesis:
+        return None
+    return cert_mod.certify_design(
+        draft.robot,
+        draft.box,
+        {s: res.K for s, res in draft.synthesis.items()},
+        gains=draft.gains,
+        reference_model=weights.M,
+        q0=lin.family.q0[0],
+        settings=cert_mod.CertifySettings(configuration=settings.certificate == "configuration"),
+    )
 
 
 @dataclass(frozen=True)
@@ -852,21 +885,9 @@ def _robustness_step(
     weights: syn.PerformanceWeights,
     settings: DesignSettings,
 ) -> _Robustness:
-    """Each compensator against every vertex and sample, μ bounds, the certificates."""
-    certs = None
-    if settings.certificate != "off" and results:
-        certs = cert_mod.certify_design(
-            robot,
-            box,
-            {s: res.K for s, res in results.items()},
-            gains=gains,
-            reference_model=weights.M,
-            q0=lin.family.q0[0],
-            settings=cert_mod.CertifySettings(
-                configuration=settings.certificate == "configuration"
-            ),
-        )
-    out = _Robustness({}, {}, {}, {}, certs)
+    """Each compensator against every vertex and sample, μ bounds (the certificates are
+    :func:`_certificates`)."""
+    out = _Robustness({}, {}, {}, {})
     for s, res in results.items():
         out.vertices[s] = syn.robust_stability(res, lin.family.systems, s)
         if lin.validation is not None:
