@@ -339,29 +339,11 @@ def _augmented_plant(
     Dy: Any = None,
     torque: TorqueChannel | None = None,
 ) -> control.StateSpace:
-    """Generalized plant of the mixed-sensitivity problem with the uncertainty channel.
+    """:func:`build_augmented_plant`, optionally with the torque-input channel.
 
-    ``zΔ = W1 G0 u``, ``y = G0 u + W2 wΔ (+ Dy wdist)``, ``ze = We (M r − y)``, ``zu = Wu u``.
-
-    Parameters
-    ----------
-    G0, W1, W2, M, We, Wu : control.TransferFunction, control.StateSpace or (num, den)
-        All SISO (one joint) or all ``n x n`` LTI objects (MIMO; ``(num, den)`` only for SISO).
-    structure : {"prefilter", "two-dof"}, optional
-        Measurements ``r`` (prefilter) or ``[r; y]`` (two-dof).
-    Dy : same kind as the other blocks, optional
-        Path of a (weighted) disturbance ``wdist`` to the joint output ``y``; adds the input
-        ``wdist`` after ``r``. ``None`` (default) is the paper's formulation.
-    torque : TorqueChannel, optional
-        Adds the torque-input channel ``wt → zt`` (input before ``u``, output after ``zu``);
-        ``G0`` must be the channel's ``lambda0 / (s^2 + lambda1 s + lambda0)``.
-
-    Returns
-    -------
-    control.StateSpace
-        Inputs ``[wΔ; r (; wdist) (; wt); u]`` (names ``wd``, ``r``, ``u``, numbered for MIMO),
-        outputs ``[zΔ; ze; zu (; zt); r_meas (; y)]``. The last ``n`` inputs are the control,
-        the last ``n`` (prefilter) or ``2 n`` (two-dof) outputs the measurements.
+    ``torque`` adds ``wt → zt`` (input before ``u``, output after ``zu``); ``G0`` must then be
+    the channel's ``lambda0 / (s^2 + lambda1 s + lambda0)``. Inputs
+    ``[wΔ; r (; wdist) (; wt); u]``, outputs ``[zΔ; ze; zu (; zt); r_meas (; y)]``.
     """
     check_structure(structure)
     names: tuple[str, ...] = ("G0", "W1", "W2", "M", "We", "Wu")
@@ -443,7 +425,8 @@ def build_augmented_plant_mimo(
     disturbance : sequence of SISO weights or n x n LTI, optional
         Path of a disturbance ``wdist`` to ``y`` (see :func:`build_augmented_plant`).
     torque : TorqueChannel, optional
-        The torque-input channel of every joint (see :func:`build_augmented_plant`).
+        The torque-input channel of every joint (:class:`TorqueChannel`; input ``wt`` before
+        ``u``, output ``zt`` after ``zu``).
 
     Returns
     -------
