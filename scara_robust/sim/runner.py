@@ -477,11 +477,12 @@ def _run_confirmed(
     """:func:`_run`, then every divergence confirmed with the halved step (see
     :func:`_spurious_divergence`); a numerical one halves every step and runs again."""
     got = _run(plan, sched, spec, sim, par, sink)
-    for _ in range(sim.integrator.max_halvings + 1):
+    most = sim.integrator.max_halvings
+    for halvings in range(most + 1):
         spurious = _spurious_divergence(plan, sched, spec, sim, par, got)
         if not spurious:
             return got, sched
-        if sink is not None:
+        if sink is not None or halvings == most:  # streamed already, or no halving left
             break
         sched = sched.halved(sim.reference, plan.robot.n)
         got = _run(plan, sched, spec, sim, par, sink)
