@@ -8,8 +8,8 @@ CPU time (the CPU time is less sensitive to other load on the machine), per stru
 step (margins, reduction, sampled loop) from ``ControllerFit.timings``.
 
 The inputs are those of ``reproduce``: the design is run up to the synthesis (``run_design``
-with its robustness step replaced by one that records its arguments and stops the design: the
-controller stage needs nothing from it). Both paths' figures are printed side by side; they
+with its late stages replaced by a function that records their inputs and stops the design:
+the controller stage needs nothing from the robustness stage). Both paths' figures are printed side by side; they
 must agree to the precision ``summary.json`` reports.
 
 Run: ``python benchmarks/bench_controller_fit.py [--repeat 1] [--levels 3]``.
@@ -46,25 +46,25 @@ baseline = load_baseline(
 
 
 class _Stop(Exception):
-    """Raised by the recording robustness step: the design stops after the synthesis."""
+    """Raised by the recording late stages: the design stops after the synthesis."""
 
 
 def fit_inputs(levels: int) -> tuple[Any, ...]:
     """``(robot, box, gains, family, synthesis, M)`` as ``run_design`` passes them."""
     got: dict[str, Any] = {}
 
-    def record(robot, box, gains, lin, results, weights, settings):
-        got["args"] = (robot, box, gains, lin.family, results, weights.M)
+    def record(draft, lin, weights, settings):
+        got["args"] = (draft.robot, draft.box, draft.gains, lin.family, draft.synthesis, weights.M)
         raise _Stop
 
-    real = pipeline._robustness_step
-    pipeline._robustness_step = record  # type: ignore[assignment]
+    real = pipeline._late_stages
+    pipeline._late_stages = record  # type: ignore[assignment]
     try:
         pipeline.run_design(paper.sr60_robot(), paper.table1_box(), levels=levels, progress=False)
     except _Stop:
         pass
     finally:
-        pipeline._robustness_step = real  # type: ignore[assignment]
+        pipeline._late_stages = real  # type: ignore[assignment]
     return got["args"]
 
 

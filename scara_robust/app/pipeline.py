@@ -533,7 +533,7 @@ def _late_stages(
     with ForkedCall(
         lambda: _certificates(draft, lin, weights, settings), inline=not _may_fork(settings)
     ) as certifying:
-        robust = _robustness_step(robot, box, gains, lin, draft.synthesis, weights, settings)
+        robust = _robustness_step(robot, box, gains, lin, draft.synthesis, settings)
         t1 = time.perf_counter()
         fits = fit_controllers(
             robot, box, gains, lin.family, draft.synthesis, weights.M, settings.dt
@@ -882,7 +882,6 @@ def _robustness_step(
     gains: TrackingGains,
     lin: _Linearized,
     results: Mapping[str, syn.SynthesisResult],
-    weights: syn.PerformanceWeights,
     settings: DesignSettings,
 ) -> _Robustness:
     """Each compensator against every vertex and sample, μ bounds (the certificates are
