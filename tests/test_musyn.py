@@ -22,6 +22,7 @@ from scara_robust.synthesis import (
     synthesize,
 )
 from scara_robust.synthesis import margins as mg
+from scara_robust.synthesis.following import assemble_following, following_plant, model_prefilter
 from scara_robust.synthesis.hinf import closed_loop, freqresp, hinf_norm
 from scara_robust.synthesis.musyn import TorqueLayout, skewed_peak, skewed_plant
 from scara_robust.synthesis.plant import (
@@ -237,3 +238,84 @@ def test_joint_levels_are_checked() -> None:
         SynthesisSettings(rp_level_tol=0.0)
     with pytest.raises(ParameterError, match="torque_disk_margin"):
         SynthesisSettings(torque_disk_margin=2.0)
+
+
+# --- model following (synthesis/following.py) ---------------------------------------------
+
+
+def _following_case() -> tuple[np.ndarray, tuple, tuple, tuple, PerformanceWeights, list]:
+    """The coupled two-joint plant with M != G0, so that F = M / G0 is dynamic."""
+    jac, _, _ = _coupled_case()
+    lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
+    tc = TorqueChannel(lam0, lam1, 0.5, (jac.dq, jac.dqd, jac.dyr))
+    G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
+    W1 = [control.tf([0.2, 0.1], [1.0, 1.0])] * 2
+    W2 = [control.tf([1.0, 2.0], [1.0, 3.0])] * 2
+    w = _weights(2)
+    P = _ss_arrays(build_augmented_plant_mimo(G0, W1, W2, w, "two-dof", None, tc))
+    F, M = model_prefilter(G0, list(w.M))
+    return P, F, M, (jac, lam0, lam1), w, G0
+
+
+def test_model_prefilter_is_m_over_g0() -> None:
+    _, F, M, _, w, G0 = _following_case()
+    f = freqresp(*F, OMEGA)
+    m = freqresp(*M, OMEGA)
+    for j in range(2):
+        want = (w.M[j] / G0[j])(1j * OMEGA)  # python-control's own transfer-function algebra
+        np.testing.assert_allclose(f[:, j, j], want, rtol=1e-9)
+        np.testing.assert_allclose(m[:, j, j], w.M[j](1j * OMEGA), rtol=1e-9)
+    assert np.abs(f[:, 0, 1]).max() == 0.0
+
+
+def test_following_compensator_tracks_the_reference_model_exactly_whatever_k_fb() -> None:
+    P, F, M, _, _, _ = _following_case()
+    rng = np.random.default_rng(3)
+    A = -np.diag(rng.uniform(1.0, 5.0, 3))
+    Kfb = (A, rng.normal(size=(3, 2)), rng.normal(size=(2, 3)), 0.3 * rng.normal(size=(2, 2)))
+    K = assemble_following(Kfb, F, M)
+    # the same compensator from python-control's block algebra: [F - K_fb M, K_fb]
+    kfb = control.ss(*Kfb)
+    ref = control.ss(*F) - kfb * control.ss(*M)
+    want = np.concatenate([ref(1j * OMEGA), kfb(1j * OMEGA)], axis=1)
+    got = freqresp(*K, OMEGA)
+    np.testing.assert_allclose(got, np.moveaxis(want, -1, 0), rtol=1e-9, atol=1e-12)
+    # nominal plant: q = M r, so r -> ze = We (M r - q) vanishes (inputs wd 0:2, r 2:4)
+    cl = closed_loop(P, K, 4, 2)
+    Fcl = freqresp(*cl, OMEGA)
+    assert np.abs(Fcl[:, 2:4, 2:4]).max() < 1e-9
+    # and the closed loop through following_plant with K_fb is the same interconnection
+    fp = following_plant(P, 2, F, M)
+    np.testing.assert_allclose(freqresp(*closed_loop(fp, Kfb, 2, 2), OMEGA), Fcl, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_model_following_robust_synthesis_keeps_the_margin_and_tracks_m() -> None:
+    _, _, _, (jac, lam0, lam1), _, G0 = _following_case()
+    _, A, B = _coupled_case()
+    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
+    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
+    w = _weights(2, we_gain=200.0)
+    tc = TorqueChannel(lam0, lam1, 1.3, (jac.dq, jac.dqd, jac.dyr))
+    res = synthesize(G0, W1, W2, w, torque=tc, method="mimo", reference="model-following")
+    assert res.gamma <= 1.0 + 1e-9
+    comp = coerce_compensator(res.K, 2, "two-dof")
+    loop = mg.TorqueLoop.from_closed_loop(A, B, jac, comp)
+    assert mg.loop_margins(loop).torque.multiloop_lower >= 1.3 * (1 - 1e-3)
+    Pn = _ss_arrays(build_augmented_plant_mimo(G0, W1, W2, w, "two-dof"))
+    Fcl = freqresp(*closed_loop(Pn, (res.A, res.B, res.C, res.D), 4, 2), OMEGA)
+    assert np.abs(Fcl[:, 2:4, 2:4]).max() < 1e-7  # r -> ze: the nominal loop follows M
+
+
+def test_model_following_is_checked() -> None:
+    G0, W1, W2, w = _siso_problem()
+    with pytest.raises(ParameterError, match="reference must be"):
+        SynthesisSettings(reference="model")
+    with pytest.raises(ParameterError, match="robust two-dof design"):
+        synthesize(G0, W1, W2, w, reference="model-following")
+    steep = control.tf([8.0], [1.0, 6.0, 12.0, 8.0])  # relative degree 3 > M's 2
+    with pytest.raises(ParameterError, match="improper"):
+        model_prefilter([steep], [w.M[0]])
+    nonmin = control.tf([-1.0, 4.0], [1.0, 3.2, 4.0])  # a zero at s = 4
+    with pytest.raises(ParameterError, match="unstable"):
+        model_prefilter([nonmin], [w.M[0]])

@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from ..errors import ParameterError, VerificationError
 from ..model.structure import STRUCTURES, check_structure
+from .following import assemble_following, following_plant, model_prefilter
 from .hinf import (
     Array,
     HinfSettings,
@@ -94,6 +95,7 @@ class _Subproblem:
     base: Matrices | None = None  # the plant without the torque block (with one)
     layout: TorqueLayout | None = None
     robust: RobustLevel | None = None
+    follow: tuple[Matrices, Matrices] | None = None  # (F, M) of the model-following structure
 
     def scaled(self, d: Array) -> Matrices:
         dd = d[self.d_index]
@@ -291,6 +293,12 @@ class SynthesisSettings:
         optimum of the paper's per-joint problem), so that ``ρ`` is the factor by which every
         joint may exceed its own level. Without it one ``ρ`` bounds all joints together and
         the joints far below the worst one get no performance pressure at all.
+    reference : {"free", "model-following"}
+        With ``torque_disk_margin`` and the two-dof structure: ``"model-following"`` fixes the
+        reference part, ``y_r = F r + K_fb (q − M r)`` with ``F = M G0⁻¹``
+        (:mod:`.following`), so that the nominal loop follows the reference model exactly and
+        the synthesis designs the feedback ``K_fb`` alone; ``"free"`` lets it choose ``K_r``
+        (then the level ``ρ`` loosens the tracking as much as the disturbance rejection).
     """
 
     # the solver's tolerances, with the solver's defaults (HinfSettings is their one place)
@@ -311,8 +319,13 @@ class SynthesisSettings:
     torque_disk_margin: float | None = None
     rp_level_tol: float = 0.02
     joint_levels: tuple[float, ...] | None = None
+    reference: str = "free"
 
     def __post_init__(self) -> None:
+        if self.reference not in ("free", "model-following"):
+            raise ParameterError(
+                f"reference must be 'free' or 'model-following', got {self.reference!r}"
+            )
         a = self.torque_disk_margin
         if a is not None and not (np.isfinite(a) and 0.0 < a < 2.0):
             raise ParameterError(
@@ -406,6 +419,7 @@ def _build_problem(
                 mats=_joint_scaled(_ss_arrays(Pt), s.joint_levels, n),
                 base=sub.mats,
                 layout=TorqueLayout(n_perf * n, 3 * n, n),
+                follow=_follow(G0, weights, n, s),
             )
         subs = [sub]
         return _Problem(n, structure, nmeas, subs, [(subs, 1 if full else n)], plant, True)
@@ -432,6 +446,7 @@ def _build_problem(
             )  # fmt: skip
             sub.base, sub.mats = sub.mats, _ss_arrays(Pt)
             sub.layout = TorqueLayout(n_perf, 3, 1)
+            sub.follow = _follow([G0t[j]], weights.M[j : j + 1], 1, s)
         subs.append(sub)
     groups = [(subs, 1)] if full else [([sub], 1) for sub in subs]
     ins, outs = _signal_names(n, structure, disturbance is not None)
@@ -442,6 +457,20 @@ def _build_problem(
         name=f"P_{structure}",
     )
     return _Problem(n, structure, nmeas, subs, groups, plant, False)
+
+
+def _follow(G0: Any, M: Any, n: int, s: SynthesisSettings) -> tuple[Matrices, Matrices] | None:
+    """``(F, M)`` of the model-following structure (``s.reference``), else ``None``."""
+    if s.reference != "model-following":
+        return None
+    if isinstance(M, PerformanceWeights):
+        M = M.M
+    if not _is_per_joint(G0):
+        raise ParameterError(
+            "reference='model-following' needs G0 per joint (diagonal): F = M G0^-1 is "
+            "formed joint by joint."
+        )
+    return model_prefilter(_per_joint_tfs(G0, "G0", n), list(M))
 
 
 def _joint_scaled(mats: Matrices, levels: tuple[float, ...] | None, n: int) -> Matrices:
@@ -516,9 +545,15 @@ def _solve_robust(prob: _Problem, s: SynthesisSettings) -> _Solved:
             level_tol=s.rp_level_tol,
             hinf_kw=s.hinf(),
         )
-        rl = robust_level(sub.mats, sub.nmeas, sub.ncon, sub.layout, rs)
-        sub.robust, sub.plain, sub.sol, sub.n_solves = rl, rl.solution, rl.solution, rl.n_solves
-        sol = rl.solution
+        if sub.follow is None:
+            rl = robust_level(sub.mats, sub.nmeas, sub.ncon, sub.layout, rs)
+            sol = rl.solution
+        else:
+            F, M = sub.follow
+            fp = following_plant(sub.mats, sub.ncon, F, M)
+            rl = robust_level(fp, sub.ncon, sub.ncon, sub.layout, rs)
+            sol = _following_solution(sub, rl, s)
+        sub.robust, sub.plain, sub.sol, sub.n_solves = rl, sol, sol, rl.n_solves
         if s.reduce_order is not None:
             scaled = skewed_plant(sub.mats, sub.layout, rl.level, rl.d)
             sol = _reverify_reduced(scaled, sub, sol, s.reduce_order, s.verify_tol, s.stability_tol)
@@ -526,6 +561,37 @@ def _solve_robust(prob: _Problem, s: SynthesisSettings) -> _Solved:
     levels = tuple(max(sub.robust.level for sub in prob.subs if sub.robust) for _ in (0,))
     ones = [np.ones(1) for _ in prob.subs]
     return _Solved(final, ones, levels, time.perf_counter() - t0, 0.0)
+
+
+def _following_solution(sub: _Subproblem, rl: RobustLevel, s: SynthesisSettings) -> HinfSolution:
+    """The two-dof ``K`` of the model-following ``K_fb``, re-checked on the original plant.
+
+    The closed loop of the two-dof plant (scaled to the level and D-scalings found) with the
+    assembled ``K`` must be stable with a norm within ``gamma (1 + verify_tol)``: the same
+    interconnection as ``K_fb`` on :func:`.following.following_plant`, computed the other way.
+    """
+    assert sub.follow is not None and sub.layout is not None
+    sol = rl.solution
+    K = assemble_following((sol.A, sol.B, sol.C, sol.D), *sub.follow)
+    P = skewed_plant(sub.mats, sub.layout, rl.level, rl.d)
+    Acl, Bcl, Ccl, Dcl = closed_loop(P, K, sub.nmeas, sub.ncon)
+    pole = float(np.linalg.eigvals(Acl).real.max())
+    norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0] if pole < -s.stability_tol else float("inf")
+    if not norm <= sol.gamma * (1.0 + s.verify_tol):
+        raise VerificationError(
+            f"the model-following compensator fails the check on the two-dof plant (norm "
+            f"{norm:.6g} vs gamma {sol.gamma:.6g}, max pole real part {pole:.3g})"
+        )
+    return dataclasses.replace(
+        sol,
+        A=K[0],
+        B=K[1],
+        C=K[2],
+        D=K[3],
+        verified_norm=norm,
+        closed_loop_max_real_pole=pole,
+        controller_poles=eigenvalues(K[0]),
+    )
 
 
 @dataclass
@@ -669,6 +735,11 @@ def synthesize(
         raise ParameterError(
             "torque_disk_margin needs the torque channel: synthesize(..., torque="
             "TorqueChannel(lambda0, lambda1, jacobians=(J_q, J_qd, J_yr)))"
+        )
+    if s.reference != "free" and (torque is None or structure != "two-dof"):
+        raise ParameterError(
+            "reference='model-following' is for the robust two-dof design: give the torque "
+            "channel (synthesize(..., torque=TorqueChannel(...))) and structure='two-dof'."
         )
     if torque is not None:
         if not isinstance(torque, TorqueChannel):
