@@ -144,6 +144,24 @@ def _add_target_options(p: argparse.ArgumentParser) -> None:
         metavar="K",
         help="target of the certified stability margin, checked (e.g. 1.5)",
     )
+    p.add_argument(
+        "--robust",
+        action="store_true",
+        help="the robust design with the default targets: --torque-disk-margin 0.4 "
+        "--stability-margin 1.5 (each may still be given)",
+    )
+    p.add_argument(
+        "--joint-emphasis",
+        metavar="E[,E...]",
+        help="robust design: how much more performance each joint is asked for (default: the "
+        "case's, else 1)",
+    )
+    p.add_argument(
+        "--disturbance-emphasis",
+        type=float,
+        metavar="X",
+        help="robust design: factor on the disturbance channel (default: the case's, else 1)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,6 +8,7 @@ module: :mod:`.simulations`, :mod:`.summary`, :mod:`.staging` and :mod:`.reprodu
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -39,6 +40,7 @@ from ..realtime.sampled import check_dt
 from ..synthesis import certificate as cert_mod
 from ..synthesis import margins as margins_mod
 from ..synthesis.plant import TorqueChannel
+from . import robust_target
 from .controller_fit import ControllerFit, fit_checks, fit_controllers
 from .setting import resolve_setting
 
@@ -166,6 +168,15 @@ class DesignSettings:
     stability_margin
         Target of the certified stability margin (``k_lower`` of the certificate: the box
         scaled by ``k`` is still stable), a verification of every structure when set.
+    joint_emphasis
+        With ``torque_disk_margin``: per joint, how much more performance the robust design
+        asks of that joint (its level, the joint's optimum of the paper's problem, is divided
+        by it). ``None``: the case's choice (the SR 60's is tuned, ``docs/robust_design.md``),
+        else 1 for every joint.
+    disturbance_emphasis
+        With ``torque_disk_margin``: the disturbance channel is multiplied by this, so that
+        the robust level bounds mostly the rejection of what the uncertainty does. ``None``:
+        the case's choice, else 1.
     """
 
     levels: int | tuple[int, ...] = 3
@@ -190,6 +201,8 @@ class DesignSettings:
     dt: float | None = None
     torque_disk_margin: float | None = None
     stability_margin: float | None = None
+    joint_emphasis: tuple[float, ...] | None = None
+    disturbance_emphasis: float | None = None
 
     def __post_init__(self) -> None:
         levels = self.levels
@@ -226,6 +239,17 @@ class DesignSettings:
                 f"torque_disk_margin must be in (0, 2) (a balanced disk margin), got "
                 f"{self.torque_disk_margin}."
             )
+        if self.joint_emphasis is not None:
+            je = np.asarray(self.joint_emphasis, dtype=float)
+            if je.ndim != 1 or not np.all(np.isfinite(je) & (je > 0.0)):
+                raise ParameterError(
+                    f"joint_emphasis must be positive numbers, one per joint, got "
+                    f"{self.joint_emphasis}."
+                )
+            object.__setattr__(self, "joint_emphasis", tuple(float(x) for x in je))
+        de = self.disturbance_emphasis
+        if de is not None and not (math.isfinite(de) and de > 0.0):
+            raise ParameterError(f"disturbance_emphasis must be > 0, got {de}.")
         if self.stability_margin is not None and not self.stability_margin > 0.0:
             raise ParameterError(f"stability_margin must be > 0, got {self.stability_margin}.")
         if self.disturbance not in (None, "residual", "offset"):
@@ -659,6 +683,7 @@ def run_design(
         family=_family_settings(settings, None),
     )
     robot, box, gains, weights = setting.robot, setting.box, setting.gains, setting.weights
+    settings = _robust_choices(settings, setting.case, robot.n)
     synthesis_names = [f"synthesis:{s}" for s in settings.structures]
     names = ["linearize", "cover", *synthesis_names, "robustness", "controller"]
     clock = _StageClock(names, progress, "design")
@@ -719,9 +744,35 @@ def run_design(
         disturbance_scale=syn_step.disturbance_scale,
         timings=clock.timings,
         case=setting.case,
-        notes=setting.notes,
+        notes=(*setting.notes, *_robust_notes(settings)),
         certificates=robust.certificates,
         controller_fit=fits,
+    )
+
+
+def _robust_choices(settings: DesignSettings, case: Case, n: int) -> DesignSettings:
+    """``joint_emphasis`` and ``disturbance_emphasis`` of a robust design: the user's, else the
+    case's, else neutral; checked against the number of joints."""
+    if settings.torque_disk_margin is None:
+        return settings
+    je = settings.joint_emphasis or case.robust_joint_emphasis or (1.0,) * n
+    if len(je) != n:
+        raise ParameterError(
+            f"joint_emphasis has {len(je)} entries for {n} joints; give one per joint."
+        )
+    de = settings.disturbance_emphasis or case.robust_disturbance_emphasis or 1.0
+    return replace(settings, joint_emphasis=tuple(je), disturbance_emphasis=float(de))
+
+
+def _robust_notes(settings: DesignSettings) -> tuple[str, ...]:
+    """What the robust design chose (empty for the paper's problem)."""
+    if settings.torque_disk_margin is None or "two-dof" not in settings.structures:
+        return ()
+    je = ", ".join(f"{x:.3g}" for x in settings.joint_emphasis or ())
+    return (
+        f"robust two-dof design for a torque disk margin of {settings.torque_disk_margin:g} at "
+        f"every vertex: model following, joint emphasis ({je}), disturbance emphasis "
+        f"{settings.disturbance_emphasis:g} (docs/robust_design.md).",
     )
 
 
@@ -901,35 +952,51 @@ def _synthesize_torque_target(
 ) -> tuple[syn.SynthesisResult, float, float]:
     """The two-dof robust-performance design whose torque margin holds at every grid vertex.
 
-    The synthesis certifies the margin of the nominal loop; the vertices' margins are
-    measured (:func:`_worst_torque_margin`), and while one falls short the design margin is
-    raised by the shortfall (``alpha <- alpha * target / worst``, at most 1.9).
+    Model following (``y_r = F r + K_fb (q − M r)``); every joint's level is its optimum of the
+    paper's problem divided by ``joint_emphasis``; the disturbance channel is multiplied by
+    ``disturbance_emphasis``; torque channel ``k`` is designed for ``c α_k``
+    (:func:`.robust_target.torque_channel_margins`). The synthesis certifies the nominal loop;
+    the vertices' margins are measured (:func:`_worst_torque_margin`) and the common factor
+    ``c`` (1 first) moved by the ratio of the target to the worst vertex's margin, up while a
+    vertex falls short, down while the worst one is more than ``_MARGIN_SLACK`` above the target
+    (a margin bought with performance), at most ``emphasis_steps`` times. The result is the
+    design with the smallest ``c`` whose every vertex met the target (else the last one).
     """
     target = float(settings.torque_disk_margin or 0.0)
     jac = _nominal_jacobians(robot, box, gains, family)
     # each joint's own optimum of the paper's problem: the robust level is a factor over it
     ref = syn.synthesize(g0_joint, cov.W1, cov.W2, weights, "two-dof", disturbance=dist)
-    levels = tuple(j.gamma for j in ref.per_joint)
-    alpha = target
+    emphasis = settings.joint_emphasis or (1.0,) * robot.n
+    levels = tuple(j.gamma / e for j, e in zip(ref.per_joint, emphasis, strict=True))
+    de = settings.disturbance_emphasis or 1.0
+    dist = None if dist is None else [de * d for d in dist]
+    channel = robust_target.torque_channel_margins(robot, box, gains, family.q0[0], target)
+    c, best, out = 1.0, None, None
     for _ in range(settings.emphasis_steps + 1):
+        scale = tuple(float(x) for x in np.minimum(c * channel, _MAX_CHANNEL) / target)
         out = _synthesize_stable_on_grid(
-            g0_joint,
-            cov,
-            weights,
-            "two-dof",
-            family,
-            dscale=settings.dscale,
-            disturbance=dist,
-            growth=settings.emphasis_growth,
-            max_steps=settings.emphasis_steps,
-            torque=TorqueChannel.from_jacobians(gains, jac, alpha),
-            joint_levels=levels,
-        )
+            g0_joint, cov, weights, "two-dof", family,
+            dscale=settings.dscale, disturbance=dist, growth=settings.emphasis_growth,
+            max_steps=settings.emphasis_steps, joint_levels=levels, torque_scale=scale,
+            torque=TorqueChannel.from_jacobians(gains, jac, target),
+        )  # fmt: skip
         worst = _worst_torque_margin(out[0].K, "two-dof", family, jac)
-        if worst >= target or alpha >= 1.9:
+        if worst >= target and (best is None or c < best[0]):
+            best = (c, out)
+        if target <= worst <= target * (1.0 + _MARGIN_SLACK):
             break
-        alpha = min(1.9, 1.02 * alpha * target / max(worst, 1e-3))
-    return out
+        c_next = c * (1.02 * target / max(worst, 1e-3) if worst < target else target / worst)
+        if (best is not None and c_next >= best[0]) or np.all(c * channel >= _MAX_CHANNEL):
+            break
+        c = c_next
+    assert out is not None
+    return out if best is None else best[1]
+
+
+#: how far above the target the worst vertex's torque margin may stay before the design
+#: factor is lowered (relative)
+_MARGIN_SLACK = 0.05
+_MAX_CHANNEL = robust_target.MAX_CHANNEL_MARGIN
 
 
 def _robustness_step(
@@ -1125,6 +1192,7 @@ def _synthesize_stable_on_grid(
     max_steps: int,
     torque: TorqueChannel | None = None,
     joint_levels: tuple[float, ...] | None = None,
+    torque_scale: tuple[float, ...] | None = None,
 ) -> tuple[syn.SynthesisResult, float, float]:
     """Synthesize K; for the two-dof structure, back off until every grid vertex is stable.
 
@@ -1148,6 +1216,7 @@ def _synthesize_stable_on_grid(
             return syn.synthesize(
                 g0_joint, W1, cov.W2, weights, structure, disturbance=dist, torque=torque,
                 method="mimo", dk_max_iter=2, rp_level_tol=0.05, joint_levels=joint_levels,
+                reference="model-following", torque_channel_scale=torque_scale,
             )  # fmt: skip
         return syn.synthesize(
             g0_joint, W1, cov.W2, weights, structure, dscale=dscale, disturbance=dist

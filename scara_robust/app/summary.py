@@ -173,6 +173,22 @@ def _synthesis_section(design: DesignResult, structure: str, r: Any) -> dict[str
         "uncertainty_emphasis": design.uncertainty_emphasis.get(structure, 1.0),
         "disturbance_scale": design.disturbance_scale.get(structure, 0.0),
         "time_s": r.timings.total_s,
+        **_robust_section(r),
+    }
+
+
+def _robust_section(r: Any) -> dict[str, Any]:
+    """The robust design's statement (``docs/robust_design.md``), when it has a torque block."""
+    if r.torque_disk_margin is None:
+        return {}
+    return {
+        "robust": {
+            "torque_disk_margin": r.torque_disk_margin,
+            "torque_channel_margins": list(r.torque_channel_margins),
+            "performance_level": r.performance_level,
+            "torque_dscaling": list(r.torque_dscaling),
+            "torque_peak": r.torque_peak,
+        }
     }
 
 

@@ -97,6 +97,10 @@ class Case:
         Published cover weights ``(W1, W2)`` per joint to draw beside the fitted ones, or ``None``.
     notes
         Sentences on how the setting was chosen (shown to the user).
+    robust_joint_emphasis, robust_disturbance_emphasis
+        The robust design's choices for this arm (``DesignSettings.joint_emphasis`` and
+        ``disturbance_emphasis``, used with a torque-margin target when the user gives none);
+        ``None``: neutral (1).
     """
 
     name: str
@@ -112,6 +116,8 @@ class Case:
     M: tuple[TFCoeffs, ...] | None = None
     cover_reference: tuple[tuple[TFCoeffs, ...], tuple[TFCoeffs, ...]] | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+    robust_joint_emphasis: tuple[float, ...] | None = None
+    robust_disturbance_emphasis: float | None = None
 
     def weights(
         self, gains: TrackingGains | None = None, M: Sequence[TFCoeffs] | None = None

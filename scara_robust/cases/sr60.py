@@ -203,6 +203,16 @@ def sr60_payload(mass: float = TABLE1[0][1]) -> Payload:
     )
 
 
+#: The robust design's choices on the SR 60 (not the paper's: ``docs/robust_design.md``).
+#: The initial joint velocities of the paper's simulation make joints 1 and 2's error mostly a
+#: transient that only a faster loop removes: their levels are a third of their optimum; joint
+#: 4, which the payload couples to them, half of it.
+ROBUST_JOINT_EMPHASIS = (10.0 / 3.0, 10.0 / 3.0, 1.0, 2.0)
+#: the disturbance channel (what the linearization misses) ten times its bound, so that the
+#: robust level bounds mostly the rejection of the uncertainty's effect
+ROBUST_DISTURBANCE_EMPHASIS = 10.0
+
+
 def sr60_robot(**kwargs: object) -> Robot:
     """Load the bundled SR 60 with the paper's payload (keyword arguments go to ``load_robot``)."""
     kwargs.setdefault("payload", sr60_payload())
@@ -223,6 +233,8 @@ def sr60_case() -> Case:
         x0=SIM_X0,
         horizon_s=SIM_HORIZON_S,
         cover_reference=(PAPER_W1, PAPER_W2),
+        robust_joint_emphasis=ROBUST_JOINT_EMPHASIS,
+        robust_disturbance_emphasis=ROBUST_DISTURBANCE_EMPHASIS,
     )
 
 

@@ -299,6 +299,11 @@ class SynthesisSettings:
         (:mod:`.following`), so that the nominal loop follows the reference model exactly and
         the synthesis designs the feedback ``K_fb`` alone; ``"free"`` lets it choose ``K_r``
         (then the level ``ρ`` loosens the tracking as much as the disturbance rejection).
+    torque_channel_scale : tuple of float or None
+        With ``torque_disk_margin``: torque channel ``k`` is designed for the disk
+        ``torque_disk_margin * torque_channel_scale[k]`` (its output ``zt_k`` scaled), a
+        non-uniform disk, e.g. larger on a joint whose inertia the payload changes most.
+        ``None``: the same disk on every channel.
     """
 
     # the solver's tolerances, with the solver's defaults (HinfSettings is their one place)
@@ -320,8 +325,16 @@ class SynthesisSettings:
     rp_level_tol: float = 0.02
     joint_levels: tuple[float, ...] | None = None
     reference: str = "free"
+    torque_channel_scale: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.torque_channel_scale is not None:
+            cs = np.asarray(self.torque_channel_scale, float)
+            if cs.ndim != 1 or not np.all(np.isfinite(cs) & (cs > 0)):
+                raise ParameterError(
+                    f"torque_channel_scale must be positive, got {self.torque_channel_scale}"
+                )
+            object.__setattr__(self, "torque_channel_scale", tuple(float(x) for x in cs))
         if self.reference not in ("free", "model-following"):
             raise ParameterError(
                 f"reference must be 'free' or 'model-following', got {self.reference!r}"
@@ -416,7 +429,9 @@ def _build_problem(
             Pt = build_augmented_plant_mimo(G0, W1, W2, weights, structure, disturbance, torque)
             sub = dataclasses.replace(
                 sub,
-                mats=_joint_scaled(_ss_arrays(Pt), s.joint_levels, n),
+                mats=_torque_scaled(
+                    _joint_scaled(_ss_arrays(Pt), s.joint_levels, n), s, slice(3 * n, 4 * n)
+                ),
                 base=sub.mats,
                 layout=TorqueLayout(n_perf * n, 3 * n, n),
                 follow=_follow(G0, weights, n, s),
@@ -445,6 +460,9 @@ def _build_problem(
                 Dyt[j], torque.joint(j),
             )  # fmt: skip
             sub.base, sub.mats = sub.mats, _ss_arrays(Pt)
+            if s.torque_channel_scale is not None:
+                one = dataclasses.replace(s, torque_channel_scale=s.torque_channel_scale[j : j + 1])
+                sub.mats = _torque_scaled(sub.mats, one, slice(3, 4))
             sub.layout = TorqueLayout(n_perf, 3, 1)
             sub.follow = _follow([G0t[j]], weights.M[j : j + 1], 1, s)
         subs.append(sub)
@@ -471,6 +489,22 @@ def _follow(G0: Any, M: Any, n: int, s: SynthesisSettings) -> tuple[Matrices, Ma
             "formed joint by joint."
         )
     return model_prefilter(_per_joint_tfs(G0, "G0", n), list(M))
+
+
+def _torque_scaled(mats: Matrices, s: SynthesisSettings, rows: slice) -> Matrices:
+    """The torque outputs ``zt`` (``rows``) times ``s.torque_channel_scale``."""
+    if s.torque_channel_scale is None:
+        return mats
+    A, B, C, D = mats
+    c = np.asarray(s.torque_channel_scale, float)
+    if c.size != C[rows].shape[0]:
+        raise ParameterError(
+            f"torque_channel_scale has {c.size} entries for {C[rows].shape[0]} torque channels"
+        )
+    C, D = C.copy(), D.copy()
+    C[rows] *= c[:, None]
+    D[rows] *= c[:, None]
+    return A, B, C, D
 
 
 def _joint_scaled(mats: Matrices, levels: tuple[float, ...] | None, n: int) -> Matrices:
@@ -798,6 +832,7 @@ def synthesize(
             float(x) for sub in prob.subs if sub.robust is not None for x in sub.robust.d
         ),
         torque_peak=_level(prob, lambda r: r.torque_peak),
+        torque_channel_margins=_channel_margins(s, weights.n_joints),
         timings=SynthesisTimings(
             build_s=t_build,
             plain_s=sv.plain_s,
@@ -806,6 +841,14 @@ def synthesize(
             total_s=time.perf_counter() - t_start,
         ),
     )
+
+
+def _channel_margins(s: SynthesisSettings, n: int) -> tuple[float, ...]:
+    """The disk of every torque channel (empty without a torque block)."""
+    if s.torque_disk_margin is None:
+        return ()
+    c = s.torque_channel_scale or (1.0,) * n
+    return tuple(float(s.torque_disk_margin * x) for x in c)
 
 
 def _level(prob: _Problem, what: Any) -> float | None:

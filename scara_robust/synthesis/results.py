@@ -135,6 +135,10 @@ class SynthesisResult:
         D-scaling of every torque channel.
     torque_peak : float or None
         Peak of the D-scaled torque block alone on the D step's grid (``<= 1``).
+    torque_channel_margins : tuple of float
+        The disk every torque channel was designed for (``torque_disk_margin`` times the
+        channel's ``torque_channel_scale``; the nominal loop tolerates perturbations of channel
+        ``k`` up to entry ``k``, all at once); empty without a torque block.
     """
 
     structure: str
@@ -168,6 +172,7 @@ class SynthesisResult:
     performance_level: float | None = None
     torque_dscaling: tuple[float, ...] = ()
     torque_peak: float | None = None
+    torque_channel_margins: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         # frozen is shallow: keep private read-only copies of the arrays as well

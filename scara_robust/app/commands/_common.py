@@ -72,6 +72,39 @@ def floats(value: str | None, option: str) -> list[float] | None:
     return out
 
 
+#: ``--robust``'s targets (issue defaults: docs/robust_design.md)
+ROBUST_TORQUE_DISK_MARGIN = 0.4
+ROBUST_STABILITY_MARGIN = 1.5
+
+
+def robust_targets(args: argparse.Namespace, n: int) -> dict[str, Any]:
+    """``DesignSettings`` fields of ``--torque-disk-margin``, ``--stability-margin``,
+    ``--robust``, ``--joint-emphasis`` and ``--disturbance-emphasis``."""
+    robust = getattr(args, "robust", False)
+    alpha, k = args.torque_disk_margin, args.stability_margin
+    if robust:
+        alpha = ROBUST_TORQUE_DISK_MARGIN if alpha is None else alpha
+        k = ROBUST_STABILITY_MARGIN if k is None else k
+    je = floats(getattr(args, "joint_emphasis", None), "--joint-emphasis")
+    de = getattr(args, "disturbance_emphasis", None)
+    if alpha is None and (je is not None or de is not None):
+        raise ParameterError(
+            "--joint-emphasis and --disturbance-emphasis shape the robust design: give "
+            "--robust or --torque-disk-margin too."
+        )
+    if je is not None and len(je) not in (1, n):
+        raise ParameterError(
+            f"--joint-emphasis has {len(je)} values; give one for every joint or one per "
+            f"joint ({n})."
+        )
+    return {
+        "torque_disk_margin": alpha,
+        "stability_margin": k,
+        "joint_emphasis": None if je is None else tuple(np.broadcast_to(je, (n,))),
+        "disturbance_emphasis": de,
+    }
+
+
 def gains_from_args(args: argparse.Namespace, n: int) -> TrackingGains | str | None:
     """``--gains auto`` or ``--lambda0``/``--lambda1`` (one value, or one per joint)."""
     if getattr(args, "gains", None) == "auto":

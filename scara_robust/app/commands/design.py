@@ -17,7 +17,7 @@ from ..controller_fit import write_robustness_png
 from ..pipeline import DesignResult, DesignSettings, run_design
 from ..staging import check_outputs, staged_output
 from ..summary import format_summary, summary_document
-from ._common import gains_from_args, load_robot_from_args, structures
+from ._common import gains_from_args, load_robot_from_args, robust_targets, structures
 
 __all__ = ["run"]
 
@@ -57,8 +57,7 @@ def run(args: argparse.Namespace) -> int:
         max_vertices=args.max_vertices,
         certificate=args.certificate,
         dt=args.dt,
-        torque_disk_margin=args.torque_disk_margin,
-        stability_margin=args.stability_margin,
+        **robust_targets(args, robot.n),
     )
     design = run_design(robot, box, settings, progress=not args.quiet)
     doc = summary_document(design, None, None, dict(design.timings))
