@@ -119,3 +119,32 @@ def test_sr60_robust_design_meets_both_targets_and_keeps_five_times_the_reductio
     sims = run_simulations(design)
     red = _rms_reduction(sims, sims["without"].t)
     assert np.all(red >= 5.0), red
+
+
+def test_command_line_robust_options(capsys):
+    import argparse
+
+    from scara_robust.app import cli
+    from scara_robust.app.commands._common import robust_targets
+
+    def ns(**kw):
+        base = dict(torque_disk_margin=None, stability_margin=None, robust=False)
+        base.update(kw)
+        return argparse.Namespace(**base)
+
+    got = robust_targets(ns(robust=True, joint_emphasis="2", disturbance_emphasis=3.0), 4)
+    assert got == {
+        "torque_disk_margin": ROBUST_TORQUE_DISK_MARGIN,
+        "stability_margin": ROBUST_STABILITY_MARGIN,
+        "joint_emphasis": (2.0, 2.0, 2.0, 2.0),
+        "disturbance_emphasis": 3.0,
+    }
+    assert robust_targets(ns(robust=True, torque_disk_margin=0.3), 4)["torque_disk_margin"] == 0.3
+    with pytest.raises(ParameterError, match="has 3 values"):
+        robust_targets(ns(robust=True, joint_emphasis="1,2,3"), 4)
+    # the emphasis without a robust design: one message of the package, no traceback
+    urdf = str(sr60.sr60_urdf_path())
+    argv = ["design", urdf, "--out", "/nonexistent-dir/x/design.json", "--joint-emphasis", "2"]
+    assert cli.main(argv) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--robust or --torque-disk-margin" in err[0], err
