@@ -19,8 +19,10 @@ from scara_robust.app import robust_target
 from scara_robust.app.commands._common import ROBUST_STABILITY_MARGIN, ROBUST_TORQUE_DISK_MARGIN
 from scara_robust.app.pipeline import DesignSettings, _nominal_jacobians, run_design
 from scara_robust.app.simulations import run_simulations
+from scara_robust.app.summary import summary_document
 from scara_robust.cases import sr60
 from scara_robust.errors import ParameterError
+from scara_robust.io import schema
 from scara_robust.model.structure import coerce_compensator
 from scara_robust.synthesis import margins as mg
 from scara_robust.synthesis.margins import disk_gain_margin
@@ -115,6 +117,13 @@ def test_sr60_robust_design_meets_both_targets_and_keeps_five_times_the_reductio
     assert design.certificates is not None and design.certificates.configuration
     cert = design.certificates.certificates["two-dof"]
     assert cert.k_lower >= k_target and cert.configuration_range
+    # summary.json states what the synthesis was made for
+    doc = summary_document(design, None, None, dict(design.timings))
+    schema.validate(doc, schema.SUMMARY_SCHEMA)
+    rob = doc["synthesis"]["two-dof"]["robust"]
+    assert rob["torque_disk_margin"] == target
+    assert rob["torque_channel_margins"] == pytest.approx(list(res.torque_channel_margins))
+    assert any("robust two-dof design" in note for note in design.notes)
     # the nonlinear worst-vertex RMS reduction of the paper's experiment, every joint
     sims = run_simulations(design)
     red = _rms_reduction(sims, sims["without"].t)
