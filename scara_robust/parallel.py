@@ -28,11 +28,12 @@ import os
 import pickle
 import re
 import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from .errors import ParameterError, WorkerError
 
@@ -237,13 +238,24 @@ def run_chunks(
     return out
 
 
+#: ``(len(sys.modules), controller)`` of :func:`limit_blas_threads`' last library scan.
+_BLAS_SCAN: list[tuple[int, ThreadpoolController]] = []
+
+
 @contextlib.contextmanager
 def limit_blas_threads(count: int | None) -> Iterator[None]:
-    """Limit every loaded BLAS library to ``count`` threads inside the block (``None``: no-op)."""
+    """Limit every loaded BLAS library to ``count`` threads inside the block (``None``: no-op).
+
+    The loaded libraries are found once (``threadpoolctl`` reads ``/proc/self/maps``: ~20 ms
+    in a process with Pinocchio loaded) and found again when ``sys.modules`` has grown or
+    shrunk (a native library comes with an import; ``threadpoolctl``'s own cache does the same).
+    """
     if count is None:
         yield
         return
-    with threadpool_limits(limits=int(count), user_api="blas"):
+    if not _BLAS_SCAN or _BLAS_SCAN[0][0] != len(sys.modules):
+        _BLAS_SCAN[:] = [(len(sys.modules), ThreadpoolController())]
+    with _BLAS_SCAN[0][1].limit(limits=int(count), user_api="blas"):
         yield
 
 

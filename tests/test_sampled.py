@@ -205,3 +205,34 @@ def test_shared_plant_steps_give_the_same_periods():
                 (b.dt, b.first_unstable_dt, b.worst_vertex),
             )
             np.testing.assert_array_equal(a.max_radius, b.max_radius)
+
+
+def test_blas_limit_holds_inside_the_block_on_every_call():
+    """``limit_blas_threads`` (which the sampled loop runs under) keeps every BLAS library that
+    ``threadpoolctl`` finds afresh at one thread inside the block and restores it after, on the
+    first call and on the later ones that reuse the library scan, also after a new import."""
+    import sys
+    import types
+
+    from threadpoolctl import threadpool_info
+
+    from scara_robust.parallel import limit_blas_threads
+
+    def blas() -> dict[str, int]:
+        return {
+            i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"
+        }
+
+    before = blas()
+    for k in range(3):
+        if k == 2:  # a new module: the libraries are scanned again
+            sys.modules["_blas_probe_module"] = types.ModuleType("_blas_probe_module")
+        try:
+            with limit_blas_threads(1):
+                assert set(blas().values()) <= {1}
+                assert blas().keys() == before.keys()
+            assert blas() == before
+        finally:
+            sys.modules.pop("_blas_probe_module", None)
+    with limit_blas_threads(None):
+        assert blas() == before
