@@ -168,10 +168,15 @@ def test_stacked_eigvals_split_the_common_zero_pattern():
     mats[:, np.ix_(c, a)[0], np.ix_(c, a)[1]] = rng.normal(size=(V, 3, 3))  # a feeds c only
     mats[:, 8, 8] = rng.normal(size=V)
     mats[:, 8, a] = rng.normal(size=(V, 3))
+    mats[4, np.ix_(a, a)[0], np.ix_(a, a)[1]] = mats[1, np.ix_(a, a)[0], np.ix_(a, a)[1]]
+    mats[5, np.ix_(c, c)[0], np.ix_(c, c)[1]] = mats[0, np.ix_(c, c)[0], np.ix_(c, c)[1]]
     got = rd.stacked_eigvals(mats)
     for v in range(V):
         ref = np.linalg.eigvals(mats[v])
         np.testing.assert_allclose(np.sort_complex(got[v]), np.sort_complex(ref), atol=1e-12)
+    # a matrix repeated whole: its eigenvalues are LAPACK's of its first copy, bit for bit
+    twice = np.concatenate([mats, mats[2:3]])
+    np.testing.assert_array_equal(rd.stacked_eigvals(twice)[-1], got[2])
     dense = rng.normal(size=(V, N, N))
     np.testing.assert_allclose(
         np.sort_complex(rd.stacked_eigvals(dense)), np.sort_complex(np.linalg.eigvals(dense))
@@ -208,3 +213,17 @@ def test_one_block_checks_equal_the_assembled_closed_loops(small_design, structu
             T = rd._tracking_loops(rd._assembled_response(blocks, parts, nu, ny), structure, G)
             ref = rd._row_peaks((T - T_full)[..., outs, :])
             np.testing.assert_allclose(chk.block_rows(j, k), ref, rtol=1e-9, atol=1e-12)
+
+
+def test_distinct_rows_are_numpys_unique_rows_in_order_of_appearance():
+    """``distinct_rows`` finds the rows ``np.unique`` finds, listed by first appearance, and
+    maps every row to its copy; an empty stack and rows without entries work too."""
+    rng = np.random.default_rng(2)
+    base = rng.normal(size=(5, 3, 2))
+    x = base[rng.integers(0, 5, size=40)]
+    first, inverse = rd.distinct_rows(x)
+    _, ref_first = np.unique(x.reshape(40, -1), axis=0, return_index=True)
+    np.testing.assert_array_equal(first, np.sort(ref_first))
+    np.testing.assert_array_equal(x[first][inverse], x)
+    assert rd.distinct_rows(np.zeros((0, 4)))[0].size == 0
+    np.testing.assert_array_equal(rd.distinct_rows(np.zeros((3, 0)))[1], [0, 0, 0])

@@ -18,7 +18,7 @@ The vertices are checked together: one batched ZOH of the stacked plants (the sc
 shared by the structures of a design, :class:`PlantSteps`) and one batched ``eigvals`` of the
 stacked loop matrices per period, split into the blocks of their common zero pattern
 (:func:`~scara_robust.synthesis.reduction.stacked_eigvals`: a joint decoupled from the others is
-its own block). A compensator that does not see ``q``
+its own block, and each distinct block is solved once). A compensator that does not see ``q``
 (the prefilter) leaves ``Ad`` as a diagonal block of the loop matrix, so its states are split
 off exactly (the loop's eigenvalues are ``Ad``'s and those of the smaller rest). The
 bisection decides on the vertices found unstable so far (the suspects): one of them unstable

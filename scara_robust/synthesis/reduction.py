@@ -54,6 +54,7 @@ __all__ = [
     "ReductionResult",
     "ReductionSettings",
     "decoupled_blocks",
+    "distinct_rows",
     "plant_responses",
     "reduce_compensator",
     "stacked_eigvals",
@@ -228,8 +229,10 @@ def stacked_eigvals(mats: FloatArray) -> ComplexArray:
     strongly connected components: permuted to that order every matrix is block upper
     triangular, so its eigenvalues are those of the diagonal blocks (exactly, as LAPACK's own
     balancing isolates them; for a loop that splits, e.g. a joint decoupled from the others or
-    a compensator that does not see the plant, ``N³`` work becomes a sum of smaller cubes). A
-    block equal in every matrix is solved once.
+    a compensator that does not see the plant, ``N³`` work becomes a sum of smaller cubes).
+    Each distinct block is solved once (:func:`distinct_rows`: the same bytes give LAPACK's same
+    eigenvalues; a grid's vertices that differ only in parameters of another joint share their
+    block, e.g. 81 distinct blocks of three joints among 243 vertices).
     """
     mats = np.asarray(mats)
     V, N = mats.shape[0], mats.shape[-1]
@@ -237,19 +240,31 @@ def stacked_eigvals(mats: FloatArray) -> ComplexArray:
         return np.zeros((V, 0), dtype=complex)
     pattern = scipy.sparse.csr_matrix(np.any(mats != 0, axis=0))
     count, labels = scipy.sparse.csgraph.connected_components(pattern, connection="strong")
-    if count == 1:
-        return np.asarray(np.linalg.eigvals(mats), dtype=complex)
     out = np.empty((V, N), dtype=complex)
     k = 0
     for c in range(count):
         idx = np.flatnonzero(labels == c)
-        sub = mats[:, idx[:, None], idx[None, :]]
-        if np.all(sub == sub[:1]):
-            out[:, k : k + idx.size] = np.linalg.eigvals(sub[0])[None, :]
-        else:
-            out[:, k : k + idx.size] = np.linalg.eigvals(sub)
+        sub = mats if count == 1 else mats[:, idx[:, None], idx[None, :]]
+        first, inverse = distinct_rows(sub)
+        out[:, k : k + idx.size] = np.linalg.eigvals(sub[first])[inverse]
         k += idx.size
     return out
+
+
+def distinct_rows(x: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``(first, inverse)``: the index of the first occurrence of each distinct ``x[i]``
+    (byte for byte, in increasing order) and, per ``i``, the position in ``first`` of its
+    copy: ``x[first][inverse]`` is ``x``."""
+    flat = np.ascontiguousarray(x).reshape(x.shape[0], int(np.prod(x.shape[1:])))
+    seen: dict[bytes, int] = {}
+    first: list[int] = []
+    inverse = np.empty(x.shape[0], dtype=np.intp)
+    for i, row in enumerate(flat):
+        j = seen.setdefault(row.tobytes(), len(first))
+        if j == len(first):
+            first.append(i)
+        inverse[i] = j
+    return np.asarray(first, dtype=np.intp), inverse
 
 
 def _response(m: Matrices, omega: FloatArray) -> ComplexArray:
