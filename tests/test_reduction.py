@@ -145,7 +145,7 @@ def test_batched_checks_equal_the_per_vertex_references(small_design, structure)
         assert rd._stable_count(c, fam, 1e-9) == ref
     w = np.geomspace(1e-2, 1e3, 50)
     G = rd.plant_responses(fam, w)
-    for v in (0, len(fam) - 1):
+    for v in range(len(fam)):  # assembled from the vertex cover's blocks (most vertices)
         sysv = fam.systems[v]
         ref = np.array([sysv(1j * x) for x in w])
         np.testing.assert_allclose(G[v], ref, rtol=1e-9, atol=1e-12)
@@ -227,3 +227,55 @@ def test_distinct_rows_are_numpys_unique_rows_in_order_of_appearance():
     np.testing.assert_array_equal(x[first][inverse], x)
     assert rd.distinct_rows(np.zeros((0, 4)))[0].size == 0
     np.testing.assert_array_equal(rd.distinct_rows(np.zeros((3, 0)))[1], [0, 0, 0])
+
+
+def _trivial_cover(A, B, coupling=None):
+    """Every vertex on its own: the per-vertex computation the cover replaces."""
+    V = A.shape[0]
+    return rd.VertexCover((np.arange(B.shape[-1]),), np.arange(V), np.arange(V)[:, None])
+
+
+def test_vertex_cover_holds_every_distinct_block_of_the_sr60_grid(small_design):
+    """The SR 60's vertical joint is its own group; the cover holds each distinct block of
+    each group once per group at most, every vertex's blocks are its carriers' (the same
+    entries), and the responses assembled from the cover are LAPACK's of every vertex bit for
+    bit. A controller that couples the joints leaves one group."""
+    fam = small_design[0].family
+    cover = rd.VertexCover.of(fam.A, fam.B)
+    assert [g.tolist() for g in cover.groups] == [[0, 1, 3], [2]]
+    assert 1 < cover.vertices.size < len(fam)
+    distinct = []
+    for g, J in enumerate(cover.groups):
+        st = np.concatenate([J, J + 4])
+        blk = fam.A[:, st[:, None], st]
+        np.testing.assert_array_equal(blk, blk[cover.vertices][cover.carrier[:, g]])
+        distinct.append(np.unique(blk.reshape(len(fam), -1), axis=0).shape[0])
+    assert cover.vertices.size == max(distinct)  # a full grid: no vertex more than needed
+    w = np.geomspace(1e-2, 1e3, 40)
+    got = rd.plant_responses(fam, w)
+    np.testing.assert_array_equal(got, rd._plant_responses(fam.A, fam.B, w))
+    diag = np.diagonal(got, axis1=-2, axis2=-1)
+    np.testing.assert_array_equal(
+        cover.expand(np.diagonal(got[cover.vertices], axis1=-2, axis2=-1), diagonal=True), diag
+    )
+    coupled = rd.VertexCover.of(fam.A, fam.B, np.ones((4, 4), dtype=bool))
+    assert len(coupled.groups) == 1 and coupled.trivial
+
+
+@pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
+def test_reduction_on_the_cover_equals_the_reduction_on_every_vertex(
+    small_design, structure, monkeypatch
+):
+    """The reduction checked at the cover's vertices picks the same orders and reports the
+    same peaks, deviation and stable count as checked at every vertex."""
+    design, _ = small_design
+    comp = coerce_compensator(design.synthesis[structure].K, 4, structure)
+    fam, M = design.family, design.weights.M
+    got = rd.reduce_compensator(comp, fam, M)
+    monkeypatch.setattr(rd.VertexCover, "of", staticmethod(_trivial_cover))
+    ref = rd.reduce_compensator(comp, fam, M)
+    assert got.block_orders == ref.block_orders
+    assert (got.stable_vertices, got.vertices) == (ref.stable_vertices, ref.vertices)
+    for k in ("tracking_peak_before", "tracking_peak_after", "closed_loop_deviation"):
+        assert getattr(got, k) == pytest.approx(getattr(ref, k), rel=1e-12)
+    np.testing.assert_array_equal(got.compensator.A, ref.compensator.A)

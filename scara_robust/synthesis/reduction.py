@@ -28,7 +28,11 @@ the block's outputs). The stability of every vertex is one batched ``eigvals`` o
 closed-loop matrices (split by their zero pattern, :func:`stacked_eigvals`). The assembled
 choice (stability and closed-loop change) is checked, and its deviation and tracking peak are
 reported, from the reduced compensator's own response. The per-vertex array work runs in
-batches of vertices (:func:`_chunks`), whose temporaries stay in the cache.
+batches of vertices (:func:`_chunks`), whose temporaries stay in the cache, and only at the
+vertices of the family's :class:`VertexCover`: when the joints split into groups that neither
+the plants nor the compensator couple, every closed loop is block diagonal and the vertices
+that hold each distinct block once have the family's largest deviations and peaks (81 of the
+SR 60's 243 vertices).
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ from ..parallel import limit_blas_threads
 __all__ = [
     "ReductionResult",
     "ReductionSettings",
+    "VertexCover",
     "decoupled_blocks",
     "distinct_rows",
     "plant_responses",
@@ -396,12 +401,107 @@ def _assemble(
     return A, B, C, D
 
 
+@dataclass(frozen=True, eq=False)
+class VertexCover:
+    """Vertices that hold every distinct block of a family whose joints split into groups that
+    no matrix couples (the SCARA's vertical joint is such a group).
+
+    The plants ``(A_v, B_v)`` (states ``[q; qd]``) and the controller then are block diagonal
+    by group, and so is every frequency response of the loop; the block of a group depends on
+    the plant's block of that group only, bit for bit (the exact zeros outside the blocks add
+    nothing to a sum and are never a pivot). Computed at the covering vertices, the response
+    of any vertex is assembled from the blocks of the covering vertices that share its blocks
+    (:meth:`expand`), and the largest value over the vertices of a quantity of the blocks
+    (a row's norm, a largest singular value) is the largest over the cover. A grid whose
+    parameters act on one group each has many vertices that share a block: at the SR 60's 243
+    vertices the joints 1, 2, 4 have 81 distinct blocks and the joint 3 nine, covered by 81
+    vertices.
+
+    Attributes
+    ----------
+    groups
+        Joint indices of each group (increasing).
+    vertices
+        ``(C,)`` the covering vertices (increasing).
+    carrier
+        ``(V, G)`` per vertex and group, the position in ``vertices`` of a vertex with the same
+        block of that group.
+    """
+
+    groups: tuple[NDArray[np.intp], ...]
+    vertices: NDArray[np.intp]
+    carrier: NDArray[np.intp]
+
+    @classmethod
+    def of(
+        cls, A: FloatArray, B: FloatArray, coupling: NDArray[np.bool_] | None = None
+    ) -> VertexCover:
+        """The cover of the plants ``A`` ``(V, 2n, 2n)``, ``B`` ``(V, 2n, n)`` closed by a
+        controller whose joints ``i, j`` are coupled where ``coupling`` ``(n, n)`` is true
+        (``None``: each joint alone)."""
+        V, n = B.shape[0], B.shape[-1]
+        pa, pb = np.any(A != 0, axis=0), np.any(B != 0, axis=0)
+        link = pa[:n, :n] | pa[:n, n:] | pa[n:, :n] | pa[n:, n:] | pb[:n] | pb[n:]
+        if coupling is not None:
+            link = link | coupling
+        _, labels = scipy.sparse.csgraph.connected_components(
+            scipy.sparse.csr_matrix(link | link.T), directed=False
+        )
+        groups = tuple(np.flatnonzero(labels == g) for g in np.unique(labels))
+        blocks = []  # per group, which distinct block each vertex has
+        for J in groups:
+            st = np.concatenate([J, J + n])
+            key = np.concatenate(
+                [A[:, st[:, None], st].reshape(V, -1), B[:, st[:, None], J].reshape(V, -1)], axis=1
+            )
+            blocks.append(distinct_rows(key)[1])
+        held: list[dict[int, int]] = [{} for _ in groups]  # block -> position in the cover
+        vertices: list[int] = []
+        for need in (all, any):  # first the vertices all of whose blocks are new, then the rest
+            for v in range(V):
+                if need(int(b[v]) not in h for b, h in zip(blocks, held, strict=True)):
+                    for b, h in zip(blocks, held, strict=True):
+                        h.setdefault(int(b[v]), len(vertices))
+                    vertices.append(v)
+        order = np.argsort(vertices)  # the cover in increasing order
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        carrier = [[h[int(b[v])] for b, h in zip(blocks, held, strict=True)] for v in range(V)]
+        return cls(
+            groups,
+            np.sort(np.asarray(vertices, dtype=np.intp)),
+            rank[np.asarray(carrier, dtype=np.intp).reshape(V, len(groups))],
+        )
+
+    @property
+    def trivial(self) -> bool:
+        """Whether every vertex covers itself (nothing to gain)."""
+        return self.vertices.size == self.carrier.shape[0]
+
+    def expand(self, X: NDArray[Any], *, diagonal: bool = False) -> NDArray[Any]:
+        """Per vertex, ``(V, ..., n, n)``, the blocks of ``X`` ``(C, ..., n, n)`` computed at
+        the covering vertices (zero outside the blocks); with ``diagonal``, the diagonals
+        ``(C, ..., n)`` give ``(V, ..., n)``."""
+        if self.trivial:
+            return X
+        shape = (self.carrier.shape[0], *X.shape[1:])
+        out = np.zeros(shape, dtype=X.dtype)
+        for g, J in enumerate(self.groups):
+            at = self.carrier[:, g]
+            if diagonal:
+                out[..., J] = X[..., J][at]
+            else:
+                out[..., J[:, None], J] = X[..., J[:, None], J][at]
+        return out
+
+
 def plant_responses(family: Family, omega: FloatArray) -> ComplexArray:
     """``G_v(jω)`` from ``y_r`` to ``q`` of every vertex, ``(V, W, n, n)``.
 
     A linearization is second order, ``A = [[0, I], [A21, A22]]``, ``B = [0; B2]``: then
     ``G = (s² I − s A22 − A21)⁻¹ B2`` (one ``n × n`` solve per vertex and frequency); other
-    families go through the ``2n × 2n`` resolvent.
+    families go through the ``2n × 2n`` resolvent. Computed at the vertices of the family's
+    :class:`VertexCover` and assembled from their blocks.
 
     Parameters
     ----------
@@ -410,8 +510,14 @@ def plant_responses(family: Family, omega: FloatArray) -> ComplexArray:
     omega
         Frequencies [rad/s].
     """
-    n = family.B.shape[2]
-    A, B = family.A, family.B
+    cover = VertexCover.of(family.A, family.B)
+    at = cover.vertices
+    return cover.expand(_plant_responses(family.A[at], family.B[at], omega))
+
+
+def _plant_responses(A: FloatArray, B: FloatArray, omega: FloatArray) -> ComplexArray:
+    """:func:`plant_responses` of the plants ``(A, B)`` ``(V, 2n, 2n)``, ``(V, 2n, n)``."""
+    n = B.shape[2]
     s = 1j * omega[None, :, None, None]
     second = not (np.any(A[:, :n, :n]) or np.any(B[:, :n])) and np.array_equal(
         A[:, :n, n:], np.broadcast_to(np.eye(n), (A.shape[0], n, n))
@@ -522,6 +628,18 @@ def _assembled_response(
     out = np.zeros((W, ny, nu), dtype=complex)
     for (_, ins, outs), r in zip(blocks, parts, strict=True):
         out[:, outs[:, None], ins[None, :]] += r
+    return out
+
+
+def _joint_coupling(
+    blocks: Sequence[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]], n: int
+) -> NDArray[np.bool_]:
+    """``(n, n)``: the joints that a compensator block links (its outputs and the joints of its
+    inputs ``r`` or ``[r; q]``)."""
+    out = np.zeros((n, n), dtype=bool)
+    for _, ins, outs in blocks:
+        joints = np.union1d(outs, ins % n)
+        out[np.ix_(joints, joints)] = True
     return out
 
 
@@ -687,7 +805,10 @@ def _reduce(
     pick = [next(k for k, (_, e, _) in enumerate(c) if e <= settings.rel_tol) for c in cands]
     nu, ny = full[1].shape[1], full[2].shape[0]
     structure = compensator.structure
-    G = plant_responses(family, w) if responses is None else responses
+    # the closed loops are block diagonal like the plants and K: at the vertices that hold
+    # every distinct block (the maxima over them are the family's; the stability is the family's)
+    at = VertexCover.of(family.A, family.B, _joint_coupling(blocks, compensator.n)).vertices
+    G = _plant_responses(family.A[at], family.B[at], w) if responses is None else responses[at]
     # every response from the blocks' own (each computed once): the closed loops need no solve
     # with the compensator's states
     K_full = _assembled_response(blocks, [_response(m, w) for m in originals], nu, ny)
