@@ -38,7 +38,9 @@ those bounds do not settle the peak.
 
 :func:`family_margins` screens every vertex on the grid with the Frobenius norm of ``S − I/2``
 (an upper bound of μ, computed for all vertices at once from one ``n × n`` solve per vertex and
-frequency), tightens the bound of the vertices in its way to the balanced ``σ̄``, and brackets
+frequency, solved at the vertices of the family's
+:class:`~scara_robust.synthesis.reduction.VertexCover` and assembled for the others), tightens
+the bound of the vertices in its way to the balanced ``σ̄``, and brackets
 vertices in decreasing order of the bound until the next bound is below the worst lower μ found.
 The ``σ̄`` of a vertex is computed lazily, only at the frequencies whose Frobenius bound exceeds
 what the decision at hand needs (the next vertex's bound, or the worst lower μ): the same
@@ -66,7 +68,7 @@ from ..errors import ParameterError
 from ..model.ctc import TorqueJacobians
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
-from .reduction import decoupled_blocks
+from .reduction import VertexCover, decoupled_blocks
 
 __all__ = [
     "DiskMargin",
@@ -967,22 +969,37 @@ def _screen(
     """Per vertex and frequency a cheap upper bound of μ of ``S − I/2`` at the torque (its
     Frobenius norm) ``(V, W)``, the smallest loop-at-a-time margins at both points over every
     vertex, and ``S − I/2`` itself ``(V, W, n, n)`` (for :func:`balanced_sigma` where a
-    tighter bound is needed); vertices in batches of ``chunk``."""
+    tighter bound is needed); vertices in batches of ``chunk``.
+
+    The sensitivities are solved at the vertices of the loops'
+    :class:`~scara_robust.synthesis.reduction.VertexCover` only (the joint groups that neither
+    the plants nor the controller couple: every other vertex's are the same blocks, bit for
+    bit) and assembled per vertex."""
     n = loops[0].n
     C = loops[0].effective_controller(omega)  # the same controller for every vertex
+    cover = VertexCover.of(
+        np.stack([lp.A_p for lp in loops]),
+        np.stack([lp.B_p for lp in loops]),
+        np.any(C != 0, axis=0),
+    )
+    at = [loops[int(v)] for v in cover.vertices]
+    Mi = np.empty((len(at), omega.size, n, n), dtype=complex)
+    So = np.empty((len(at), omega.size, n), dtype=complex)
+    for start in range(0, len(at), chunk):
+        part = slice(start, min(start + chunk, len(at)))
+        Mi[part], So[part] = _screen_sensitivities(at[part], omega, C)
+    M, So = cover.expand(Mi), cover.expand(So, diagonal=True)
     fro = np.zeros((len(loops), omega.size))
     lat = {"torque": np.full(n, np.inf), "measurement": np.full(n, np.inf)}
-    M = np.empty((len(loops), omega.size, n, n), dtype=complex)
     for start in range(0, len(loops), chunk):
         part = slice(start, min(start + chunk, len(loops)))
-        Mi, So = _screen_sensitivities(loops[part], omega, C)
-        M[part] = Mi
+        m = M[part]
         for point, d in (
-            ("torque", np.abs(np.diagonal(Mi, axis1=-2, axis2=-1))),
-            ("measurement", np.abs(So - 0.5)),
+            ("torque", np.abs(np.diagonal(m, axis1=-2, axis2=-1))),
+            ("measurement", np.abs(So[part] - 0.5)),
         ):
             lat[point] = np.minimum(lat[point], (1.0 / d.max(axis=1)).min(axis=0))
-        fro[part] = np.sqrt((Mi.real**2 + Mi.imag**2).sum(axis=(-1, -2)))
+        fro[part] = np.sqrt((m.real**2 + m.imag**2).sum(axis=(-1, -2)))
     return fro, lat, M
 
 
