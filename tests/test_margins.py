@@ -370,9 +370,9 @@ def test_lazy_peaks_bound_and_equal_the_balanced_sigma():
 
 @pytest.mark.parametrize("structure", ["two-dof", "prefilter"])
 def test_screen_at_the_vertex_cover_equals_the_screen_of_every_vertex(small_design, structure):
-    """The screen solved at the cover's vertices and assembled gives every vertex's ``S − I/2``,
-    Frobenius bounds and loop-at-a-time margins bit for bit as solved vertex by vertex, and
-    ``S − I/2`` equals ``(I + L_i)⁻¹ − I/2`` of the vertex's own loop."""
+    """The screen solved at the cover's vertices gives every vertex's ``S − I/2`` (assembled
+    where asked), Frobenius bounds and loop-at-a-time margins bit for bit as solved vertex by
+    vertex, and ``S − I/2`` equals ``(I + L_i)⁻¹ − I/2`` of the vertex's own loop."""
     from scara_robust.synthesis import reduction as rd
 
     loops = _loops(small_design[0], structure)
@@ -384,13 +384,14 @@ def test_screen_at_the_vertex_cover_equals_the_screen_of_every_vertex(small_desi
         np.stack([lp.A_p for lp in loops]), np.stack([lp.B_p for lp in loops]), np.any(C != 0, 0)
     )
     assert cover.vertices.size < len(loops)
-    np.testing.assert_array_equal(M, Mi)
+    v, k = np.divmod(np.arange(len(loops) * w.size), w.size)  # every (vertex, point) pair
+    np.testing.assert_array_equal(M[v, k], Mi[v, k])
     np.testing.assert_array_equal(fro, np.sqrt((Mi.real**2 + Mi.imag**2).sum(axis=(-1, -2))))
     ref_lat = (1.0 / np.abs(np.diagonal(Mi, axis1=-2, axis2=-1)).max(axis=1)).min(axis=0)
     np.testing.assert_array_equal(lat["torque"], ref_lat)
     np.testing.assert_array_equal(
         lat["measurement"], (1.0 / np.abs(So - 0.5).max(axis=1)).min(axis=0)
     )
-    for v in (0, len(loops) - 1):
-        Si = np.linalg.inv(np.eye(4) + loops[v].input_loop(w))
-        np.testing.assert_allclose(M[v], Si - 0.5 * np.eye(4), atol=1e-9)
+    for i in (0, len(loops) - 1):
+        Si = np.linalg.inv(np.eye(4) + loops[i].input_loop(w))
+        np.testing.assert_allclose(Mi[i], Si - 0.5 * np.eye(4), atol=1e-9)

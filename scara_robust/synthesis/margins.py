@@ -965,16 +965,18 @@ def _screen_sensitivities(
 
 def _screen(
     loops: Sequence[TorqueLoop], omega: FloatArray, chunk: int = 64
-) -> tuple[FloatArray, dict[str, FloatArray], ComplexArray]:
+) -> tuple[FloatArray, dict[str, FloatArray], _Assembled]:
     """Per vertex and frequency a cheap upper bound of μ of ``S − I/2`` at the torque (its
     Frobenius norm) ``(V, W)``, the smallest loop-at-a-time margins at both points over every
-    vertex, and ``S − I/2`` itself ``(V, W, n, n)`` (for :func:`balanced_sigma` where a
-    tighter bound is needed); vertices in batches of ``chunk``.
+    vertex, and ``S − I/2`` itself (for :func:`balanced_sigma` where a tighter bound is needed:
+    ``[vertices, points]`` gives those matrices); vertices in batches of ``chunk``.
 
     The sensitivities are solved at the vertices of the loops'
     :class:`~scara_robust.synthesis.reduction.VertexCover` only (the joint groups that neither
-    the plants nor the controller couple: every other vertex's are the same blocks, bit for
-    bit) and assembled per vertex."""
+    the plants nor the controller couple: every other vertex has the same blocks, bit for
+    bit): the smallest margins over them are the family's, and a vertex's matrices are
+    assembled from the blocks when they are needed (the Frobenius norms, summed as over the
+    vertex's own matrix)."""
     n = loops[0].n
     C = loops[0].effective_controller(omega)  # the same controller for every vertex
     cover = VertexCover.of(
@@ -988,19 +990,31 @@ def _screen(
     for start in range(0, len(at), chunk):
         part = slice(start, min(start + chunk, len(at)))
         Mi[part], So[part] = _screen_sensitivities(at[part], omega, C)
-    M, So = cover.expand(Mi), cover.expand(So, diagonal=True)
-    fro = np.zeros((len(loops), omega.size))
-    lat = {"torque": np.full(n, np.inf), "measurement": np.full(n, np.inf)}
-    for start in range(0, len(loops), chunk):
-        part = slice(start, min(start + chunk, len(loops)))
-        m = M[part]
+    lat = {
+        point: (1.0 / d.max(axis=1)).min(axis=0)
         for point, d in (
-            ("torque", np.abs(np.diagonal(m, axis1=-2, axis2=-1))),
-            ("measurement", np.abs(So[part] - 0.5)),
-        ):
-            lat[point] = np.minimum(lat[point], (1.0 / d.max(axis=1)).min(axis=0))
-        fro[part] = np.sqrt((m.real**2 + m.imag**2).sum(axis=(-1, -2)))
-    return fro, lat, M
+            ("torque", np.abs(np.diagonal(Mi, axis1=-2, axis2=-1))),
+            ("measurement", np.abs(So - 0.5)),
+        )
+    }
+    squares = Mi.real**2 + Mi.imag**2
+    fro = np.zeros((len(loops), omega.size))
+    for start in range(0, len(loops), chunk):
+        rows = np.arange(start, min(start + chunk, len(loops)))
+        fro[rows] = np.sqrt(cover.take(squares, rows).sum(axis=(-1, -2)))
+    return fro, lat, _Assembled(cover, Mi)
+
+
+@dataclass(frozen=True, eq=False)
+class _Assembled:
+    """Every vertex's ``(W, n, n)`` matrices held as their cover's ``X`` ``(C, W, n, n)``:
+    ``[vertices, points]`` assembles the matrices of those (vertex, point) pairs."""
+
+    cover: VertexCover
+    X: ComplexArray
+
+    def __getitem__(self, index: tuple[NDArray[np.intp], NDArray[np.intp]]) -> ComplexArray:
+        return self.cover.take(self.X, index[0], index[1])
 
 
 @dataclass(eq=False)
@@ -1015,7 +1029,7 @@ class _Peaks:
     """
 
     fro: FloatArray  # (V, W) Frobenius norms
-    M: ComplexArray  # (V, W, n, n) S − I/2
+    M: Any  # (V, W, n, n) S − I/2: an array, or :class:`_Assembled`
     floor: FloatArray = field(init=False)
     peak: FloatArray = field(init=False)
 

@@ -484,14 +484,32 @@ class VertexCover:
         ``(C, ..., n)`` give ``(V, ..., n)``."""
         if self.trivial:
             return X
-        shape = (self.carrier.shape[0], *X.shape[1:])
-        out = np.zeros(shape, dtype=X.dtype)
+        return self.take(X, np.arange(self.carrier.shape[0]), diagonal=diagonal)
+
+    def take(
+        self,
+        X: NDArray[Any],
+        vertices: NDArray[np.intp],
+        points: NDArray[np.intp] | None = None,
+        *,
+        diagonal: bool = False,
+    ) -> NDArray[Any]:
+        """:meth:`expand`'s ``[vertices]`` (or ``[vertices, points]``, index arrays of one
+        shape ``(K,)``: a point of the second axis per vertex), assembled for those only."""
+        v = np.asarray(vertices, dtype=np.intp)
+        if self.trivial:
+            return X[v] if points is None else X[v, points]
+        lead = 1 if points is None else 2
+        out = np.zeros((v.size, *X.shape[lead:]), dtype=X.dtype)
         for g, J in enumerate(self.groups):
-            at = self.carrier[:, g]
-            if diagonal:
-                out[..., J] = X[..., J][at]
+            at = self.carrier[v, g]
+            idx = (..., J) if diagonal else (..., J[:, None], J)
+            if points is not None:  # the points, then their blocks
+                out[idx] = X[at, points][idx]
+            elif v.size > len(X):  # the group's block of every covering vertex, then the rows
+                out[idx] = X[idx][at]
             else:
-                out[..., J[:, None], J] = X[..., J[:, None], J][at]
+                out[idx] = X[at][idx]
         return out
 
 
