@@ -207,6 +207,44 @@ def test_shared_plant_steps_give_the_same_periods():
             np.testing.assert_array_equal(a.max_radius, b.max_radius)
 
 
+def test_scan_from_1ms_finds_what_the_scan_from_the_grids_first_finds(default_design):
+    """On the SR 60 (both structures) the scan that starts at 1 ms reports the period, the first
+    unstable one and the worst vertex of the scan of the whole grid, with the same radii at the
+    periods both scanned and NaN below 1 ms."""
+    design = default_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    for fit in design.controller_fit.values():
+        red = fit.reduction.compensator
+        loops = [
+            mg.TorqueLoop.from_closed_loop(A, B, jac, red)
+            for A, B in zip(design.family.A, design.family.B, strict=True)
+        ]
+        got = sp.largest_stable_dt(loops, red)
+        ref = sp.largest_stable_dt(loops, red, sp.SampledSettings(scan_from=None))
+        assert (got.dt, got.first_unstable_dt, got.worst_vertex) == (
+            ref.dt,
+            ref.first_unstable_dt,
+            ref.worst_vertex,
+        )
+        below = got.grid < 1e-3
+        assert below.sum() == 4 and np.isnan(got.max_radius[below]).all()
+        np.testing.assert_array_equal(got.max_radius[~below], ref.max_radius[~below])
+
+
+def test_a_loop_unstable_at_1ms_is_scanned_from_the_grids_first_period():
+    """A stiff PD loop (Jury: stable for ``T < 2 kd / kp = 0.5 ms``) is unstable where the scan
+    starts: the periods below are scanned and the boundary is Jury's, as with the whole grid;
+    a loop unstable at the grid's first period has no stable period."""
+    kp, kd = 16000.0, 4.0
+    settings = sp.SampledSettings(delay=False, bisect_steps=40)
+    res = sp.largest_stable_dt([_pd_loop(kp, kd)], Compensator.without(1), settings)
+    assert res.dt == pytest.approx(2 * kd / kp, rel=1e-5)  # radius_margin moves it by 1e-6
+    assert np.isfinite(res.max_radius[: settings.scan_start]).all()
+    stiff = sp.largest_stable_dt([_pd_loop(1e7, kd)], Compensator.without(1), settings)
+    assert np.isnan(stiff.dt) and stiff.first_unstable_dt == settings.grid[0]
+
+
 def test_blas_limit_holds_inside_the_block_on_every_call():
     """``limit_blas_threads`` (which the sampled loop runs under) keeps every BLAS library that
     ``threadpoolctl`` finds afresh at one thread inside the block and restores it after, on the

@@ -10,9 +10,10 @@ Linearized at the operating point, per vertex (plant from the torque, :class:`To
     u[k]    = tau[k]   or   tau[k−1] (one-sample delay)
 
 The loop is stable when the spectral radius of its matrix is below one. :func:`sampled_stability`
-checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods and bisects
-the first unstable one: every period on the grid up to the reported one is stable at every
-vertex. This replaces a rule of thumb on the compensator's fastest pole.
+checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods upwards
+from 1 ms (``SampledSettings.scan_from``; from the grid's first when 1 ms is unstable) and bisects
+the first unstable one: every period on the grid from the start up to the reported one is
+stable at every vertex. This replaces a rule of thumb on the compensator's fastest pole.
 
 The vertices are checked together: one batched ZOH of the stacked plants (the scanned periods'
 shared by the structures of a design, :class:`PlantSteps`) and one batched ``eigvals`` of the
@@ -293,6 +294,11 @@ class SampledSettings:
     dt_grid
         Periods [s] scanned by :func:`largest_stable_dt` (default 17 from 0.1 ms to 1 s, a
         factor 1.78 apart; the boundary is then bisected).
+    scan_from
+        The scan starts at the first grid period at or above ``scan_from`` [s] (default 1 ms:
+        a real-time loop's periods; ``None``: the grid's first); the periods below it are
+        scanned, from the grid's first, only when that one is unstable. A design period of
+        its own is checked by :func:`sampled_stability` whatever its size.
     bisect_steps
         Bisection steps between the last stable and the first unstable period of the grid.
     radius_margin
@@ -304,6 +310,7 @@ class SampledSettings:
     dt_grid: FloatArray | None = None
     bisect_steps: int = 10
     radius_margin: float = 1e-9
+    scan_from: float | None = 1e-3
 
     @property
     def grid(self) -> FloatArray:
@@ -314,6 +321,13 @@ class SampledSettings:
         if g.ndim != 1 or g.size < 1 or np.any(~np.isfinite(g)) or np.any(g <= 0):
             raise ParameterError("dt_grid must hold positive, finite periods [s].")
         return g
+
+    @property
+    def scan_start(self) -> int:
+        """Index in :attr:`grid` of the first period scanned."""
+        if self.scan_from is None:
+            return 0
+        return min(int(np.searchsorted(self.grid, float(self.scan_from))), self.grid.size - 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -428,15 +442,17 @@ class LargestStableDt:
     Attributes
     ----------
     dt
-        Largest period [s] such that every scanned period up to it is stable at every vertex
-        (``nan`` if the smallest scanned period is already unstable).
+        Largest period [s] such that every scanned period up to it (from the scan's start,
+        ``SampledSettings.scan_from``) is stable at every vertex (``nan`` if the grid's
+        smallest period is already unstable).
     first_unstable_dt
         The smallest unstable period found [s] (``inf`` if none on the grid).
     worst_vertex
         The vertex that loses stability first: the largest radius at ``first_unstable_dt``
         (the lowest index among radii equal to ``1e-12``).
     grid, max_radius
-        Scanned periods [s] and the largest spectral radius at each.
+        The grid [s] and the largest spectral radius at each of its periods (``nan`` where
+        not scanned).
     method, delay
         The analysis' discretization and delay.
     timings
@@ -474,8 +490,9 @@ def largest_stable_dt(
 ) -> LargestStableDt:
     """The longest period for which the sampled loop stays stable at every vertex.
 
-    The grid of ``settings.dt_grid`` is scanned upwards; between the last stable and the first
-    unstable period the boundary is bisected.
+    The grid of ``settings.dt_grid`` is scanned upwards from ``settings.scan_from`` (from its
+    first period when that one is unstable); between the last stable and the first unstable
+    period the boundary is bisected.
 
     Parameters
     ----------
@@ -518,13 +535,16 @@ def _largest(
         return bool(_radii(stack, disc, settings.delay, np.asarray(suspects)).max() < limit)
 
     radii = np.full(grid.size, np.nan)
-    last_ok, first_bad, worst = float("nan"), float("inf"), -1
-    for k, dt in enumerate(grid):
-        stable, radii[k], worst = full(float(dt), scanned=True)
-        if not stable:
-            first_bad = float(dt)
+    for start in dict.fromkeys((settings.scan_start, 0)):  # from 0 if the start is unstable
+        last_ok, first_bad, worst = float("nan"), float("inf"), -1
+        for k in range(start, grid.size):
+            stable, radii[k], worst = full(float(grid[k]), scanned=True)
+            if not stable:
+                first_bad = float(grid[k])
+                break
+            last_ok = float(grid[k])
+        if np.isfinite(last_ok) or not np.isfinite(first_bad):
             break
-        last_ok = float(dt)
     if np.isfinite(first_bad) and np.isfinite(last_ok):
         while True:  # bisect on the suspects; the stable end is then checked on every vertex
             lo, hi = last_ok, first_bad
