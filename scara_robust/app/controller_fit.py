@@ -45,7 +45,6 @@ from ..synthesis import margins as mg
 from ..synthesis.reduction import (
     ReductionResult,
     ReductionSettings,
-    plant_responses,
     reduce_compensator,
 )
 
@@ -160,8 +159,7 @@ def fit_controllers(
         )
     )
     reduction = ReductionSettings()
-    G = None  # the vertices' responses on the reduction's grid, once for every structure
-    steps = PlantSteps()  # and the plants' discretizations at the scanned periods
+    steps = PlantSteps()  # the plants' discretizations at the scanned periods, shared
     out = {}
     for s, res in synthesis.items():
         t = [(time.perf_counter(), time.process_time())]
@@ -172,9 +170,8 @@ def fit_controllers(
         )
         margins = mg.family_margins(loops, nominal_loop, family.params)
         t.append((time.perf_counter(), time.process_time()))
-        if G is None:
-            G = plant_responses(family, reduction.grid)
-        red = reduce_compensator(comp, family, M, reduction, responses=G)
+        # the vertices' responses at the cover's vertices only (VertexCover), in the reduction
+        red = reduce_compensator(comp, family, M, reduction)
         t.append((time.perf_counter(), time.process_time()))
         rloops = _with_compensator(plants, red.compensator)
         settings = SampledSettings()
