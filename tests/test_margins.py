@@ -395,3 +395,22 @@ def test_screen_at_the_vertex_cover_equals_the_screen_of_every_vertex(small_desi
     for i in (0, len(loops) - 1):
         Si = np.linalg.inv(np.eye(4) + loops[i].input_loop(w))
         np.testing.assert_allclose(Mi[i], Si - 0.5 * np.eye(4), atol=1e-9)
+
+
+def test_loop_margins_delays_equal_the_delay_margins_of_the_statespace_loop(small_design):
+    """The delays of :func:`loop_margins` (the loop's grid values computed once and shared)
+    equal :func:`delay_margin` of the loop's own state space, and per channel of the loop that
+    channel sees, ``1/S_kk − 1``, evaluated afresh at every point."""
+    loop = _loops(small_design[0])[3]
+    settings = mg.MarginSettings()
+    lm = mg.loop_margins(loop, settings)
+    dm, dm_w = mg.delay_margin(loop.input_loop_statespace(), settings)
+    assert lm.delay_margin_s == pytest.approx(dm, rel=1e-9)
+    assert lm.delay_margin_omega == pytest.approx(dm_w, rel=1e-9)
+    for k in range(4):
+
+        def lk(w, k=k):
+            s = np.linalg.inv(np.eye(4) + loop.input_loop(np.asarray(w)))[:, k, k]
+            return (1.0 / s - 1.0)[:, None, None]
+
+        assert lm.delay_per_channel_s[k] == pytest.approx(mg.delay_margin(lk, settings)[0])

@@ -775,7 +775,7 @@ def _channel_delays(loop_fn: Any, omega: FloatArray) -> FloatArray:
     for k in range(n):
 
         def lk(w: FloatArray, k: int = k) -> ComplexArray:
-            s = _sensitivity(loop_fn(w))[:, k, k]
+            s = (S if w is omega else _sensitivity(loop_fn(w)))[:, k, k]  # the grid's once
             res: ComplexArray = (1.0 / s - 1.0)[:, None, None]
             return res
 
@@ -840,6 +840,19 @@ def loop_margins(loop: TorqueLoop, settings: MarginSettings | None = None) -> Lo
     return _loop_margins(loop, settings or MarginSettings())
 
 
+def _on_grid(loop_fn: Any, grid: FloatArray) -> Any:
+    """``loop_fn`` with its value on ``grid`` computed once (a loop's disk and delay margins
+    all start from it)."""
+    at = loop_fn(grid)
+
+    def fn(w: FloatArray) -> ComplexArray:
+        w = np.asarray(w, dtype=float)
+        out: ComplexArray = at if np.array_equal(w, grid) else loop_fn(w)
+        return out
+
+    return fn
+
+
 def _loop_margins(
     loop: TorqueLoop, settings: MarginSettings, torque: DiskMargin | None = None
 ) -> LoopMargins:
@@ -847,12 +860,14 @@ def _loop_margins(
     :func:`_disk` call)."""
     t0 = time.perf_counter()
     pole = float(np.linalg.eigvals(loop.closed_loop_matrix()).real.max())
+    grid = settings.grid
+    input_loop = _on_grid(loop.input_loop, grid)
     if torque is None:
-        torque = _disk(loop.input_loop, "torque", settings, settings.seed)
+        torque = _disk(input_loop, "torque", settings, settings.seed)
     meas = _disk(loop.output_loop, "measurement", settings, settings.seed + 1)
     t1 = time.perf_counter()
-    dm, dm_w = _delay_margin(loop.input_loop, settings.grid)
-    per = _channel_delays(loop.input_loop, settings.grid)
+    dm, dm_w = _delay_margin(input_loop, grid)
+    per = _channel_delays(input_loop, grid)
     return LoopMargins(
         torque=torque,
         measurement=meas,
