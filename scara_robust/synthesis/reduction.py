@@ -411,8 +411,9 @@ class VertexCover:
     the plant's block of that group only, bit for bit (the exact zeros outside the blocks add
     nothing to a sum and are never a pivot). Computed at the covering vertices, the response
     of any vertex is assembled from the blocks of the covering vertices that share its blocks
-    (:meth:`expand`), and the largest value over the vertices of a quantity of the blocks
-    (a row's norm, a largest singular value) is the largest over the cover. A grid whose
+    (:meth:`expand`, :meth:`take`), and the largest value over the vertices of a quantity of
+    each block is the largest over the cover (a row's norm bit for bit; a largest singular
+    value, computed with the other blocks present, to rounding). A grid whose
     parameters act on one group each has many vertices that share a block: at the SR 60's 243
     vertices the joints 1, 2, 4 have 81 distinct blocks and the joint 3 nine, covered by 81
     vertices.
