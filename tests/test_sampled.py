@@ -74,6 +74,33 @@ def test_zoh_of_the_plant_equals_scipy(small_design):
     np.testing.assert_allclose(Gam, ref[1], atol=1e-12)
 
 
+def test_zoh_by_joint_group_equals_the_zoh_of_each_plant(small_design):
+    """The stacked plants discretized by joint group, each distinct block once, equal the exact
+    ZOH of each whole plant (scipy's ``cont2discrete``) to rounding, with exact zeros between
+    the groups; a plant whose states are not ``[q; qd]`` is discretized whole."""
+    design, _ = small_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    loops = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, Compensator.without(4))
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    A, B = np.stack([lp.A_p for lp in loops]), np.stack([lp.B_p for lp in loops])
+    blocks = sp._PlantBlocks.of(A, B)
+    assert len(blocks.parts) == 2 and blocks.parts[1][2].shape[0] < len(loops)
+    for dt in (1e-3, 0.05):
+        Phi, Gam = blocks.zoh(dt)
+        for v in (0, 5, len(loops) - 1):
+            ref = cont2discrete((A[v], B[v], np.eye(8), np.zeros((8, 4))), dt, method="zoh")
+            np.testing.assert_allclose(Phi[v], ref[0], rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(Gam[v], ref[1], rtol=1e-13, atol=1e-15)
+        assert not Phi[:, 2, [0, 1, 3, 4, 5, 7]].any() and not Gam[:, [0, 1, 3, 4, 5, 7], 2].any()
+    odd = np.stack([np.diag([-1.0, -2.0, -3.0])] * 2)
+    Phi, Gam = sp._PlantBlocks.of(odd, np.ones((2, 3, 1))).zoh(0.1)
+    np.testing.assert_allclose(Phi, np.stack([np.diag(np.exp([-0.1, -0.2, -0.3]))] * 2))
+    np.testing.assert_allclose(Gam[0, :, 0], (1 - np.exp([-0.1, -0.2, -0.3])) / [1, 2, 3])
+
+
 def test_bad_periods_are_refused():
     for bad in (0.0, -1.0, float("nan"), float("inf"), True, "1e-3"):
         with pytest.raises(ParameterError, match="positive number of seconds"):

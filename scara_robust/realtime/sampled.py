@@ -15,8 +15,9 @@ from 1 ms (``SampledSettings.scan_from``; from the grid's first when 1 ms is uns
 the first unstable one: every period on the grid from the start up to the reported one is
 stable at every vertex. This replaces a rule of thumb on the compensator's fastest pole.
 
-The vertices are checked together: one batched ZOH of the stacked plants (the scanned periods'
-shared by the structures of a design, :class:`PlantSteps`) and one batched ``eigvals`` of the
+The vertices are checked together: one batched ZOH of the stacked plants (by joint group, each
+distinct block once; the scanned periods' shared by the structures of a design,
+:class:`PlantSteps`) and one batched ``eigvals`` of the
 stacked loop matrices per period, split into the blocks of their common zero pattern
 (:func:`~scara_robust.synthesis.reduction.stacked_eigvals`: a joint decoupled from the others is
 its own block, and each distinct block is solved once). A compensator that does not see ``q``
@@ -46,7 +47,7 @@ from ..errors import ParameterError
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
 from ..synthesis.margins import TorqueLoop
-from ..synthesis.reduction import stacked_eigvals
+from ..synthesis.reduction import distinct_rows, joint_groups, stacked_eigvals
 
 __all__ = [
     "DiscreteCompensator",
@@ -171,6 +172,43 @@ def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArra
     return X[..., :nx, :nx], X[..., :nx, nx:]
 
 
+@dataclass(frozen=True, eq=False)
+class _PlantBlocks:
+    """Stacked plants ``(V, 2n, 2n)``, ``(V, 2n, n)`` split by joint group
+    (:func:`~scara_robust.synthesis.reduction.joint_groups`): per group its states, its joints,
+    its distinct blocks and which one each vertex has. The ZOH of a block-diagonal plant is
+    block diagonal, that of each block: each distinct block is discretized once (81 and 9
+    blocks for the SR 60's 243 vertices)."""
+
+    shape: tuple[int, int, int]
+    parts: tuple[tuple[NDArray[np.intp], NDArray[np.intp], FloatArray, FloatArray, Any], ...]
+
+    @classmethod
+    def of(cls, A: FloatArray, B: FloatArray) -> _PlantBlocks:
+        V, nx, n = B.shape
+        if nx == 2 * n:
+            groups = joint_groups(A, B)
+            states = [np.concatenate([J, J + n]) for J in groups]
+        else:  # not [q; qd]: the whole plant, each distinct one once
+            groups, states = (np.arange(n),), [np.arange(nx)]
+        parts = []
+        for J, S in zip(groups, states, strict=True):
+            a, b = A[:, S[:, None], S], B[:, S[:, None], J]
+            first, inverse = distinct_rows(np.concatenate([a.reshape(V, -1), b.reshape(V, -1)], 1))
+            parts.append((S, J, a[first], b[first], inverse))
+        return cls((V, nx, n), tuple(parts))
+
+    def zoh(self, dt: float) -> tuple[FloatArray, FloatArray]:
+        """:func:`_zoh` of every plant over ``dt`` [s], assembled from the blocks'."""
+        V, nx, n = self.shape
+        Phi, Gam = np.zeros((V, nx, nx)), np.zeros((V, nx, n))
+        for S, J, a, b, inverse in self.parts:
+            P, G = _zoh(a, b, dt)
+            Phi[:, S[:, None], S] = P[inverse]
+            Gam[:, S[:, None], J] = G[inverse]
+        return Phi, Gam
+
+
 class PlantSteps:
     """The exact ZOH ``(Φ, Γ)`` of a family's plants per period, for the analyses of several
     compensators on the same plants (the structures of one design): pass the same instance to
@@ -182,15 +220,19 @@ class PlantSteps:
 
     def __init__(self) -> None:
         self._plants: tuple[FloatArray, FloatArray] | None = None
+        self._blocks: _PlantBlocks | None = None
         self._steps: dict[float, tuple[FloatArray, FloatArray]] = {}
 
     def zoh(self, A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        """:func:`_zoh` of the stacked plants ``(A, B)`` over ``dt`` [s], computed once."""
+        """:func:`_zoh` of the stacked plants ``(A, B)`` over ``dt`` [s], computed once (by
+        joint group, :class:`_PlantBlocks`)."""
         known = self._plants
         if known is None or not (np.array_equal(known[0], A) and np.array_equal(known[1], B)):
             self._plants, self._steps = (A.copy(), B.copy()), {}
+            self._blocks = _PlantBlocks.of(A, B)
         if dt not in self._steps:
-            self._steps[dt] = _zoh(A, B, dt)
+            assert self._blocks is not None
+            self._steps[dt] = self._blocks.zoh(dt)
         return self._steps[dt]
 
 
@@ -425,7 +467,7 @@ def _radii(
     if vertices is not None:
         stack = stack.take(vertices)
     if steps is None or vertices is not None:
-        Phi, Gam = _zoh(stack.A_p, stack.B_p, disc.dt)
+        Phi, Gam = _PlantBlocks.of(stack.A_p, stack.B_p).zoh(disc.dt)
     else:
         Phi, Gam = steps.zoh(stack.A_p, stack.B_p, disc.dt)
     mats, dropped = _assemble_batch(Phi, Gam, stack, disc, delay, split=True)

@@ -60,6 +60,7 @@ __all__ = [
     "VertexCover",
     "decoupled_blocks",
     "distinct_rows",
+    "joint_groups",
     "plant_responses",
     "reduce_compensator",
     "stacked_eigvals",
@@ -401,6 +402,23 @@ def _assemble(
     return A, B, C, D
 
 
+def joint_groups(
+    A: FloatArray, B: FloatArray, coupling: NDArray[np.bool_] | None = None
+) -> tuple[NDArray[np.intp], ...]:
+    """The joints of the plants ``A`` ``(V, 2n, 2n)``, ``B`` ``(V, 2n, n)`` (states
+    ``[q; qd]``) in groups that no exactly nonzero entry of any plant, nor ``coupling``
+    ``(n, n)`` (a controller's, ``None``: none), links (joint indices, increasing)."""
+    n = B.shape[-1]
+    pa, pb = np.any(A != 0, axis=0), np.any(B != 0, axis=0)
+    link = pa[:n, :n] | pa[:n, n:] | pa[n:, :n] | pa[n:, n:] | pb[:n] | pb[n:]
+    if coupling is not None:
+        link = link | coupling
+    _, labels = scipy.sparse.csgraph.connected_components(
+        scipy.sparse.csr_matrix(link | link.T), directed=False
+    )
+    return tuple(np.flatnonzero(labels == g) for g in np.unique(labels))
+
+
 @dataclass(frozen=True, eq=False)
 class VertexCover:
     """Vertices that hold every distinct block of a family whose joints split into groups that
@@ -441,14 +459,7 @@ class VertexCover:
         controller whose joints ``i, j`` are coupled where ``coupling`` ``(n, n)`` is true
         (``None``: each joint alone)."""
         V, n = B.shape[0], B.shape[-1]
-        pa, pb = np.any(A != 0, axis=0), np.any(B != 0, axis=0)
-        link = pa[:n, :n] | pa[:n, n:] | pa[n:, :n] | pa[n:, n:] | pb[:n] | pb[n:]
-        if coupling is not None:
-            link = link | coupling
-        _, labels = scipy.sparse.csgraph.connected_components(
-            scipy.sparse.csr_matrix(link | link.T), directed=False
-        )
-        groups = tuple(np.flatnonzero(labels == g) for g in np.unique(labels))
+        groups = joint_groups(A, B, coupling)
         blocks = []  # per group, which distinct block each vertex has
         for J in groups:
             st = np.concatenate([J, J + n])
