@@ -74,6 +74,33 @@ def test_zoh_of_the_plant_equals_scipy(small_design):
     np.testing.assert_allclose(Gam, ref[1], atol=1e-12)
 
 
+def test_zoh_by_joint_group_equals_the_zoh_of_each_plant(small_design):
+    """The stacked plants discretized by joint group, each distinct block once, equal the exact
+    ZOH of each whole plant (scipy's ``cont2discrete``) to rounding, with exact zeros between
+    the groups; a plant whose states are not ``[q; qd]`` is discretized whole."""
+    design, _ = small_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    loops = [
+        mg.TorqueLoop.from_closed_loop(A, B, jac, Compensator.without(4))
+        for A, B in zip(design.family.A, design.family.B, strict=True)
+    ]
+    A, B = np.stack([lp.A_p for lp in loops]), np.stack([lp.B_p for lp in loops])
+    blocks = sp._PlantBlocks.of(A, B)
+    assert len(blocks.parts) == 2 and blocks.parts[1][2].shape[0] < len(loops)
+    for dt in (1e-3, 0.05):
+        Phi, Gam = blocks.zoh(dt)
+        for v in (0, 5, len(loops) - 1):
+            ref = cont2discrete((A[v], B[v], np.eye(8), np.zeros((8, 4))), dt, method="zoh")
+            np.testing.assert_allclose(Phi[v], ref[0], rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(Gam[v], ref[1], rtol=1e-13, atol=1e-15)
+        assert not Phi[:, 2, [0, 1, 3, 4, 5, 7]].any() and not Gam[:, [0, 1, 3, 4, 5, 7], 2].any()
+    odd = np.stack([np.diag([-1.0, -2.0, -3.0])] * 2)
+    Phi, Gam = sp._PlantBlocks.of(odd, np.ones((2, 3, 1))).zoh(0.1)
+    np.testing.assert_allclose(Phi, np.stack([np.diag(np.exp([-0.1, -0.2, -0.3]))] * 2))
+    np.testing.assert_allclose(Gam[0, :, 0], (1 - np.exp([-0.1, -0.2, -0.3])) / [1, 2, 3])
+
+
 def test_bad_periods_are_refused():
     for bad in (0.0, -1.0, float("nan"), float("inf"), True, "1e-3"):
         with pytest.raises(ParameterError, match="positive number of seconds"):
@@ -205,3 +232,72 @@ def test_shared_plant_steps_give_the_same_periods():
                 (b.dt, b.first_unstable_dt, b.worst_vertex),
             )
             np.testing.assert_array_equal(a.max_radius, b.max_radius)
+
+
+def test_scan_from_1ms_finds_what_the_scan_from_the_grids_first_finds(default_design):
+    """On the SR 60 (both structures) the scan that starts at 1 ms reports the period, the first
+    unstable one and the worst vertex of the scan of the whole grid, with the same radii at the
+    periods both scanned and NaN below 1 ms."""
+    design = default_design
+    nominal = design.robot.plant(design.box)
+    jac = ComputedTorque(nominal.model, nominal.friction, design.gains).jacobians(np.zeros(4))
+    for fit in design.controller_fit.values():
+        red = fit.reduction.compensator
+        loops = [
+            mg.TorqueLoop.from_closed_loop(A, B, jac, red)
+            for A, B in zip(design.family.A, design.family.B, strict=True)
+        ]
+        got = sp.largest_stable_dt(loops, red)
+        ref = sp.largest_stable_dt(loops, red, sp.SampledSettings(scan_from=None))
+        assert (got.dt, got.first_unstable_dt, got.worst_vertex) == (
+            ref.dt,
+            ref.first_unstable_dt,
+            ref.worst_vertex,
+        )
+        below = got.grid < 1e-3
+        assert below.sum() == 4 and np.isnan(got.max_radius[below]).all()
+        np.testing.assert_array_equal(got.max_radius[~below], ref.max_radius[~below])
+
+
+def test_a_loop_unstable_at_1ms_is_scanned_from_the_grids_first_period():
+    """A stiff PD loop (Jury: stable for ``T < 2 kd / kp = 0.5 ms``) is unstable where the scan
+    starts: the periods below are scanned and the boundary is Jury's, as with the whole grid;
+    a loop unstable at the grid's first period has no stable period."""
+    kp, kd = 16000.0, 4.0
+    settings = sp.SampledSettings(delay=False, bisect_steps=40)
+    res = sp.largest_stable_dt([_pd_loop(kp, kd)], Compensator.without(1), settings)
+    assert res.dt == pytest.approx(2 * kd / kp, rel=1e-5)  # radius_margin moves it by 1e-6
+    assert np.isfinite(res.max_radius[: settings.scan_start]).all()
+    stiff = sp.largest_stable_dt([_pd_loop(1e7, kd)], Compensator.without(1), settings)
+    assert np.isnan(stiff.dt) and stiff.first_unstable_dt == settings.grid[0]
+
+
+def test_blas_limit_holds_inside_the_block_on_every_call():
+    """``limit_blas_threads`` (which the sampled loop runs under) keeps every BLAS library that
+    ``threadpoolctl`` finds afresh at one thread inside the block and restores it after, on the
+    first call and on the later ones that reuse the library scan, also after a new import."""
+    import sys
+    import types
+
+    from threadpoolctl import threadpool_info
+
+    from scara_robust.parallel import limit_blas_threads
+
+    def blas() -> dict[str, int]:
+        return {
+            i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"
+        }
+
+    before = blas()
+    for k in range(3):
+        if k == 2:  # a new module: the libraries are scanned again
+            sys.modules["_blas_probe_module"] = types.ModuleType("_blas_probe_module")
+        try:
+            with limit_blas_threads(1):
+                assert set(blas().values()) <= {1}
+                assert blas().keys() == before.keys()
+            assert blas() == before
+        finally:
+            sys.modules.pop("_blas_probe_module", None)
+    with limit_blas_threads(None):
+        assert blas() == before

@@ -10,15 +10,17 @@ Linearized at the operating point, per vertex (plant from the torque, :class:`To
     u[k]    = tau[k]   or   tau[k−1] (one-sample delay)
 
 The loop is stable when the spectral radius of its matrix is below one. :func:`sampled_stability`
-checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods and bisects
-the first unstable one: every period on the grid up to the reported one is stable at every
-vertex. This replaces a rule of thumb on the compensator's fastest pole.
+checks one period on every vertex; :func:`largest_stable_dt` scans a grid of periods upwards
+from 1 ms (``SampledSettings.scan_from``; from the grid's first when 1 ms is unstable) and bisects
+the first unstable one: every period on the grid from the start up to the reported one is
+stable at every vertex. This replaces a rule of thumb on the compensator's fastest pole.
 
-The vertices are checked together: one batched ZOH of the stacked plants (the scanned periods'
-shared by the structures of a design, :class:`PlantSteps`) and one batched ``eigvals`` of the
+The vertices are checked together: one batched ZOH of the stacked plants (by joint group, each
+distinct block once; the scanned periods' shared by the structures of a design,
+:class:`PlantSteps`) and one batched ``eigvals`` of the
 stacked loop matrices per period, split into the blocks of their common zero pattern
 (:func:`~scara_robust.synthesis.reduction.stacked_eigvals`: a joint decoupled from the others is
-its own block). A compensator that does not see ``q``
+its own block, and each distinct block is solved once). A compensator that does not see ``q``
 (the prefilter) leaves ``Ad`` as a diagonal block of the loop matrix, so its states are split
 off exactly (the loop's eigenvalues are ``Ad``'s and those of the smaller rest). The
 bisection decides on the vertices found unstable so far (the suspects): one of them unstable
@@ -45,7 +47,7 @@ from ..errors import ParameterError
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
 from ..synthesis.margins import TorqueLoop
-from ..synthesis.reduction import stacked_eigvals
+from ..synthesis.reduction import distinct_rows, joint_groups, stacked_eigvals
 
 __all__ = [
     "DiscreteCompensator",
@@ -170,6 +172,43 @@ def _zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArra
     return X[..., :nx, :nx], X[..., :nx, nx:]
 
 
+@dataclass(frozen=True, eq=False)
+class _PlantBlocks:
+    """Stacked plants ``(V, 2n, 2n)``, ``(V, 2n, n)`` split by joint group
+    (:func:`~scara_robust.synthesis.reduction.joint_groups`): per group its states, its joints,
+    its distinct blocks and which one each vertex has. The ZOH of a block-diagonal plant is
+    block diagonal, that of each block: each distinct block is discretized once (81 and 9
+    blocks for the SR 60's 243 vertices)."""
+
+    shape: tuple[int, int, int]
+    parts: tuple[tuple[NDArray[np.intp], NDArray[np.intp], FloatArray, FloatArray, Any], ...]
+
+    @classmethod
+    def of(cls, A: FloatArray, B: FloatArray) -> _PlantBlocks:
+        V, nx, n = B.shape
+        if nx == 2 * n:
+            groups = joint_groups(A, B)
+            states = [np.concatenate([J, J + n]) for J in groups]
+        else:  # not [q; qd]: the whole plant, each distinct one once
+            groups, states = (np.arange(n),), [np.arange(nx)]
+        parts = []
+        for J, S in zip(groups, states, strict=True):
+            a, b = A[:, S[:, None], S], B[:, S[:, None], J]
+            first, inverse = distinct_rows(np.concatenate([a.reshape(V, -1), b.reshape(V, -1)], 1))
+            parts.append((S, J, a[first], b[first], inverse))
+        return cls((V, nx, n), tuple(parts))
+
+    def zoh(self, dt: float) -> tuple[FloatArray, FloatArray]:
+        """:func:`_zoh` of every plant over ``dt`` [s], assembled from the blocks'."""
+        V, nx, n = self.shape
+        Phi, Gam = np.zeros((V, nx, nx)), np.zeros((V, nx, n))
+        for S, J, a, b, inverse in self.parts:
+            P, G = _zoh(a, b, dt)
+            Phi[:, S[:, None], S] = P[inverse]
+            Gam[:, S[:, None], J] = G[inverse]
+        return Phi, Gam
+
+
 class PlantSteps:
     """The exact ZOH ``(Φ, Γ)`` of a family's plants per period, for the analyses of several
     compensators on the same plants (the structures of one design): pass the same instance to
@@ -181,15 +220,19 @@ class PlantSteps:
 
     def __init__(self) -> None:
         self._plants: tuple[FloatArray, FloatArray] | None = None
+        self._blocks: _PlantBlocks | None = None
         self._steps: dict[float, tuple[FloatArray, FloatArray]] = {}
 
     def zoh(self, A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        """:func:`_zoh` of the stacked plants ``(A, B)`` over ``dt`` [s], computed once."""
+        """:func:`_zoh` of the stacked plants ``(A, B)`` over ``dt`` [s], computed once (by
+        joint group, :class:`_PlantBlocks`)."""
         known = self._plants
         if known is None or not (np.array_equal(known[0], A) and np.array_equal(known[1], B)):
             self._plants, self._steps = (A.copy(), B.copy()), {}
+            self._blocks = _PlantBlocks.of(A, B)
         if dt not in self._steps:
-            self._steps[dt] = _zoh(A, B, dt)
+            assert self._blocks is not None
+            self._steps[dt] = self._blocks.zoh(dt)
         return self._steps[dt]
 
 
@@ -293,6 +336,11 @@ class SampledSettings:
     dt_grid
         Periods [s] scanned by :func:`largest_stable_dt` (default 17 from 0.1 ms to 1 s, a
         factor 1.78 apart; the boundary is then bisected).
+    scan_from
+        The scan starts at the first grid period at or above ``scan_from`` [s] (default 1 ms:
+        a real-time loop's periods; ``None``: the grid's first); the periods below it are
+        scanned, from the grid's first, only when that one is unstable. A design period of
+        its own is checked by :func:`sampled_stability` whatever its size.
     bisect_steps
         Bisection steps between the last stable and the first unstable period of the grid.
     radius_margin
@@ -304,6 +352,7 @@ class SampledSettings:
     dt_grid: FloatArray | None = None
     bisect_steps: int = 10
     radius_margin: float = 1e-9
+    scan_from: float | None = 1e-3
 
     @property
     def grid(self) -> FloatArray:
@@ -314,6 +363,13 @@ class SampledSettings:
         if g.ndim != 1 or g.size < 1 or np.any(~np.isfinite(g)) or np.any(g <= 0):
             raise ParameterError("dt_grid must hold positive, finite periods [s].")
         return g
+
+    @property
+    def scan_start(self) -> int:
+        """Index in :attr:`grid` of the first period scanned."""
+        if self.scan_from is None:
+            return 0
+        return min(int(np.searchsorted(self.grid, float(self.scan_from))), self.grid.size - 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -411,7 +467,7 @@ def _radii(
     if vertices is not None:
         stack = stack.take(vertices)
     if steps is None or vertices is not None:
-        Phi, Gam = _zoh(stack.A_p, stack.B_p, disc.dt)
+        Phi, Gam = _PlantBlocks.of(stack.A_p, stack.B_p).zoh(disc.dt)
     else:
         Phi, Gam = steps.zoh(stack.A_p, stack.B_p, disc.dt)
     mats, dropped = _assemble_batch(Phi, Gam, stack, disc, delay, split=True)
@@ -428,15 +484,17 @@ class LargestStableDt:
     Attributes
     ----------
     dt
-        Largest period [s] such that every scanned period up to it is stable at every vertex
-        (``nan`` if the smallest scanned period is already unstable).
+        Largest period [s] such that every scanned period up to it (from the scan's start,
+        ``SampledSettings.scan_from``) is stable at every vertex (``nan`` if the grid's
+        smallest period is already unstable).
     first_unstable_dt
         The smallest unstable period found [s] (``inf`` if none on the grid).
     worst_vertex
         The vertex that loses stability first: the largest radius at ``first_unstable_dt``
         (the lowest index among radii equal to ``1e-12``).
     grid, max_radius
-        Scanned periods [s] and the largest spectral radius at each.
+        The grid [s] and the largest spectral radius at each of its periods (``nan`` where
+        not scanned).
     method, delay
         The analysis' discretization and delay.
     timings
@@ -474,8 +532,9 @@ def largest_stable_dt(
 ) -> LargestStableDt:
     """The longest period for which the sampled loop stays stable at every vertex.
 
-    The grid of ``settings.dt_grid`` is scanned upwards; between the last stable and the first
-    unstable period the boundary is bisected.
+    The grid of ``settings.dt_grid`` is scanned upwards from ``settings.scan_from`` (from its
+    first period when that one is unstable); between the last stable and the first unstable
+    period the boundary is bisected.
 
     Parameters
     ----------
@@ -518,13 +577,16 @@ def _largest(
         return bool(_radii(stack, disc, settings.delay, np.asarray(suspects)).max() < limit)
 
     radii = np.full(grid.size, np.nan)
-    last_ok, first_bad, worst = float("nan"), float("inf"), -1
-    for k, dt in enumerate(grid):
-        stable, radii[k], worst = full(float(dt), scanned=True)
-        if not stable:
-            first_bad = float(dt)
+    for start in dict.fromkeys((settings.scan_start, 0)):  # from 0 if the start is unstable
+        last_ok, first_bad, worst = float("nan"), float("inf"), -1
+        for k in range(start, grid.size):
+            stable, radii[k], worst = full(float(grid[k]), scanned=True)
+            if not stable:
+                first_bad = float(grid[k])
+                break
+            last_ok = float(grid[k])
+        if np.isfinite(last_ok) or not np.isfinite(first_bad):
             break
-        last_ok = float(dt)
     if np.isfinite(first_bad) and np.isfinite(last_ok):
         while True:  # bisect on the suspects; the stable end is then checked on every vertex
             lo, hi = last_ok, first_bad

@@ -38,7 +38,9 @@ those bounds do not settle the peak.
 
 :func:`family_margins` screens every vertex on the grid with the Frobenius norm of ``S − I/2``
 (an upper bound of μ, computed for all vertices at once from one ``n × n`` solve per vertex and
-frequency), tightens the bound of the vertices in its way to the balanced ``σ̄``, and brackets
+frequency, solved at the vertices of the family's
+:class:`~scara_robust.synthesis.reduction.VertexCover` and assembled for the others), tightens
+the bound of the vertices in its way to the balanced ``σ̄``, and brackets
 vertices in decreasing order of the bound until the next bound is below the worst lower μ found.
 The ``σ̄`` of a vertex is computed lazily, only at the frequencies whose Frobenius bound exceeds
 what the decision at hand needs (the next vertex's bound, or the worst lower μ): the same
@@ -66,7 +68,7 @@ from ..errors import ParameterError
 from ..model.ctc import TorqueJacobians
 from ..model.structure import Compensator
 from ..parallel import limit_blas_threads
-from .reduction import decoupled_blocks
+from .reduction import VertexCover, decoupled_blocks
 
 __all__ = [
     "DiskMargin",
@@ -773,7 +775,7 @@ def _channel_delays(loop_fn: Any, omega: FloatArray) -> FloatArray:
     for k in range(n):
 
         def lk(w: FloatArray, k: int = k) -> ComplexArray:
-            s = _sensitivity(loop_fn(w))[:, k, k]
+            s = (S if w is omega else _sensitivity(loop_fn(w)))[:, k, k]  # the grid's once
             res: ComplexArray = (1.0 / s - 1.0)[:, None, None]
             return res
 
@@ -838,6 +840,19 @@ def loop_margins(loop: TorqueLoop, settings: MarginSettings | None = None) -> Lo
     return _loop_margins(loop, settings or MarginSettings())
 
 
+def _on_grid(loop_fn: Any, grid: FloatArray) -> Any:
+    """``loop_fn`` with its value on ``grid`` computed once (a loop's disk and delay margins
+    all start from it)."""
+    at = loop_fn(grid)
+
+    def fn(w: FloatArray) -> ComplexArray:
+        w = np.asarray(w, dtype=float)
+        out: ComplexArray = at if np.array_equal(w, grid) else loop_fn(w)
+        return out
+
+    return fn
+
+
 def _loop_margins(
     loop: TorqueLoop, settings: MarginSettings, torque: DiskMargin | None = None
 ) -> LoopMargins:
@@ -845,12 +860,14 @@ def _loop_margins(
     :func:`_disk` call)."""
     t0 = time.perf_counter()
     pole = float(np.linalg.eigvals(loop.closed_loop_matrix()).real.max())
+    grid = settings.grid
+    input_loop = _on_grid(loop.input_loop, grid)
     if torque is None:
-        torque = _disk(loop.input_loop, "torque", settings, settings.seed)
+        torque = _disk(input_loop, "torque", settings, settings.seed)
     meas = _disk(loop.output_loop, "measurement", settings, settings.seed + 1)
     t1 = time.perf_counter()
-    dm, dm_w = _delay_margin(loop.input_loop, settings.grid)
-    per = _channel_delays(loop.input_loop, settings.grid)
+    dm, dm_w = _delay_margin(input_loop, grid)
+    per = _channel_delays(input_loop, grid)
     return LoopMargins(
         torque=torque,
         measurement=meas,
@@ -963,27 +980,56 @@ def _screen_sensitivities(
 
 def _screen(
     loops: Sequence[TorqueLoop], omega: FloatArray, chunk: int = 64
-) -> tuple[FloatArray, dict[str, FloatArray], ComplexArray]:
+) -> tuple[FloatArray, dict[str, FloatArray], _Assembled]:
     """Per vertex and frequency a cheap upper bound of μ of ``S − I/2`` at the torque (its
     Frobenius norm) ``(V, W)``, the smallest loop-at-a-time margins at both points over every
-    vertex, and ``S − I/2`` itself ``(V, W, n, n)`` (for :func:`balanced_sigma` where a
-    tighter bound is needed); vertices in batches of ``chunk``."""
+    vertex, and ``S − I/2`` itself (for :func:`balanced_sigma` where a tighter bound is needed:
+    ``[vertices, points]`` gives those matrices); vertices in batches of ``chunk``.
+
+    The sensitivities are solved at the vertices of the loops'
+    :class:`~scara_robust.synthesis.reduction.VertexCover` only (the joint groups that neither
+    the plants nor the controller couple: every other vertex has the same blocks, bit for
+    bit): the smallest margins over them are the family's, and a vertex's matrices are
+    assembled from the blocks when they are needed (the Frobenius norms, summed as over the
+    vertex's own matrix)."""
     n = loops[0].n
     C = loops[0].effective_controller(omega)  # the same controller for every vertex
-    fro = np.zeros((len(loops), omega.size))
-    lat = {"torque": np.full(n, np.inf), "measurement": np.full(n, np.inf)}
-    M = np.empty((len(loops), omega.size, n, n), dtype=complex)
-    for start in range(0, len(loops), chunk):
-        part = slice(start, min(start + chunk, len(loops)))
-        Mi, So = _screen_sensitivities(loops[part], omega, C)
-        M[part] = Mi
+    cover = VertexCover.of(
+        np.stack([lp.A_p for lp in loops]),
+        np.stack([lp.B_p for lp in loops]),
+        np.any(C != 0, axis=0),
+    )
+    at = [loops[int(v)] for v in cover.vertices]
+    Mi = np.empty((len(at), omega.size, n, n), dtype=complex)
+    So = np.empty((len(at), omega.size, n), dtype=complex)
+    for start in range(0, len(at), chunk):
+        part = slice(start, min(start + chunk, len(at)))
+        Mi[part], So[part] = _screen_sensitivities(at[part], omega, C)
+    lat = {
+        point: (1.0 / d.max(axis=1)).min(axis=0)
         for point, d in (
             ("torque", np.abs(np.diagonal(Mi, axis1=-2, axis2=-1))),
             ("measurement", np.abs(So - 0.5)),
-        ):
-            lat[point] = np.minimum(lat[point], (1.0 / d.max(axis=1)).min(axis=0))
-        fro[part] = np.sqrt((Mi.real**2 + Mi.imag**2).sum(axis=(-1, -2)))
-    return fro, lat, M
+        )
+    }
+    squares = Mi.real**2 + Mi.imag**2
+    fro = np.zeros((len(loops), omega.size))
+    for start in range(0, len(loops), chunk):
+        rows = np.arange(start, min(start + chunk, len(loops)))
+        fro[rows] = np.sqrt(cover.take(squares, rows).sum(axis=(-1, -2)))
+    return fro, lat, _Assembled(cover, Mi)
+
+
+@dataclass(frozen=True, eq=False)
+class _Assembled:
+    """Every vertex's ``(W, n, n)`` matrices held as their cover's ``X`` ``(C, W, n, n)``:
+    ``[vertices, points]`` assembles the matrices of those (vertex, point) pairs."""
+
+    cover: VertexCover
+    X: ComplexArray
+
+    def __getitem__(self, index: tuple[NDArray[np.intp], NDArray[np.intp]]) -> ComplexArray:
+        return self.cover.take(self.X, index[0], index[1])
 
 
 @dataclass(eq=False)
@@ -998,7 +1044,7 @@ class _Peaks:
     """
 
     fro: FloatArray  # (V, W) Frobenius norms
-    M: ComplexArray  # (V, W, n, n) S − I/2
+    M: Any  # (V, W, n, n) S − I/2: an array, or :class:`_Assembled`
     floor: FloatArray = field(init=False)
     peak: FloatArray = field(init=False)
 
