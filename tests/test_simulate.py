@@ -8,6 +8,7 @@ import dataclasses
 import functools
 import json
 import multiprocessing
+import os
 import warnings
 
 import control
@@ -736,3 +737,29 @@ def test_numerical_divergence_is_not_reported_as_the_loop_diverging(sr60, box, m
     assert res.dt == checked.dt / 2  # one halving beyond the step check's choice
     ref = simulate_grid(sr60, box, P, x0=paper.SIM_X0, horizon=6.0, dt=0.0025)
     assert np.abs(res.q - ref.q).max() < 1e-6
+
+
+def test_large_in_process_runs_split_across_forked_children_bit_for_bit(sr60, box, monkeypatch):
+    # a large default run is cut between this process and a forked child per further core;
+    # the arrays are those of the one-process run (here forced on a small grid)
+    from scara_robust.parallel import ParallelSettings
+    from scara_robust.sim import runner
+
+    if not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
+        pytest.skip("needs os.fork and two cores")
+    P = box.grid(2)[::3]
+    settings = simulate.SimulationSettings(horizon=2.0, x0=tuple(paper.SIM_X0))
+    K = _families()
+    one = simulate.simulate_families(
+        sr60, box, P, K, settings=settings, parallel=ParallelSettings(num_threads=1)
+    )
+    calls = []
+    real = runner._forked_split
+    monkeypatch.setattr(runner, "FORK_MIN_ROWS", 1)
+    monkeypatch.setattr(runner, "_forked_split", lambda *a: calls.append(a[-1]) or real(*a))
+    split = simulate.simulate_families(sr60, box, P, K, settings=settings)
+    assert calls and calls[0] >= 2
+    for s in STRUCTURES:
+        a, b = one[s], split[s]
+        assert np.array_equal(a.q, b.q, equal_nan=True) and np.array_equal(a.qd, b.qd)
+        assert np.array_equal(a.diverged_at, b.diverged_at, equal_nan=True)
