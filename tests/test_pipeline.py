@@ -198,9 +198,11 @@ def test_reproduce_fails_and_names_the_checks(design, tmp_path, monkeypatch, cap
         verifications=(*design.verifications[:-1], replace(design.verifications[-1], passed=False)),
     )
 
-    def run_design(*args, alongside=None, **kwargs):
+    def run_design(*args, alongside=None, after_late=None, **kwargs):
         if alongside is not None:  # what reproduce simulates meanwhile
             alongside(bad)
+        if after_late is not None:  # what reproduce draws where the late stages ran
+            after_late(bad)
         return bad
 
     monkeypatch.setattr(reproduce, "run_design", run_design)
@@ -417,3 +419,21 @@ def test_the_users_robustness_targets_are_checked_against_the_designs_own_figure
         v >= (0.5 * (low + high) if high > low else 1.01 * high) for v in k.values()
     ]
     assert pipeline._target_checks(pipeline.DesignSettings(), design.controller_fit, certs) == []
+
+
+def test_after_late_draws_robustness_png_in_the_late_child_as_from_the_result(sr60, box, tmp_path):
+    # reproduce draws robustness.png where the late stages ran (a forked child when
+    # ``alongside`` is given): the same bytes as drawn afterwards from the returned design
+    from scara_robust.app.controller_fit import write_robustness_png
+
+    seen = []
+    design = pipeline.run_design(
+        sr60,
+        box,
+        SETTINGS,
+        alongside=lambda draft: seen.append(type(draft).__name__),
+        after_late=lambda late: write_robustness_png(late, tmp_path / "late.png"),
+    )
+    assert seen == ["SynthesizedDesign"] and design.timings["after_late"] > 0
+    assert write_robustness_png(design, tmp_path / "result.png")
+    assert (tmp_path / "late.png").read_bytes() == (tmp_path / "result.png").read_bytes()

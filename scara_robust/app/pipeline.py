@@ -492,10 +492,11 @@ class _StageClock:
             if self._bar is not None:
                 self._bar.update(1)
 
-    def record(self, name: str, seconds: float) -> None:
-        """Stage ``name`` took ``seconds`` elsewhere (in a child process)."""
+    def record(self, name: str, seconds: float, *, stage: bool = True) -> None:
+        """Stage ``name`` took ``seconds`` elsewhere (in a child process); ``stage=False``:
+        work beside the stages (not a step of the bar)."""
         self._timings[name] = seconds
-        if self._bar is not None:
+        if self._bar is not None and stage:
             self._bar.update(1)
 
     def close(self) -> None:
@@ -539,6 +540,16 @@ class SynthesizedDesign(LinearizedDesign):
 
     synthesis: dict[str, syn.SynthesisResult]
     cover: cover_mod.CoverResult
+
+
+@dataclass(frozen=True)
+class LateDesign(SynthesizedDesign):
+    """What the late stages add (the controller fit and the certificates): what
+    ``robustness.png`` needs (:func:`~.controller_fit.write_robustness_png`)."""
+
+    weights: syn.PerformanceWeights
+    controller_fit: Mapping[str, ControllerFit]
+    certificates: cert_mod.DesignCertificates | None
 
 
 def _may_fork(settings: DesignSettings) -> bool:
@@ -640,6 +651,7 @@ def run_design(
     progress: bool = False,
     alongside: Callable[[SynthesizedDesign], None] | None = None,
     after_linearization: Callable[[LinearizedDesign], None] | None = None,
+    after_late: Callable[[LateDesign], None] | None = None,
     **overrides: Any,
 ) -> DesignResult:
     """Linearize, cover, synthesize and verify (the paper's steps 3–5).
@@ -664,6 +676,11 @@ def run_design(
         (:class:`LinearizedDesign`) as soon as they are known, before the cover: where
         ``reproduce`` forks the simulation of computed torque alone, which needs no
         compensator, so that it runs beside the cover and the synthesis.
+    after_late
+        Called with the late stages' results (:class:`LateDesign`) where they were made (in
+        the forked child of ``alongside``, else here), before they come back: where
+        ``reproduce`` draws ``robustness.png`` while this process still writes its own files.
+        Its seconds are ``timings["after_late"]``.
     **overrides
         Fields of :class:`DesignSettings` to replace, e.g. ``run_design(robot, levels=2)``.
 
@@ -709,7 +726,13 @@ def run_design(
             draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results, cov)
 
             def late() -> tuple[_Robustness, Any, dict[str, float]]:
-                return _late_stages(draft, lin, weights, settings, computed_torque)
+                robust, fits, secs = _late_stages(draft, lin, weights, settings, computed_torque)
+                if after_late is not None:
+                    t = time.perf_counter()
+                    after_late(LateDesign(**vars(draft), weights=weights, controller_fit=fits,
+                                          certificates=robust.certificates))  # fmt: skip
+                    secs = {**secs, "after_late": time.perf_counter() - t}
+                return robust, fits, secs
 
             if alongside is None:
                 robust, fits, late_s = late()
@@ -718,7 +741,7 @@ def run_design(
                     alongside(draft)
                     robust, fits, late_s = child.result()
             for name, seconds in late_s.items():
-                clock.record(name, seconds)
+                clock.record(name, seconds, stage=name != "after_late")
     finally:
         clock.close()
     checks = _verifications(settings, lin, cov, syn_step, robust, fits)

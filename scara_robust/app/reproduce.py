@@ -98,12 +98,11 @@ def reproduce(
             progress=progress,
             alongside=early,
             after_linearization=early.linearized,
+            after_late=lambda late: _robustness_png(late, stage / "robustness.png"),
         )
         save_design(design.to_design(Path(out_dir)), stage / "design.json")
-        t1 = time.perf_counter()
-        write_robustness_png(design, stage / "robustness.png")
         timings = {**design.timings, **early.timings}
-        timings["figures"] += time.perf_counter() - t1
+        timings["figures"] += timings.pop("after_late", 0.0)
         timings["total"] = time.perf_counter() - t0
         doc = summary_document(design, early.sims, early.metrics, timings)
         sim_checks = simulation_checks(design.synthesis.keys(), doc.get("simulation", {}))
@@ -113,6 +112,11 @@ def reproduce(
     if echo is not None:
         echo(format_summary(doc))
     return doc
+
+
+def _robustness_png(late: Any, path: Path) -> None:
+    """``robustness.png``, drawn where the late stages ran (beside this process's files)."""
+    write_robustness_png(late, path)
 
 
 class _Early:
