@@ -588,6 +588,29 @@ def _late_stages(
     return robust, fits, {"robustness": t1 - t0 + waited, "controller": t2 - t1}
 
 
+def _late_then(
+    draft: SynthesizedDesign,
+    lin: _Linearized,
+    weights: syn.PerformanceWeights,
+    settings: DesignSettings,
+    computed_torque: cert_mod.DesignCertificates | None,
+    after_late: Callable[[LateDesign], None] | None,
+) -> tuple[_Robustness, Any, dict[str, float]]:
+    """:func:`_late_stages`, then ``after_late`` on their results (its seconds as
+    ``"after_late"``)."""
+    robust, fits, secs = _late_stages(draft, lin, weights, settings, computed_torque)
+    if after_late is not None:
+        t = time.perf_counter()
+        fields_ = {f.name: getattr(draft, f.name) for f in fields(draft)}
+        after_late(
+            LateDesign(
+                **fields_, weights=weights, controller_fit=fits, certificates=robust.certificates
+            )
+        )
+        secs = {**secs, "after_late": time.perf_counter() - t}
+    return robust, fits, secs
+
+
 def _certify_settings(settings: DesignSettings) -> cert_mod.CertifySettings:
     return cert_mod.CertifySettings(configuration=settings.certificate == "configuration")
 
@@ -726,13 +749,7 @@ def run_design(
             draft = SynthesizedDesign(robot, box, gains, lin.family, syn_step.results, cov)
 
             def late() -> tuple[_Robustness, Any, dict[str, float]]:
-                robust, fits, secs = _late_stages(draft, lin, weights, settings, computed_torque)
-                if after_late is not None:
-                    t = time.perf_counter()
-                    after_late(LateDesign(**vars(draft), weights=weights, controller_fit=fits,
-                                          certificates=robust.certificates))  # fmt: skip
-                    secs = {**secs, "after_late": time.perf_counter() - t}
-                return robust, fits, secs
+                return _late_then(draft, lin, weights, settings, computed_torque, after_late)
 
             if alongside is None:
                 robust, fits, late_s = late()
