@@ -130,7 +130,7 @@ def test_sr60_robust_design_meets_both_targets_and_keeps_five_times_the_reductio
     assert np.all(red >= 5.0), red
 
 
-def test_command_line_robust_options(capsys):
+def test_command_line_robust_options(capsys, monkeypatch, tmp_path):
     import argparse
 
     from scara_robust.app import cli
@@ -151,6 +151,23 @@ def test_command_line_robust_options(capsys):
     assert robust_targets(ns(robust=True, torque_disk_margin=0.3), 4)["torque_disk_margin"] == 0.3
     with pytest.raises(ParameterError, match="has 3 values"):
         robust_targets(ns(robust=True, joint_emphasis="1,2,3"), 4)
+    # --robust designs the two-dof structure unless --structure says otherwise
+    import scara_robust.app.commands.design as design_cmd
+
+    seen = {}
+    monkeypatch.setattr(
+        design_cmd, "run_design", lambda r, b, s, **kw: seen.setdefault("s", s) and 1 / 0
+    )
+    parser = cli.build_parser()
+    urdf0 = str(sr60.sr60_urdf_path())
+    for extra, want in (([], ("two-dof",)), (["--structure", "both"], ("prefilter", "two-dof"))):
+        seen.clear()
+        args = parser.parse_args(
+            ["design", urdf0, "--out", str(tmp_path / "x.json"), "--robust", *extra]
+        )
+        with pytest.raises(ZeroDivisionError):
+            design_cmd.run(args)
+        assert set(seen["s"].structures) == set(want) and seen["s"].torque_disk_margin == 0.4
     # the emphasis without a robust design: one message of the package, no traceback
     urdf = str(sr60.sr60_urdf_path())
     argv = ["design", urdf, "--out", "/nonexistent-dir/x/design.json", "--joint-emphasis", "2"]

@@ -202,7 +202,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
     p.add_argument(
-        "--structure", choices=["two-dof", "prefilter", "both"], default="both", help=structure_help
+        "--structure",
+        choices=["two-dof", "prefilter", "both"],
+        default=None,
+        help=structure_help + " (with --robust: two-dof)",
     )
     _add_gain_options(p)
     p.add_argument(

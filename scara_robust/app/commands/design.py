@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     box = None if args.box is None else load_box_file(args.box, robot.joint_names)
     settings = DesignSettings(
         levels=args.levels,
-        structures=tuple(structures(args.structure)),
+        structures=tuple(structures(args.structure or ("two-dof" if args.robust else "both"))),
         gains=gains_from_args(args, robot.n),  # type: ignore[arg-type]
         n_validation=args.validation,
         parallel=ParallelSettings(scheduler=args.scheduler, chunk_size=args.chunk_size),
