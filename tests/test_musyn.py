@@ -313,9 +313,38 @@ def test_model_following_is_checked() -> None:
         SynthesisSettings(reference="model")
     with pytest.raises(ParameterError, match="robust two-dof design"):
         synthesize(G0, W1, W2, w, reference="model-following")
+    with pytest.raises(ParameterError, match="torque_channel_scale must be positive"):
+        SynthesisSettings(torque_channel_scale=(1.0, 0.0))
+    with pytest.raises(ParameterError, match="torque_channel_scale has 2 entries for 1"):
+        synthesize(G0, W1, W2, w, torque=tc1(0.5), method="mimo", torque_channel_scale=(1.0, 2.0))
     steep = control.tf([8.0], [1.0, 6.0, 12.0, 8.0])  # relative degree 3 > M's 2
     with pytest.raises(ParameterError, match="improper"):
         model_prefilter([steep], [w.M[0]])
     nonmin = control.tf([-1.0, 4.0], [1.0, 3.2, 4.0])  # a zero at s = 4
     with pytest.raises(ParameterError, match="unstable"):
         model_prefilter([nonmin], [w.M[0]])
+
+
+@pytest.mark.slow
+def test_torque_channel_scale_designs_a_larger_disk_on_that_channel() -> None:
+    # |alpha c_k (S_kk - 1/2)| <= 1 follows from the D-scaled bound: the loop-at-a-time disk
+    # margin of channel k, measured by margins.py, is at least alpha c_k
+    jac, A, B = _coupled_case()
+    lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
+    G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
+    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
+    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
+    w = _weights(2, we_gain=200.0)
+    tc = TorqueChannel(lam0, lam1, 0.6, (jac.dq, jac.dqd, jac.dyr))
+    res = synthesize(G0, W1, W2, w, torque=tc, method="mimo", torque_channel_scale=(1.0, 2.2))
+    assert res.torque_channel_margins == pytest.approx((0.6, 1.32))
+    comp = coerce_compensator(res.K, 2, "two-dof")
+    lat = mg.loop_margins(mg.TorqueLoop.from_closed_loop(A, B, jac, comp)).torque
+    alphas = np.asarray(lat.loop_at_a_time)
+    assert alphas[0] >= 0.6 * (1 - 1e-3) and alphas[1] >= 1.32 * (1 - 1e-3)
+    # the uniform design of the same level does not give channel 2 that disk: the scale acts
+    uni = synthesize(G0, W1, W2, w, torque=tc, method="mimo")
+    lat_u = mg.loop_margins(
+        mg.TorqueLoop.from_closed_loop(A, B, jac, coerce_compensator(uni.K, 2, "two-dof"))
+    ).torque
+    assert np.asarray(lat_u.loop_at_a_time)[1] < 1.32
