@@ -88,30 +88,47 @@ def _prepared_font(key: _TextKey) -> Any:
     return font
 
 
-@functools.lru_cache(maxsize=TEXT_CACHE_SIZE)
-def _text_bitmap(key: _TextKey) -> tuple[NDArray[np.uint8], float, float, float]:
-    """The 8-bit coverage bitmap of a string, its offset and its descent [px]."""
-    font = _prepared_font(key)
-    font.set_text(key[0], 0, flags=key[4])
-    font.draw_glyphs_to_bitmap(antialiased=key[5])
-    xo, yo = (v / 64.0 for v in font.get_bitmap_offset())
-    image = np.array(font.get_image(), dtype=np.uint8)  # a copy: the font's buffer is reused
-    return image, xo, yo, font.get_descent() / 64.0
+#: A string's rendering: its 8-bit coverage bitmap, the bitmap's offset, then the string's
+#: width, height and descent [px] (``RendererAgg``'s extent, unrotated).
+_TextRender = tuple[NDArray[np.uint8], float, float, float, float, float]
 
 
 @functools.lru_cache(maxsize=TEXT_CACHE_SIZE)
-def _text_extent(key: _TextKey) -> tuple[float, float, float]:
-    """Width, height and descent [px] of a string (``RendererAgg``'s, unrotated)."""
+def _text_render(key: _TextKey) -> _TextRender:
+    """The :data:`_TextRender` of a string: one ``FT2Font.set_text`` (the shaping, about
+    0.5 ms a string) gives both the extent a layout asks for and the bitmap drawn."""
     font = _prepared_font(key)
     font.set_text(key[0], 0.0, flags=key[4])
     w, h = font.get_width_height()
-    return w / 64.0, h / 64.0, font.get_descent() / 64.0
+    font.draw_glyphs_to_bitmap(antialiased=key[5])
+    xo, yo = (v / 64.0 for v in font.get_bitmap_offset())
+    image = np.array(font.get_image(), dtype=np.uint8)  # a copy: the font's buffer is reused
+    return image, xo, yo, w / 64.0, h / 64.0, font.get_descent() / 64.0
+
+
+@functools.lru_cache(maxsize=64)
+def _height_metrics(fonts: tuple[Any, ...], size: float, dpi: float) -> tuple[float, ...]:
+    """Ascent, descent and line gap [px] of the first of ``fonts`` at ``size`` [pt] and
+    ``dpi``: what ``Text._get_layout`` reads from the font's tables for every layout."""
+    font: Any = get_font(list(fonts))  # (the tables' types are per table name)
+    head = font.get_sfnt_table("head")
+    if head is None:
+        return (math.nan, math.nan, math.nan)
+    scale = size * dpi / 72.0 / head["unitsPerEm"]
+    for name, gap, ascent, descent in (
+        ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+        ("hhea", "lineGap", "ascent", "descent"),
+    ):
+        table = font.get_sfnt_table(name)
+        if table is not None:
+            return table[ascent] * scale, -table[descent] * scale, table[gap] * scale
+    return (math.nan, math.nan, math.nan)
 
 
 def clear_text_cache() -> None:
     """Forget the strings :class:`_Renderer` has drawn or measured (a new process's state)."""
-    _text_bitmap.cache_clear()
-    _text_extent.cache_clear()
+    _text_render.cache_clear()
+    _height_metrics.cache_clear()
 
 
 class _Renderer(RendererAgg):
@@ -143,7 +160,7 @@ class _Renderer(RendererAgg):
             super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             return
         key = _text_key(s, prop, self.dpi, bool(gc.get_antialiased()))
-        image, xo, yo, descent = _text_bitmap(key)  # rotated below, in raster space
+        image, xo, yo, _, _, descent = _text_render(key)  # rotated below, in raster space
         xd, yd = descent * math.sin(math.radians(angle)), descent * math.cos(math.radians(angle))
         self._renderer.draw_text_image(  # type: ignore[attr-defined]
             image, round(x + xo + xd), round(y + yo + yd) + 1, angle, gc
@@ -155,7 +172,15 @@ class _Renderer(RendererAgg):
         """Width, height and descent [px] of ``s`` (see ``RendererAgg``)."""
         if ismath:
             return super().get_text_width_height_descent(s, prop, ismath)  # type: ignore[arg-type]
-        return _text_extent(_text_key(s, prop, self.dpi, True))
+        return _text_render(_text_key(s, prop, self.dpi, True))[3:]
+
+    def _get_font_height_metrics(self, prop: Any) -> tuple[float | None, ...]:
+        """Ascent, descent and line gap [px] of the font of ``prop`` (``Text._get_layout``
+        asks a renderer for them, else reads the font's tables itself at every layout); None
+        where the font has neither an OS/2 nor an hhea table (matplotlib then measures)."""
+        fonts = tuple(fontManager._find_fonts_by_props(prop))
+        metrics = _height_metrics(fonts, float(prop.get_size_in_points()), float(self.dpi))
+        return (None, None, None) if math.isnan(metrics[0]) else metrics
 
 
 class _Canvas(FigureCanvasAgg):
@@ -313,11 +338,16 @@ def png_bytes(pixels: NDArray[np.uint8], dpi: float) -> bytes:
     if rgb.ndim != 3 or rgb.shape[2] not in (3, 4) or 0 in rgb.shape:
         raise RenderError(f"PNG pixels must be (H, W, 3 or 4) 8-bit, got {rgb.shape}.")
     height, width, channels = rgb.shape
+    if not rgb.flags.c_contiguous:  # e.g. the RGB of an RGBA buffer: copied channel by channel
+        dense = np.empty(rgb.shape, dtype=np.uint8)  # (numpy's copy of the whole view loops
+        for c in range(channels):  # over 3 bytes at a time, some five times slower)
+            dense[..., c] = rgb[..., c]
+        rgb = dense
+    rows = rgb.reshape(height, width * channels)
     filtered = np.empty((height, width * channels + 1), dtype=np.uint8)
     filtered[:, 0] = 2  # filter type "up"
-    body = filtered[:, 1:].reshape(height, width, channels)  # a view: row by row, no filter byte
-    body[0] = rgb[0]  # the row above the first is zero
-    np.subtract(rgb[1:], rgb[:-1], out=body[1:])  # modulo 256, as PNG wants
+    filtered[0, 1:] = rows[0]  # the row above the first is zero
+    np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # modulo 256, as PNG wants
     colour_type = 2 if channels == 3 else 6
     per_metre = round(dpi / _INCH_M)
     return b"".join(
