@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.image import AxesImage
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
 from scara_robust.cover import CoverResponse
 from scara_robust.errors import DesignFileError, RenderError
 from scara_robust.render import raster
 from scara_robust.render.cover_plot import cover_figure, plot_cover_response
-from scara_robust.render.figures import new_figure, png_bytes, save_figure
+from scara_robust.render.figures import fix_ticks, label_outer_x, new_figure, png_bytes, save_figure
 from scara_robust.render.joint_plot import (
     JointFigureSettings,
     joint_family_figure,
@@ -431,3 +432,46 @@ def test_figures_drawn_in_threads_are_the_ones_drawn_in_turn(tmp_path):
     assert (
         np.asarray(Image.open(threaded["again"])) == np.asarray(Image.open(in_turn["joints"]))
     ).all()
+
+
+@pytest.mark.parametrize(
+    "ylim, formatter",
+    [
+        ((-1.0, 2.5), None),
+        ((1000.001, 1000.004), None),  # an offset text above the axis
+        ((0.0, 3.0), FuncFormatter(lambda v, _: f"<{v:g}>")),  # set after fix_ticks
+    ],
+)
+def test_frozen_ticks_draw_what_matplotlib_ticks_draw(ylim, formatter):
+    # fix_ticks draws the ticks of a figure's axes as one artist per axis; the reference is
+    # matplotlib's own ticks at the same positions (a FixedLocator), axis labels included
+    images, locators = [], []
+    for frozen in (True, False):
+        fig = new_figure((4.0, 3.0), 100.0)
+        top, ax = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+        for a in (top, ax):
+            a.set_xlim(0.0, 10.0)
+            a.set_ylim(*ylim)
+            a.set_ylabel("q [rad]")
+        if frozen:
+            for a in (top, ax):
+                fix_ticks(a, MaxNLocator(5), MaxNLocator(5))
+            label_outer_x([top, ax], 1, "time [s]")  # the upper panel loses its x ticks
+        else:
+            for a in (top, ax):
+                for axis, lim in ((a.xaxis, (0.0, 10.0)), (a.yaxis, ylim)):
+                    ticks, slack = MaxNLocator(5).tick_values(*lim), 1e-9 * (lim[1] - lim[0])
+                    inside = (ticks >= lim[0] - slack) & (
+                        ticks <= lim[1] + slack
+                    )  # 3.0000000000000004
+                    axis.set_major_locator(FixedLocator(ticks[inside]))
+            top.xaxis.set_major_locator(NullLocator())
+            ax.set_xlabel("time [s]")
+        if formatter is not None:
+            ax.yaxis.set_major_formatter(formatter)
+        fig.canvas.draw()
+        images.append(np.asarray(fig.canvas.buffer_rgba()).copy())
+        locators.append(type(ax.yaxis.get_major_locator()))
+    assert locators == [NullLocator, FixedLocator]  # the frozen ticks were drawn
+    assert (images[1][..., :3] < 128).any()
+    np.testing.assert_array_equal(images[0], images[1])

@@ -20,12 +20,18 @@ from typing import Any, cast
 
 import matplotlib
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.axis import Axis, XAxis
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.font_manager import fontManager, get_font
+from matplotlib.lines import Line2D
+from matplotlib.markers import TICKDOWN, TICKLEFT
+from matplotlib.text import Text
 from matplotlib.ticker import FixedLocator, Locator, NullLocator
+from matplotlib.transforms import Bbox
 from numpy.typing import NDArray
 
 from ..errors import RenderError
@@ -244,10 +250,138 @@ def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
     """
     for i, ax in enumerate(panels):
         if i + n_cols < len(panels):
+            _unfreeze(ax.xaxis)
             ax.xaxis.set_major_locator(NullLocator())
             ax.xaxis.set_minor_locator(NullLocator())
         else:
             ax.set_xlabel(label)
+
+
+#: The tick parameters of a fresh axis (rcParams defaults): the only ones :class:`_FrozenTicks`
+#: draws as matplotlib would.
+_PLAIN_TICKS = {
+    "gridOn": False,
+    "tick1On": True,
+    "tick2On": False,
+    "label1On": True,
+    "label2On": False,
+}
+
+
+class _FrozenTicks(Artist):
+    """The major ticks of one axis at fixed positions, drawn as matplotlib's ``Tick`` objects
+    would draw them: the marks as one ``Line2D`` of tick markers, the labels as ``Text``.
+
+    A matplotlib tick is five artists (two marks, a grid line, two labels) made for each
+    position when the figure is drawn, about a millisecond each; here the axis keeps no tick
+    (``NullLocator``) and this artist draws the marks and labels (the axis's current major
+    formatter, called as the axis calls it). The axis still places its label and offset text:
+    its ``_get_ticklabel_bboxes`` reports the boxes of these labels.
+    """
+
+    def __init__(self, axis: Axis, positions: Sequence[float]) -> None:
+        super().__init__()
+        ax, x = axis.axes, isinstance(axis, XAxis)
+        name = "xtick" if x else "ytick"
+        rc = cast(Mapping[str, Any], matplotlib.rcParams)
+        size, width, color = (
+            rc[f"{name}.major.size"],
+            rc[f"{name}.major.width"],
+            rc[f"{name}.color"],
+        )
+        labelcolor = rc[f"{name}.labelcolor"]
+        pad = rc[f"{name}.major.pad"] + size  # [pt]: the mark points out
+        self._axis, self._positions = axis, list(positions)
+        zeros = [0.0] * len(self._positions)
+        self._marks = Line2D(
+            self._positions if x else zeros,
+            zeros if x else self._positions,
+            color=color,
+            linestyle="none",
+            marker=cast(Any, TICKDOWN if x else TICKLEFT),  # (ints: not in the stubs' list)
+            markeredgecolor=color,
+            markersize=size,
+            markeredgewidth=width,
+            transform=ax.get_xaxis_transform("tick1") if x else ax.get_yaxis_transform("tick1"),
+        )
+        trans, va, ha = (
+            ax.get_xaxis_text1_transform(pad) if x else ax.get_yaxis_text1_transform(pad)
+        )
+        self._labels = [
+            Text(
+                v if x else 0.0,
+                0.0 if x else v,
+                fontsize=rc[f"{name}.labelsize"],
+                color=color if labelcolor == "inherit" else labelcolor,
+                verticalalignment=va,
+                horizontalalignment=ha,
+                transform=trans,
+            )
+            for v in self._positions
+        ]
+        for artist in (self._marks, *self._labels):
+            artist.set_figure(cast(Figure, ax.get_figure(root=False)))
+        self.set_zorder(self._marks.get_zorder() + 0.01)  # matplotlib's major ticks
+        cast(Any, axis)._get_ticklabel_bboxes = self._label_boxes  # the axis's own, replaced
+
+    def _formatted(self) -> list[Text]:
+        """The labels with the text of the axis's major formatter for the positions."""
+        for label, text in zip(
+            self._labels,
+            self._axis.get_major_formatter().format_ticks(self._positions),
+            strict=True,
+        ):
+            label.set_text(text)
+        return self._labels
+
+    def _label_boxes(self, ticks: object, renderer: Any = None) -> tuple[list[Bbox], list[Bbox]]:
+        """Display boxes of the labels, as ``Axis._get_ticklabel_bboxes`` reports its ticks'."""
+        boxes = [t.get_window_extent(renderer) for t in self._formatted() if t.get_text()]
+        return boxes, []
+
+    def get_window_extent(self, renderer: Any = None) -> Bbox:
+        """The box of the marks and labels [px]."""
+        boxes = [self._marks.get_window_extent(renderer), *self._label_boxes(None, renderer)[0]]
+        return Bbox.union(boxes)
+
+    def draw(self, renderer: Any) -> None:
+        """Draw the marks, then the labels."""
+        if not self.get_visible():
+            return
+        self._marks.draw(renderer)
+        for label in self._formatted():
+            label.draw(renderer)
+        self.stale = False
+
+    def detach(self) -> None:
+        """Remove this artist and give the axis back its own tick label boxes."""
+        del cast(Any, self._axis)._get_ticklabel_bboxes
+        self.remove()
+
+    def belongs_to(self, axis: Axis) -> bool:
+        """Whether these are the ticks of ``axis``."""
+        return self._axis is axis
+
+
+def _freeze(axis: Axis, positions: list[float]) -> None:
+    """Ticks at ``positions`` on ``axis``: a :class:`_FrozenTicks` where the axis has the plain
+    ticks of a fresh axis (pointing out), else matplotlib's own at a ``FixedLocator``."""
+    _unfreeze(axis)
+    name = "xtick" if isinstance(axis, XAxis) else "ytick"
+    rc = cast(Mapping[str, Any], matplotlib.rcParams)
+    plain = cast(Any, axis)._major_tick_kw == _PLAIN_TICKS and rc[f"{name}.direction"] == "out"
+    if not plain or not positions:
+        axis.set_major_locator(FixedLocator(positions))
+        return
+    axis.set_major_locator(NullLocator())
+    axis.axes.add_artist(_FrozenTicks(axis, positions))
+
+
+def _unfreeze(axis: Axis) -> None:
+    """Drop the :class:`_FrozenTicks` of ``axis``, if any."""
+    for artist in axis.axes.get_children():
+        if isinstance(artist, _FrozenTicks) and artist.belongs_to(axis):
+            artist.detach()
 
 
 def fix_ticks(
@@ -261,8 +395,11 @@ def fix_ticks(
     """Freeze the major ticks of ``ax`` at what ``x`` and ``y`` place inside its current limits.
 
     A locator also returns ticks just outside the view, and the axis builds a tick (five
-    artists) for each of them before dropping them; fixed in-view positions skip that. For axes
-    whose limits are final (the family images are made for them).
+    artists, about a millisecond) for each of them before dropping them; fixed in-view
+    positions skip that. An axis with the default tick parameters has its ticks drawn by one
+    :class:`_FrozenTicks` artist (the same pixels, no tick objects); its major formatter still
+    makes the labels when the figure is drawn. For axes whose limits are final (the family
+    images are made for them).
 
     Parameters
     ----------
@@ -286,7 +423,7 @@ def fix_ticks(
         slack = 1e-9 * (hi - lo)
         values = np.asarray(locator.tick_values(lo, hi), dtype=float)
         inside = values[(values >= lo - slack) & (values <= hi + slack)].tolist()
-        axis.set_major_locator(FixedLocator([v for v in inside if chosen is None or chosen(v)]))
+        _freeze(axis, [v for v in inside if chosen is None or chosen(v)])
         if axis is ax.xaxis:
             segments += [[(v, y0), (v, y1)] for v in inside]
         else:
