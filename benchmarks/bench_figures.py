@@ -12,15 +12,16 @@ data, interleaved with the new code:
 
 * the 0.1 figure code (commit ``da6d94c``, version 0.1.0: one ``LineCollection`` per panel,
   constrained layout, ``savefig`` defaults; it has no ``robustness.png``),
-* the figure code before this round of work on it (commit ``86afe2f``: the ``render`` modules
-  ``figures``, ``raster``, ``joint_plot``, ``cover_plot`` and ``robustness_plot``).
+* the figure code before this round of work on it (commit ``d139851``: the ``render`` modules
+  ``figures``, ``raster``, ``joint_plot``, ``cover_plot`` and ``robustness_plot``; the round
+  before started from ``86afe2f``).
 
 The median of ``--repeat`` runs is shown: wall clock, process CPU time (less sensitive to other
 load on the machine), and the mean time spent in Python's garbage collector (a full
 collection of every object the process holds, which the figures' objects trigger every few
 figures; the figure functions pause the collector, see ``render.figures.write_figure``). The
-strings the new code keeps drawn (``render.figures.TEXT_CACHE_SIZE``) are forgotten before
-each run of the figures, as in a fresh ``reproduce`` process.
+strings the new and the previous code keep drawn (``render.figures.TEXT_CACHE_SIZE``) are
+forgotten before each run of the figures, as in a fresh ``reproduce`` process.
 
 The data have the reproduce shapes: 243 vertices x 1001 samples (20 s at the 0.02 s output
 interval of ``SimulationSettings``) x 4 joints per family (``--samples 20001`` for a 1 kHz
@@ -62,7 +63,7 @@ from _git_baseline import load_baseline
 #: Version 0.1.0: its figure code is the first baseline.
 V01_COMMIT = "da6d94c"
 #: The last commit before this round of work on the figures: the second baseline.
-PREVIOUS_COMMIT = "86afe2f"
+PREVIOUS_COMMIT = "d139851"
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # 0.1 imports scara_robust.cover.core
     v01 = load_baseline(
@@ -316,6 +317,12 @@ def _report(runs: dict[str, list[dict[str, Times]]], header: str) -> None:
         )
 
 
+def _forget_text() -> None:
+    """Forget the strings kept drawn by the new and the previous figure code."""
+    clear_text_cache()
+    previous.figures.clear_text_cache()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="runs of each (median is shown)")
@@ -332,7 +339,7 @@ def main() -> None:
         runs: dict[str, list[dict[str, Times]]] = {v: [] for v in jobs}
         for _ in range(max(1, args.repeat)):
             for version, figures in jobs.items():
-                clear_text_cache()  # each run draws its strings anew, as a fresh process does
+                _forget_text()  # each run draws its strings anew, as a fresh process does
                 run = {name: timed(job) for name, job in figures.items()}
                 three = [run[name] for name in THREE]
                 run["three, sequential"] = (
@@ -340,7 +347,7 @@ def main() -> None:
                     sum(t[1] for t in three),
                     sum(t[2] for t in three),
                 )
-                clear_text_cache()
+                _forget_text()
                 run["three, overlapped"] = timed(lambda f=figures: _overlapped(f))
                 runs[version].append(run)
     _report(
