@@ -146,8 +146,9 @@ def robustness_data(
         )
     w = np.geomspace(1e-3, 1e3, 300) if omega is None else np.asarray(omega, dtype=float)
     c, n = compensator, compensator.n
-    Kr = _resp((c.A, c.B_r, c.C, c.D_r), w)
-    Kq = _resp((c.A, c.B_q, c.C, c.D_q), w)
+    # both inputs in one solve (one factorization of jωI - A per frequency): K = [Kr Kq]
+    K = _resp((c.A, np.hstack([c.B_r, c.B_q]), c.C, np.hstack([c.D_r, c.D_q])), w)
+    Kr, Kq = K[:, :, : c.B_r.shape[1]], K[:, :, c.B_r.shape[1] :]
     Mw = np.zeros((w.size, n, n), complex)
     for k, m in enumerate(weights["M"]):
         Mw[:, k, k] = np.asarray(control.tf(m)(1j * w)).reshape(-1)
