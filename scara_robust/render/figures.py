@@ -398,8 +398,9 @@ def fix_ticks(
     artists, about a millisecond) for each of them before dropping them; fixed in-view
     positions skip that. An axis with the default tick parameters has its ticks drawn by one
     :class:`_FrozenTicks` artist (the same pixels, no tick objects); its major formatter still
-    makes the labels when the figure is drawn. For axes whose limits are final (the family
-    images are made for them).
+    makes the labels when the figure is drawn, but later ``tick_params`` or ``set_xticks``
+    calls do not reach these ticks (the axis itself has a ``NullLocator``). For axes whose
+    limits are final (the family images are made for them).
 
     Parameters
     ----------
