@@ -475,3 +475,22 @@ def test_frozen_ticks_draw_what_matplotlib_ticks_draw(ylim, formatter):
     assert locators == [NullLocator, FixedLocator]  # the frozen ticks were drawn
     assert (images[1][..., :3] < 128).any()
     np.testing.assert_array_equal(images[0], images[1])
+
+
+def test_text_boxes_are_the_ones_matplotlibs_renderer_lays_out():
+    # _Renderer hands Text._get_layout the font's height metrics (kept) and the strings'
+    # extents (kept): the boxes of one- and multi-line texts are RendererAgg's own
+    from matplotlib.backends.backend_agg import RendererAgg
+
+    fig = new_figure((4.0, 3.0), 120.0)
+    texts = [
+        fig.text(0.1, 0.5, s, fontsize=size)
+        for s, size in (("σ̄(S) (nominal)", 6.5), ("two\nlines, gap", 9.0), ("10⁻³", 10.0))
+    ]
+    ours = fig.canvas.get_renderer()
+    theirs = RendererAgg(*fig.canvas.get_width_height(physical=True), fig.dpi)
+    assert type(ours) is not RendererAgg
+    for t in texts:
+        np.testing.assert_allclose(
+            t.get_window_extent(ours).bounds, t.get_window_extent(theirs).bounds, atol=1e-9
+        )
