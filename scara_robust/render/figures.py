@@ -20,12 +20,18 @@ from typing import Any, cast
 
 import matplotlib
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.axis import Axis, XAxis
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.font_manager import fontManager, get_font
+from matplotlib.lines import Line2D
+from matplotlib.markers import TICKDOWN, TICKLEFT
+from matplotlib.text import Text
 from matplotlib.ticker import FixedLocator, Locator, NullLocator
+from matplotlib.transforms import Bbox
 from numpy.typing import NDArray
 
 from ..errors import RenderError
@@ -88,30 +94,47 @@ def _prepared_font(key: _TextKey) -> Any:
     return font
 
 
-@functools.lru_cache(maxsize=TEXT_CACHE_SIZE)
-def _text_bitmap(key: _TextKey) -> tuple[NDArray[np.uint8], float, float, float]:
-    """The 8-bit coverage bitmap of a string, its offset and its descent [px]."""
-    font = _prepared_font(key)
-    font.set_text(key[0], 0, flags=key[4])
-    font.draw_glyphs_to_bitmap(antialiased=key[5])
-    xo, yo = (v / 64.0 for v in font.get_bitmap_offset())
-    image = np.array(font.get_image(), dtype=np.uint8)  # a copy: the font's buffer is reused
-    return image, xo, yo, font.get_descent() / 64.0
+#: A string's rendering: its 8-bit coverage bitmap, the bitmap's offset, then the string's
+#: width, height and descent [px] (``RendererAgg``'s extent, unrotated).
+_TextRender = tuple[NDArray[np.uint8], float, float, float, float, float]
 
 
 @functools.lru_cache(maxsize=TEXT_CACHE_SIZE)
-def _text_extent(key: _TextKey) -> tuple[float, float, float]:
-    """Width, height and descent [px] of a string (``RendererAgg``'s, unrotated)."""
+def _text_render(key: _TextKey) -> _TextRender:
+    """The :data:`_TextRender` of a string: one ``FT2Font.set_text`` (the shaping, about
+    0.5 ms a string) gives both the extent a layout asks for and the bitmap drawn."""
     font = _prepared_font(key)
     font.set_text(key[0], 0.0, flags=key[4])
     w, h = font.get_width_height()
-    return w / 64.0, h / 64.0, font.get_descent() / 64.0
+    font.draw_glyphs_to_bitmap(antialiased=key[5])
+    xo, yo = (v / 64.0 for v in font.get_bitmap_offset())
+    image = np.array(font.get_image(), dtype=np.uint8)  # a copy: the font's buffer is reused
+    return image, xo, yo, w / 64.0, h / 64.0, font.get_descent() / 64.0
+
+
+@functools.lru_cache(maxsize=64)
+def _height_metrics(fonts: tuple[Any, ...], size: float, dpi: float) -> tuple[float, ...]:
+    """Ascent, descent and line gap [px] of the first of ``fonts`` at ``size`` [pt] and
+    ``dpi``: what ``Text._get_layout`` reads from the font's tables for every layout."""
+    font: Any = get_font(list(fonts))  # (the tables' types are per table name)
+    head = font.get_sfnt_table("head")
+    if head is None:
+        return (math.nan, math.nan, math.nan)
+    scale = size * dpi / 72.0 / head["unitsPerEm"]
+    for name, gap, ascent, descent in (
+        ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+        ("hhea", "lineGap", "ascent", "descent"),
+    ):
+        table = font.get_sfnt_table(name)
+        if table is not None:
+            return table[ascent] * scale, -table[descent] * scale, table[gap] * scale
+    return (math.nan, math.nan, math.nan)
 
 
 def clear_text_cache() -> None:
     """Forget the strings :class:`_Renderer` has drawn or measured (a new process's state)."""
-    _text_bitmap.cache_clear()
-    _text_extent.cache_clear()
+    _text_render.cache_clear()
+    _height_metrics.cache_clear()
 
 
 class _Renderer(RendererAgg):
@@ -143,7 +166,7 @@ class _Renderer(RendererAgg):
             super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             return
         key = _text_key(s, prop, self.dpi, bool(gc.get_antialiased()))
-        image, xo, yo, descent = _text_bitmap(key)  # rotated below, in raster space
+        image, xo, yo, _, _, descent = _text_render(key)  # rotated below, in raster space
         xd, yd = descent * math.sin(math.radians(angle)), descent * math.cos(math.radians(angle))
         self._renderer.draw_text_image(  # type: ignore[attr-defined]
             image, round(x + xo + xd), round(y + yo + yd) + 1, angle, gc
@@ -155,7 +178,15 @@ class _Renderer(RendererAgg):
         """Width, height and descent [px] of ``s`` (see ``RendererAgg``)."""
         if ismath:
             return super().get_text_width_height_descent(s, prop, ismath)  # type: ignore[arg-type]
-        return _text_extent(_text_key(s, prop, self.dpi, True))
+        return _text_render(_text_key(s, prop, self.dpi, True))[3:]
+
+    def _get_font_height_metrics(self, prop: Any) -> tuple[float | None, ...]:
+        """Ascent, descent and line gap [px] of the font of ``prop`` (``Text._get_layout``
+        asks a renderer for them, else reads the font's tables itself at every layout); None
+        where the font has neither an OS/2 nor an hhea table (matplotlib then measures)."""
+        fonts = tuple(fontManager._find_fonts_by_props(prop))
+        metrics = _height_metrics(fonts, float(prop.get_size_in_points()), float(self.dpi))
+        return (None, None, None) if math.isnan(metrics[0]) else metrics
 
 
 class _Canvas(FigureCanvasAgg):
@@ -219,10 +250,138 @@ def label_outer_x(panels: Sequence[Axes], n_cols: int, label: str) -> None:
     """
     for i, ax in enumerate(panels):
         if i + n_cols < len(panels):
+            _unfreeze(ax.xaxis)
             ax.xaxis.set_major_locator(NullLocator())
             ax.xaxis.set_minor_locator(NullLocator())
         else:
             ax.set_xlabel(label)
+
+
+#: The tick parameters of a fresh axis (rcParams defaults): the only ones :class:`_FrozenTicks`
+#: draws as matplotlib would.
+_PLAIN_TICKS = {
+    "gridOn": False,
+    "tick1On": True,
+    "tick2On": False,
+    "label1On": True,
+    "label2On": False,
+}
+
+
+class _FrozenTicks(Artist):
+    """The major ticks of one axis at fixed positions, drawn as matplotlib's ``Tick`` objects
+    would draw them: the marks as one ``Line2D`` of tick markers, the labels as ``Text``.
+
+    A matplotlib tick is five artists (two marks, a grid line, two labels) made for each
+    position when the figure is drawn, about a millisecond each; here the axis keeps no tick
+    (``NullLocator``) and this artist draws the marks and labels (the axis's current major
+    formatter, called as the axis calls it). The axis still places its label and offset text:
+    its ``_get_ticklabel_bboxes`` reports the boxes of these labels.
+    """
+
+    def __init__(self, axis: Axis, positions: Sequence[float]) -> None:
+        super().__init__()
+        ax, x = axis.axes, isinstance(axis, XAxis)
+        name = "xtick" if x else "ytick"
+        rc = cast(Mapping[str, Any], matplotlib.rcParams)
+        size, width, color = (
+            rc[f"{name}.major.size"],
+            rc[f"{name}.major.width"],
+            rc[f"{name}.color"],
+        )
+        labelcolor = rc[f"{name}.labelcolor"]
+        pad = rc[f"{name}.major.pad"] + size  # [pt]: the mark points out
+        self._axis, self._positions = axis, list(positions)
+        zeros = [0.0] * len(self._positions)
+        self._marks = Line2D(
+            self._positions if x else zeros,
+            zeros if x else self._positions,
+            color=color,
+            linestyle="none",
+            marker=cast(Any, TICKDOWN if x else TICKLEFT),  # (ints: not in the stubs' list)
+            markeredgecolor=color,
+            markersize=size,
+            markeredgewidth=width,
+            transform=ax.get_xaxis_transform("tick1") if x else ax.get_yaxis_transform("tick1"),
+        )
+        trans, va, ha = (
+            ax.get_xaxis_text1_transform(pad) if x else ax.get_yaxis_text1_transform(pad)
+        )
+        self._labels = [
+            Text(
+                v if x else 0.0,
+                0.0 if x else v,
+                fontsize=rc[f"{name}.labelsize"],
+                color=color if labelcolor == "inherit" else labelcolor,
+                verticalalignment=va,
+                horizontalalignment=ha,
+                transform=trans,
+            )
+            for v in self._positions
+        ]
+        for artist in (self._marks, *self._labels):
+            artist.set_figure(cast(Figure, ax.get_figure(root=False)))
+        self.set_zorder(self._marks.get_zorder() + 0.01)  # matplotlib's major ticks
+        cast(Any, axis)._get_ticklabel_bboxes = self._label_boxes  # the axis's own, replaced
+
+    def _formatted(self) -> list[Text]:
+        """The labels with the text of the axis's major formatter for the positions."""
+        for label, text in zip(
+            self._labels,
+            self._axis.get_major_formatter().format_ticks(self._positions),
+            strict=True,
+        ):
+            label.set_text(text)
+        return self._labels
+
+    def _label_boxes(self, ticks: object, renderer: Any = None) -> tuple[list[Bbox], list[Bbox]]:
+        """Display boxes of the labels, as ``Axis._get_ticklabel_bboxes`` reports its ticks'."""
+        boxes = [t.get_window_extent(renderer) for t in self._formatted() if t.get_text()]
+        return boxes, []
+
+    def get_window_extent(self, renderer: Any = None) -> Bbox:
+        """The box of the marks and labels [px]."""
+        boxes = [self._marks.get_window_extent(renderer), *self._label_boxes(None, renderer)[0]]
+        return Bbox.union(boxes)
+
+    def draw(self, renderer: Any) -> None:
+        """Draw the marks, then the labels."""
+        if not self.get_visible():
+            return
+        self._marks.draw(renderer)
+        for label in self._formatted():
+            label.draw(renderer)
+        self.stale = False
+
+    def detach(self) -> None:
+        """Remove this artist and give the axis back its own tick label boxes."""
+        del cast(Any, self._axis)._get_ticklabel_bboxes
+        self.remove()
+
+    def belongs_to(self, axis: Axis) -> bool:
+        """Whether these are the ticks of ``axis``."""
+        return self._axis is axis
+
+
+def _freeze(axis: Axis, positions: list[float]) -> None:
+    """Ticks at ``positions`` on ``axis``: a :class:`_FrozenTicks` where the axis has the plain
+    ticks of a fresh axis (pointing out), else matplotlib's own at a ``FixedLocator``."""
+    _unfreeze(axis)
+    name = "xtick" if isinstance(axis, XAxis) else "ytick"
+    rc = cast(Mapping[str, Any], matplotlib.rcParams)
+    plain = cast(Any, axis)._major_tick_kw == _PLAIN_TICKS and rc[f"{name}.direction"] == "out"
+    if not plain or not positions:
+        axis.set_major_locator(FixedLocator(positions))
+        return
+    axis.set_major_locator(NullLocator())
+    axis.axes.add_artist(_FrozenTicks(axis, positions))
+
+
+def _unfreeze(axis: Axis) -> None:
+    """Drop the :class:`_FrozenTicks` of ``axis``, if any."""
+    for artist in axis.axes.get_children():
+        if isinstance(artist, _FrozenTicks) and artist.belongs_to(axis):
+            artist.detach()
 
 
 def fix_ticks(
@@ -236,8 +395,12 @@ def fix_ticks(
     """Freeze the major ticks of ``ax`` at what ``x`` and ``y`` place inside its current limits.
 
     A locator also returns ticks just outside the view, and the axis builds a tick (five
-    artists) for each of them before dropping them; fixed in-view positions skip that. For axes
-    whose limits are final (the family images are made for them).
+    artists, about a millisecond) for each of them before dropping them; fixed in-view
+    positions skip that. An axis with the default tick parameters has its ticks drawn by one
+    :class:`_FrozenTicks` artist (the same pixels, no tick objects); its major formatter still
+    makes the labels when the figure is drawn, but later ``tick_params`` or ``set_xticks``
+    calls do not reach these ticks (the axis itself has a ``NullLocator``). For axes whose
+    limits are final (the family images are made for them).
 
     Parameters
     ----------
@@ -261,7 +424,7 @@ def fix_ticks(
         slack = 1e-9 * (hi - lo)
         values = np.asarray(locator.tick_values(lo, hi), dtype=float)
         inside = values[(values >= lo - slack) & (values <= hi + slack)].tolist()
-        axis.set_major_locator(FixedLocator([v for v in inside if chosen is None or chosen(v)]))
+        _freeze(axis, [v for v in inside if chosen is None or chosen(v)])
         if axis is ax.xaxis:
             segments += [[(v, y0), (v, y1)] for v in inside]
         else:
@@ -313,11 +476,16 @@ def png_bytes(pixels: NDArray[np.uint8], dpi: float) -> bytes:
     if rgb.ndim != 3 or rgb.shape[2] not in (3, 4) or 0 in rgb.shape:
         raise RenderError(f"PNG pixels must be (H, W, 3 or 4) 8-bit, got {rgb.shape}.")
     height, width, channels = rgb.shape
+    if not rgb.flags.c_contiguous:  # e.g. the RGB of an RGBA buffer: copied channel by channel
+        dense = np.empty(rgb.shape, dtype=np.uint8)  # (numpy's copy of the whole view loops
+        for c in range(channels):  # over 3 bytes at a time, some five times slower)
+            dense[..., c] = rgb[..., c]
+        rgb = dense
+    rows = rgb.reshape(height, width * channels)
     filtered = np.empty((height, width * channels + 1), dtype=np.uint8)
     filtered[:, 0] = 2  # filter type "up"
-    body = filtered[:, 1:].reshape(height, width, channels)  # a view: row by row, no filter byte
-    body[0] = rgb[0]  # the row above the first is zero
-    np.subtract(rgb[1:], rgb[:-1], out=body[1:])  # modulo 256, as PNG wants
+    filtered[0, 1:] = rows[0]  # the row above the first is zero
+    np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # modulo 256, as PNG wants
     colour_type = 2 if channels == 3 else 6
     per_metre = round(dpi / _INCH_M)
     return b"".join(
