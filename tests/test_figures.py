@@ -477,6 +477,25 @@ def test_frozen_ticks_draw_what_matplotlib_ticks_draw(ylim, formatter):
     np.testing.assert_array_equal(images[0], images[1])
 
 
+def test_the_callers_axes_keep_matplotlibs_own_ticks():
+    # axes the caller made (not new_figure's): fix_ticks leaves matplotlib's ticks at a
+    # FixedLocator, so set_xticks and get_xticks work on them as on any axes
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.0, 3.0), dpi=100.0)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_xlim(0.0, 10.0)
+    ax.set_ylim(0.0, 1.0)
+    fix_ticks(ax, MaxNLocator(5), MaxNLocator(5))
+    assert isinstance(ax.xaxis.get_major_locator(), FixedLocator)
+    np.testing.assert_allclose(ax.get_xticks(), [0.0, 2.0, 4.0, 6.0, 8.0, 10.0])
+    ax.set_xticks([1.0, 5.0])
+    fig.canvas.draw()
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["1", "5"]
+
+
 def test_text_boxes_are_the_ones_matplotlibs_renderer_lays_out():
     # _Renderer hands Text._get_layout the font's height metrics (kept) and the strings'
     # extents (kept): the boxes of one- and multi-line texts are RendererAgg's own

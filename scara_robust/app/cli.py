@@ -179,15 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_urdf_options(p)
     p.set_defaults(handler=_handler("info"))
 
-    structure_help = "compensator structure(s) to synthesize (default: both)"
     p = sub.add_parser(
         "reproduce", help="run the paper's case end to end on the bundled SR 60 and write results"
     )
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
-    p.add_argument(
-        "--structure", choices=["two-dof", "prefilter", "both"], default="both", help=structure_help
-    )
+    _add_structure_option(p, "both", "")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(handler=_handler("reproduce"))
@@ -201,12 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
         "else derived from the URDF; info shows it)",
     )
     p.add_argument("--levels", type=int, default=3, help="grid levels per parameter (default 3)")
-    p.add_argument(
-        "--structure",
-        choices=["two-dof", "prefilter", "both"],
-        default=None,
-        help=structure_help + " (with --robust: two-dof)",
-    )
+    _add_structure_option(p, None, " (with --robust: two-dof)")
     _add_gain_options(p)
     p.add_argument(
         "--validation", type=int, default=200, help="random interior samples for the checks"
@@ -249,6 +241,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_urdf_options(p, payload=False)
     p.set_defaults(handler=_handler("animate"))
     return parser
+
+
+def _add_structure_option(p: argparse.ArgumentParser, default: str | None, extra: str) -> None:
+    p.add_argument(
+        "--structure",
+        choices=["two-dof", "prefilter", "both"],
+        default=default,
+        help=f"compensator structure(s) to synthesize (default: both){extra}",
+    )
 
 
 def _add_simulation_options(p: argparse.ArgumentParser) -> None:

@@ -365,11 +365,16 @@ class _FrozenTicks(Artist):
 
 def _freeze(axis: Axis, positions: list[float]) -> None:
     """Ticks at ``positions`` on ``axis``: a :class:`_FrozenTicks` where the axis has the plain
-    ticks of a fresh axis (pointing out), else matplotlib's own at a ``FixedLocator``."""
+    ticks of a fresh axis (pointing out) on a figure of :func:`new_figure`, else matplotlib's
+    own at a ``FixedLocator`` (the caller's axes keep answering ``set_xticks``, ``tick_params``
+    and ``get_xticks`` as matplotlib's do)."""
     _unfreeze(axis)
     name = "xtick" if isinstance(axis, XAxis) else "ytick"
     rc = cast(Mapping[str, Any], matplotlib.rcParams)
-    plain = cast(Any, axis)._major_tick_kw == _PLAIN_TICKS and rc[f"{name}.direction"] == "out"
+    ours = isinstance(getattr(axis.axes.get_figure(), "canvas", None), _Canvas)
+    plain = (
+        ours and cast(Any, axis)._major_tick_kw == _PLAIN_TICKS and rc[f"{name}.direction"] == "out"
+    )
     if not plain or not positions:
         axis.set_major_locator(FixedLocator(positions))
         return
@@ -396,11 +401,12 @@ def fix_ticks(
 
     A locator also returns ticks just outside the view, and the axis builds a tick (five
     artists, about a millisecond) for each of them before dropping them; fixed in-view
-    positions skip that. An axis with the default tick parameters has its ticks drawn by one
-    :class:`_FrozenTicks` artist (the same pixels, no tick objects); its major formatter still
-    makes the labels when the figure is drawn, but later ``tick_params`` or ``set_xticks``
-    calls do not reach these ticks (the axis itself has a ``NullLocator``). For axes whose
-    limits are final (the family images are made for them).
+    positions skip that. On the package's own figures (:func:`new_figure`) an axis with the
+    default tick parameters has its ticks drawn by one :class:`_FrozenTicks` artist (the same
+    pixels, no tick objects; its major formatter still makes the labels when the figure is
+    drawn; the axis itself has a ``NullLocator``). Axes the caller gave get matplotlib's own
+    ticks at a ``FixedLocator``. For axes whose limits are final (the family images are made
+    for them).
 
     Parameters
     ----------
