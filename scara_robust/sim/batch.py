@@ -196,9 +196,17 @@ class ClosedLoopBatch:
             self.dfriction_T[:, c] = (nominal.friction[None, :] - fr).T
         self.CzT = [np.ascontiguousarray(output_matrix(c).T) for c in spec.comps]
         self.inputT = [self._input_matrix(c) for c in spec.comps]
-        # q, qd, v of every column, as (n, columns) Fortran-ordered views for Pinocchio
-        self.qqv = np.zeros((3, F * self.V_real, n))
-        self.qT, self.qdT, self.vT = (a.T for a in self.qqv)
+        # [q | qd | v] of every row (family blocks of V rows), and of every column: a row
+        # gather of it; q, qd, v are (n, columns) views with outer stride 3 n for Pinocchio
+        self.Y = np.empty((F * self.V, 3 * n))
+        self.Yf = [self.Y[f * self.V : (f + 1) * self.V] for f in range(F)]
+        self.Yv = self.Y.reshape(F, self.V, 3 * n)[:, :, 2 * n :]  # v - lambda0 D_r r
+        self.take_in = np.empty(F * self.V_real, dtype=np.intp)
+        for f, c in enumerate(self.cols):
+            self.take_in[c] = f * self.V + np.arange(self.V_real)
+        self.qqv = np.zeros((F * self.V_real, 3 * n))
+        self.qT, self.qdT, self.vT = (self.qqv[:, k * n : (k + 1) * n].T for k in range(3))
+        self.take_out = np.concatenate(self.cols_out)  # the column of every row, family-major
         shape = (n, F * self.V_real)
         self.tauT, self.qddT, self.gT, self.work = (np.zeros(shape, order="F") for _ in range(4))
         self.pin_time = 0.0
@@ -233,18 +241,17 @@ class ClosedLoopBatch:
         out: FloatArray = z @ self.CzT[f] + yr0
         return out
 
-    def g(self, zs: list[FloatArray], yr0s: list[FloatArray]) -> list[FloatArray]:
+    def g(self, zs: list[FloatArray], yr0s: list[FloatArray] | FloatArray) -> list[FloatArray]:
         """Model mismatch ``ABA_i(q, qd, tau - F_i qd) - v`` of every row, per family ``(V, n)``.
 
-        ``zs[f]`` is family ``f``'s state ``(V, N_f)``, ``yr0s[f]`` its ``D_r r`` at that time.
+        ``zs[f]`` is family ``f``'s state ``(V, N_f)``, ``yr0s[f]`` its ``D_r r`` at that time
+        (a list of ``(n,)`` or an ``(F, n)`` array). The returned arrays are new at every call.
         """
-        n, R = self.n, self.V_real
-        l0 = self.gains.lambda0
-        for f, z in enumerate(zs):
+        for z, it, Yf in zip(zs, self.inputT, self.Yf, strict=True):
             # [q | qd | v] in one product over the padded rows (each row's last bits kept)
-            Y = z @ self.inputT[f]
-            Y[:, 2 * n :] += l0 * yr0s[f]
-            self.qqv[:, self.cols[f], :] = Y[:R].reshape(R, 3, n).transpose(1, 0, 2)
+            np.matmul(z, it, out=Yf)
+        self.Yv += (self.gains.lambda0 * np.asarray(yr0s))[:, None, :]
+        np.take(self.Y, self.take_in, axis=0, out=self.qqv)
         th = self.threads.pick()
         t0 = time.perf_counter()
         tau = self.tauT
@@ -260,7 +267,9 @@ class ClosedLoopBatch:
         self.pin_time += dt
         self.evaluations += 1
         np.subtract(self.qddT, self.vT, out=self.gT)
-        return [self.gT[:, c].T for c in self.cols_out]
+        G = np.take(self.gT.T, self.take_out, axis=0)
+        V = self.V
+        return [G[f * V : (f + 1) * V] for f in range(len(self.comps))]
 
     def _input_matrix(self, comp: Compensator) -> FloatArray:
         """``(N, 3 n)``: ``z @ it = [q | qd | v - lambda0 D_r r]`` with

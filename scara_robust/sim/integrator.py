@@ -274,6 +274,7 @@ class _Stepper:
             self.Fq = np.ascontiguousarray(a.F[:, :n2])
             self.Fk = np.ascontiguousarray(a.F[:, n2:])
             self.EkT = np.ascontiguousarray(a.ET[n2:, n2:])
+        self.buf: FloatArray | None = None  # the product, before F is added
 
     @staticmethod
     def shared_start(a: _AdamsLevel, z0: FloatArray, n2: int, points: int) -> FloatArray:
@@ -286,11 +287,14 @@ class _Stepper:
     def advance(self, Xf: FloatArray, i: int, N: int) -> None:
         """Step ``i -> i + 1`` of ``Xf = [z | g slots]`` in place (``N`` state columns)."""
         M, k = self.rings[i % self.p], i - self.start
+        if self.buf is None:
+            self.buf = np.empty((Xf.shape[0], M.shape[1]))
+        np.matmul(Xf, M, out=self.buf)
         if self.xk is None:
-            Xf[:, :N] = Xf @ M + self.F[k]
+            np.add(self.buf, self.F[k], out=Xf[:, :N])
             return
         xk = self.xk @ self.EkT + self.Fk[k]
-        Xf[:, : self.n2] = Xf @ M + self.Fq[k]
+        np.add(self.buf, self.Fq[k], out=Xf[:, : self.n2])
         Xf[:, self.n2 : N] = xk
         self.xk = xk
 
@@ -329,12 +333,13 @@ def _adams(run: _Run, tick: Callable[[int], None]) -> None:
                 Xf[:, N + slot * n : N + (slot + 1) * n] = hist[-1 - k][f]
             X.append(Xf)
         sizes = [z.shape[1] for z in zs]
+        zs = [Xf[:, :N] for Xf, N in zip(X, sizes, strict=True)]  # views, advanced in place
+        yr0 = np.stack([a.yr0 for a in mats], axis=1)  # (points, families, n)
         final = lv is sched.levels[-1]
         for i in range(first, lv.end):
             for Xf, N, st in zip(X, sizes, steppers, strict=True):
                 st.advance(Xf, i, N)
-            zs = [Xf[:, :N] for Xf, N in zip(X, sizes, strict=True)]
-            yr0s = [a.yr0[i + 1 - lv.start] for a in mats]
+            yr0s = yr0[i + 1 - lv.start]
             dead = run.point(zs, lv, i + 1, yr0s)
             if run.rec.any_dead:
                 for g in hist:
