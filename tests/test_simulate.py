@@ -763,3 +763,40 @@ def test_large_in_process_runs_split_across_forked_children_bit_for_bit(sr60, bo
         a, b = one[s], split[s]
         assert np.array_equal(a.q, b.q, equal_nan=True) and np.array_equal(a.qd, b.qd)
         assert np.array_equal(a.diverged_at, b.diverged_at, equal_nan=True)
+
+
+def test_batched_mismatch_matches_pinocchio_vertex_by_vertex(sr60, box):
+    # g = ABA_i(q, qd, RNEA_nom(q, qd, v) + (F_nom - F_i) qd) - v of every row of every family,
+    # against Pinocchio called vertex by vertex; every call returns new arrays (the integrator
+    # keeps the last ones as its history)
+    import pinocchio as pin
+
+    from scara_robust.model.ctc import TrackingGains
+    from scara_robust.sim.batch import BatchSpec, ClosedLoopBatch, fingerprint
+    from scara_robust.sim.exponential import output_matrix
+    from scara_robust.sim.runner import compensators
+
+    comps = compensators(4, {s: _K(s) for s in STRUCTURES})
+    gains = TrackingGains.uniform(4)
+    spec = BatchSpec(sr60, box, comps, gains, 1, fingerprint(sr60))
+    P = box.grid(2)[::7]  # several payload masses, not sorted
+    batch = ClosedLoopBatch(spec, P)
+    rng = np.random.default_rng(5)
+    zs = [rng.normal(size=(batch.V, N)) for N in batch.sizes]
+    yr0s = [rng.normal(size=4) for _ in comps]
+    first = batch.g(zs, yr0s)
+    kept = [g.copy() for g in first]
+    batch.g([z + 1.0 for z in zs], yr0s)
+    nominal = sr60.plant(box)
+    inv = batch.unsort()
+    for f, comp in enumerate(comps):
+        assert np.array_equal(first[f], kept[f])  # not overwritten by the next call
+        for i, p in enumerate(P):
+            z = zs[f][inv[i]]
+            q, qd = z[:4], z[4:8]
+            v = gains.lambda0 * (output_matrix(comp) @ z + yr0s[f] - q) - gains.lambda1 * qd
+            plant = sr60.plant(box, p)
+            tau = pin.rnea(nominal.model, nominal.model.createData(), q, qd, v)
+            tau = tau + (nominal.friction - plant.friction) * qd
+            qdd = pin.aba(plant.model, plant.model.createData(), q, qd, tau)
+            np.testing.assert_allclose(first[f][inv[i]], qdd - v, rtol=1e-12, atol=1e-9)
