@@ -106,7 +106,7 @@ class _Recorder:
             after = t[None, :] >= div[:, None]  # NaN compares False: rows that did not diverge
             d = {}
             for k, arr in o.items():
-                out = np.ascontiguousarray(arr[:, inv].transpose(1, 0, 2))
+                out = np.ascontiguousarray(arr.transpose(1, 0, 2)[inv])  # one gather
                 if np.isfinite(div).any():
                     out[after] = np.nan
                 d[k] = out
