@@ -447,12 +447,12 @@ def test_hostile_input_through_the_api(name, tmp_path, small_design):
 @pytest.mark.parametrize(
     "args",
     [
-        ("reproduce", "--levels", "2", "--quiet", "--out", "{out}"),
+        ("reproduce", "--quiet", "--out", "{out}"),
         ("design", str(SR60), "--quiet", "--out", "{out}/design.json"),
     ],
     ids=["reproduce", "design"],
 )
-@pytest.mark.parametrize("after_s", [0.5, 4.0])
+@pytest.mark.parametrize("after_s", [0.5, 2.5])  # while importing, then in the stages
 def test_ctrl_c_ends_the_command_and_leaves_nothing(tmp_path, args, after_s):
     out = tmp_path / "results"
     argv = [a.replace("{out}", str(out)) for a in args]
