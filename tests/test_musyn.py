@@ -175,15 +175,21 @@ def test_robust_synthesis_meets_the_torque_target_and_states_the_performance_lev
     assert res.performance_level >= plain.gamma * (1 - 1e-3)
 
 
-@pytest.mark.slow
-def test_mimo_robust_synthesis_meets_the_multiloop_target_measured_by_margins_py() -> None:
+def _coupled_problem(alpha: float) -> tuple:
+    """The coupled two-joint arm's synthesis inputs and its torque channel of disk ``alpha``."""
     jac, A, B = _coupled_case()
     lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
     G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
     W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
     W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
     w = _weights(2, we_gain=200.0)
-    tc = TorqueChannel(lam0, lam1, 0.4, (jac.dq, jac.dqd, jac.dyr))
+    tc = TorqueChannel(lam0, lam1, alpha, (jac.dq, jac.dqd, jac.dyr))
+    return jac, A, B, G0, W1, W2, w, tc
+
+
+@pytest.mark.slow
+def test_mimo_robust_synthesis_meets_the_multiloop_target_measured_by_margins_py() -> None:
+    jac, A, B, G0, W1, W2, w, tc = _coupled_problem(0.4)
 
     def multiloop(res: SynthesisResult) -> float:
         comp = coerce_compensator(res.K, 2, "two-dof")
@@ -291,12 +297,7 @@ def test_following_compensator_tracks_the_reference_model_exactly_whatever_k_fb(
 
 @pytest.mark.slow
 def test_model_following_robust_synthesis_keeps_the_margin_and_tracks_m() -> None:
-    _, _, _, (jac, lam0, lam1), _, G0 = _following_case()
-    _, A, B = _coupled_case()
-    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
-    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
-    w = _weights(2, we_gain=200.0)
-    tc = TorqueChannel(lam0, lam1, 1.3, (jac.dq, jac.dqd, jac.dyr))
+    jac, A, B, G0, W1, W2, w, tc = _coupled_problem(1.3)
     res = synthesize(G0, W1, W2, w, torque=tc, method="mimo", reference="model-following")
     assert res.gamma <= 1.0 + 1e-9
     comp = coerce_compensator(res.K, 2, "two-dof")
@@ -329,13 +330,7 @@ def test_model_following_is_checked() -> None:
 def test_torque_channel_scale_designs_a_larger_disk_on_that_channel() -> None:
     # |alpha c_k (S_kk - 1/2)| <= 1 follows from the D-scaled bound: the loop-at-a-time disk
     # margin of channel k, measured by margins.py, is at least alpha c_k
-    jac, A, B = _coupled_case()
-    lam0, lam1 = np.array([L0, 5.0]), np.array([L1, 4.0])
-    G0 = [control.tf([a], [1.0, b, a]) for a, b in zip(lam0, lam1, strict=True)]
-    W1 = [control.tf([0.3, 0.3], [1.0, 6.0])] * 2
-    W2 = [control.tf([1.0, 1.0], [1.0, 2.0])] * 2
-    w = _weights(2, we_gain=200.0)
-    tc = TorqueChannel(lam0, lam1, 0.6, (jac.dq, jac.dqd, jac.dyr))
+    jac, A, B, G0, W1, W2, w, tc = _coupled_problem(0.6)
     res = synthesize(G0, W1, W2, w, torque=tc, method="mimo", torque_channel_scale=(1.0, 2.2))
     assert res.torque_channel_margins == pytest.approx((0.6, 1.32))
     comp = coerce_compensator(res.K, 2, "two-dof")
