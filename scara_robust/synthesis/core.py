@@ -430,11 +430,13 @@ def _build_problem(
             sub = dataclasses.replace(
                 sub,
                 mats=_torque_scaled(
-                    _joint_scaled(_ss_arrays(Pt), s.joint_levels, n), s, slice(3 * n, 4 * n)
+                    _joint_scaled(_ss_arrays(Pt), s.joint_levels, n),
+                    s.torque_channel_scale,
+                    slice(3 * n, 4 * n),
                 ),
                 base=sub.mats,
                 layout=TorqueLayout(n_perf * n, 3 * n, n),
-                follow=_follow(G0, weights, n, s),
+                follow=_follow(G0, weights.M, n, s),
             )
         subs = [sub]
         return _Problem(n, structure, nmeas, subs, [(subs, 1 if full else n)], plant, True)
@@ -459,10 +461,11 @@ def _build_problem(
                 G0t[j], W1t[j], W2t[j], weights.M[j], weights.We[j], weights.Wu[j], structure,
                 Dyt[j], torque.joint(j),
             )  # fmt: skip
-            sub.base, sub.mats = sub.mats, _ss_arrays(Pt)
-            if s.torque_channel_scale is not None:
-                one = dataclasses.replace(s, torque_channel_scale=s.torque_channel_scale[j : j + 1])
-                sub.mats = _torque_scaled(sub.mats, one, slice(3, 4))
+            cs = s.torque_channel_scale
+            sub.base = sub.mats
+            sub.mats = _torque_scaled(
+                _ss_arrays(Pt), None if cs is None else cs[j : j + 1], slice(3, 4)
+            )
             sub.layout = TorqueLayout(n_perf, 3, 1)
             sub.follow = _follow([G0t[j]], weights.M[j : j + 1], 1, s)
         subs.append(sub)
@@ -481,8 +484,6 @@ def _follow(G0: Any, M: Any, n: int, s: SynthesisSettings) -> tuple[Matrices, Ma
     """``(F, M)`` of the model-following structure (``s.reference``), else ``None``."""
     if s.reference != "model-following":
         return None
-    if isinstance(M, PerformanceWeights):
-        M = M.M
     if not _is_per_joint(G0):
         raise ParameterError(
             "reference='model-following' needs G0 per joint (diagonal): F = M G0^-1 is "
@@ -491,12 +492,12 @@ def _follow(G0: Any, M: Any, n: int, s: SynthesisSettings) -> tuple[Matrices, Ma
     return model_prefilter(_per_joint_tfs(G0, "G0", n), list(M))
 
 
-def _torque_scaled(mats: Matrices, s: SynthesisSettings, rows: slice) -> Matrices:
-    """The torque outputs ``zt`` (``rows``) times ``s.torque_channel_scale``."""
-    if s.torque_channel_scale is None:
+def _torque_scaled(mats: Matrices, scale: tuple[float, ...] | None, rows: slice) -> Matrices:
+    """The torque outputs ``zt`` (``rows``) times ``scale`` (``torque_channel_scale``)."""
+    if scale is None:
         return mats
     A, B, C, D = mats
-    c = np.asarray(s.torque_channel_scale, float)
+    c = np.asarray(scale, float)
     if c.size != C[rows].shape[0]:
         raise ParameterError(
             f"torque_channel_scale has {c.size} entries for {C[rows].shape[0]} torque channels"
@@ -608,14 +609,30 @@ def _following_solution(sub: _Subproblem, rl: RobustLevel, s: SynthesisSettings)
     sol = rl.solution
     K = assemble_following((sol.A, sol.B, sol.C, sol.D), *sub.follow)
     P = skewed_plant(sub.mats, sub.layout, rl.level, rl.d)
+    return _rechecked(
+        P, sub, sol, K, s.verify_tol, s.stability_tol,
+        "the model-following compensator fails the check on the two-dof plant (norm {norm:.6g} "
+        "vs gamma {gamma:.6g}, max pole real part {pole:.3g})",
+    )  # fmt: skip
+
+
+def _rechecked(
+    P: Matrices,
+    sub: _Subproblem,
+    sol: HinfSolution,
+    K: Matrices,
+    verify_tol: float,
+    stability_tol: float,
+    failure: str,
+) -> HinfSolution:
+    """``sol`` with the controller ``K`` in its place, once the closed loop of ``P`` with ``K``
+    is checked: stable and of norm within ``sol.gamma (1 + verify_tol)``, else
+    :class:`VerificationError` with ``failure`` (``{norm}``, ``{pole}``, ``{gamma}`` filled)."""
     Acl, Bcl, Ccl, Dcl = closed_loop(P, K, sub.nmeas, sub.ncon)
     pole = float(np.linalg.eigvals(Acl).real.max())
-    norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0] if pole < -s.stability_tol else float("inf")
-    if not norm <= sol.gamma * (1.0 + s.verify_tol):
-        raise VerificationError(
-            f"the model-following compensator fails the check on the two-dof plant (norm "
-            f"{norm:.6g} vs gamma {sol.gamma:.6g}, max pole real part {pole:.3g})"
-        )
+    norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0] if pole < -stability_tol else float("inf")
+    if not norm <= sol.gamma * (1.0 + verify_tol):
+        raise VerificationError(failure.format(norm=norm, pole=pole, gamma=sol.gamma))
     return dataclasses.replace(
         sol,
         A=K[0],
@@ -870,28 +887,9 @@ def _reverify_reduced(
         raise ParameterError(f"reduce_order must be >= 0, got {order}")
     if order >= sol.order:
         return sol
-    Kr = _reduce(sol, order)
-    Acl, Bcl, Ccl, Dcl = closed_loop(P, Kr, s.nmeas, s.ncon)
-    pole = float(np.linalg.eigvals(Acl).real.max())
-    norm = hinf_norm(Acl, Bcl, Ccl, Dcl)[0] if pole < -stability_tol else float("inf")
-    if not norm <= sol.gamma * (1.0 + verify_tol):
-        raise VerificationError(
-            f"the controller reduced to order {order} gives a closed-loop norm {norm:.6g} "
-            f"(max pole real part {pole:.3g}) above gamma = {sol.gamma:.6g}; use a larger "
-            "reduce_order or none"
-        )
-    return HinfSolution(
-        A=Kr[0],
-        B=Kr[1],
-        C=Kr[2],
-        D=Kr[3],
-        gamma=sol.gamma,
-        gamma_opt=sol.gamma_opt,
-        gamma_lower=sol.gamma_lower,
-        verified_norm=norm,
-        closed_loop_max_real_pole=pole,
-        controller_poles=eigenvalues(Kr[0]),
-        rcond=sol.rcond,
-        n_solves=sol.n_solves,
-        solve_time_s=sol.solve_time_s,
-    )
+    return _rechecked(
+        P, s, sol, _reduce(sol, order), verify_tol, stability_tol,
+        f"the controller reduced to order {order} gives a closed-loop norm {{norm:.6g}} (max "
+        f"pole real part {{pole:.3g}}) above gamma = {{gamma:.6g}}; use a larger reduce_order "
+        "or none",
+    )  # fmt: skip
