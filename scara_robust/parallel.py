@@ -23,6 +23,7 @@ bit-identical to the in-process run when the task itself does not depend on the 
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import pickle
@@ -39,6 +40,7 @@ from .errors import ParameterError, WorkerError
 
 __all__ = [
     "Executor",
+    "ForkExecutor",
     "ForkedCall",
     "ParallelSettings",
     "chunk_slices",
@@ -321,6 +323,11 @@ class ForkedCall:
             raise value
         return value
 
+    def cancel(self) -> bool:
+        """As :meth:`close` (what :func:`run_chunks` calls on pending tasks); ``True``."""
+        self.close()
+        return True
+
     def close(self) -> None:
         """Kill and reap the child if :meth:`result` was never called."""
         if self._read is not None:
@@ -337,6 +344,23 @@ class ForkedCall:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class ForkExecutor:
+    """An executor whose every task runs in a forked child of its own (:class:`ForkedCall`).
+
+    For a few large tasks, one per core: nothing is pickled on the way in, the result comes
+    back through the child's pipe. ``workers`` is what :func:`worker_count` reports (the
+    caller cuts its work into that many chunks); every task submitted forks at once. The
+    children must use one OpenMP thread (see :class:`ForkedCall`).
+    """
+
+    def __init__(self, workers: int) -> None:
+        self._max_workers = int(workers)
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> ForkedCall:
+        """Start ``fn(*args, **kwargs)`` in a forked child."""
+        return ForkedCall(functools.partial(fn, *args, **kwargs))
 
 
 def _outcome(fn: Callable[[], Any]) -> tuple[bool, Any]:

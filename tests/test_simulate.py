@@ -754,9 +754,14 @@ def test_large_in_process_runs_split_across_forked_children_bit_for_bit(sr60, bo
         sr60, box, P, K, settings=settings, parallel=ParallelSettings(num_threads=1)
     )
     calls = []
-    real = runner._forked_split
+
+    class Spy(runner.ForkExecutor):
+        def __init__(self, workers: int) -> None:
+            calls.append(workers)
+            super().__init__(workers)
+
     monkeypatch.setattr(runner, "FORK_MIN_ROWS", 1)
-    monkeypatch.setattr(runner, "_forked_split", lambda *a: calls.append(a[-1]) or real(*a))
+    monkeypatch.setattr(runner, "ForkExecutor", Spy)
     split = simulate.simulate_families(sr60, box, P, K, settings=settings)
     assert calls and calls[0] >= 2
     for s in STRUCTURES:

@@ -10,7 +10,6 @@ streamed to a sink instead of being kept in memory.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import os
 import time
@@ -31,7 +30,7 @@ from ..model.robot import Robot
 from ..model.structure import FAMILIES, Compensator, coerce_compensator
 from ..model.uncertainty import UncertaintyBox
 from ..parallel import (
-    ForkedCall,
+    ForkExecutor,
     ParallelSettings,
     chunk_slices,
     limit_blas_threads,
@@ -433,9 +432,9 @@ class _Collected:
 
 
 #: in this process, at least this many vertex-families (vertices times families) are split
-#: between this process and forked children, one per further core (see :func:`_forked_split`)
+#: between forked children, one per core (see :func:`_run`)
 FORK_MIN_ROWS = 1000
-#: at most this many processes share such a run (the machine's cores, at most this)
+#: at most this many children share such a run (the machine's cores, at most this)
 FORK_MAX_WORKERS = 2
 
 
@@ -455,41 +454,6 @@ def _fork_workers(plan: _Plan, par: ParallelSettings, sink: ChunkSink | None) ->
     return max(1, min(FORK_MAX_WORKERS, os.cpu_count() or 1, plan.P_run.shape[0]))
 
 
-def _forked_split(
-    plan: _Plan,
-    sched: Schedule,
-    spec: BatchSpec,
-    sim: SimulationSettings,
-    par: ParallelSettings,
-    workers: int,
-) -> _Collected:
-    """The rows cut into ``workers`` chunks: the first here, the others in forked children.
-
-    Every process uses one OpenMP thread (a forked child must, GNU libgomp is not fork-safe,
-    and the cores are taken anyway); chunks do not change a vertex's trajectory (the same as on
-    an executor), so the results are those of the one-chunk run.
-    """
-    slices = chunk_slices(plan.P_run.shape[0], None, workers)
-    one = dataclasses.replace(spec, num_threads=1)
-    shipped = dataclasses.replace(sim, reference=None)
-
-    def task(rows: slice, progress: bool = False) -> ChunkOutput:
-        P = plan.P_run[rows]
-        return _run_chunk(one, sched, P, plan.x0, shipped, par.blas_threads, True, progress)
-
-    got = _Collected([], {})
-    children = [ForkedCall(functools.partial(task, rows)) for rows in slices[1:]]
-    try:
-        outs = [task(slices[0], sim.progress), *(c.result() for c in children)]
-    finally:
-        for c in children:
-            c.close()
-    for i, out in enumerate(outs):
-        got.take(plan, out, i == 0, slices[i].start)
-        got.outs.append(out)
-    return got
-
-
 def _run(
     plan: _Plan,
     sched: Schedule,
@@ -498,10 +462,17 @@ def _run(
     par: ParallelSettings,
     sink: ChunkSink | None,
 ) -> _Collected:
-    """Every chunk of ``plan.P_run``, in this process or on the executor, in row order."""
+    """Every chunk of ``plan.P_run``, in this process or on the executor, in row order.
+
+    A large default run (:func:`_fork_workers`) goes to forked children, one per core and one
+    OpenMP thread each (a forked child must: GNU libgomp is not fork-safe, and the cores are
+    taken anyway); chunks do not change a vertex's trajectory, so the results are those of the
+    one-chunk run.
+    """
     workers = _fork_workers(plan, par, sink)
     if workers > 1:
-        return _forked_split(plan, sched, spec, sim, par, workers)
+        par = dataclasses.replace(par, executor=ForkExecutor(workers))
+        spec = dataclasses.replace(spec, num_threads=1)
     got = _Collected([], {})
     V = plan.P_run.shape[0]
     with open_executor(par) as executor:
