@@ -805,3 +805,32 @@ def test_batched_mismatch_matches_pinocchio_vertex_by_vertex(sr60, box):
             tau = tau + (nominal.friction - plant.friction) * qd
             qdd = pin.aba(plant.model, plant.model.createData(), q, qd, tau)
             np.testing.assert_allclose(first[f][inv[i]], qdd - v, rtol=1e-12, atol=1e-9)
+
+
+def _choose(seconds_of: dict[int, list[float]], calls: int, **kw):
+    """Drive a two-candidate thread choice for ``calls`` calls; ``seconds_of[t]`` cycles."""
+    from scara_robust.sim.batch import _ThreadChoice
+
+    tc = _ThreadChoice(None, 1000, **kw)
+    tc.candidates, tc.best, tc.samples = (1, 2), 1, {1: [], 2: []}
+    count = {1: 0, 2: 0}
+    picks = []
+    for _ in range(calls):
+        th = tc.pick()
+        s = seconds_of[th]
+        tc.record(th, s[count[th] % len(s)])
+        count[th] += 1
+        picks.append(th)
+    return tc, picks
+
+
+def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
+    # two threads twice as fast; one call in forty preempted (8x a one-thread call)
+    tc, picks = _choose({1: [1.0], 2: [0.5] * 39 + [8.0]}, 200, period=1000)
+    assert tc.best == 2 and picks[-100:] == [2] * 100
+    # a lasting load: every two-thread call after the probe is 10x slower -> one thread
+    tc, picks = _choose({1: [1.0], 2: [0.5] * 4 + [10.0] * 100}, 60, period=1000)
+    assert tc.best == 1 and picks[-30:] == [1] * 30
+    # the streak, not the first slow call, decides
+    first_slow = 8 + 8  # warm-up, then the probe's 8 alternating calls
+    assert picks[first_slow : first_slow + 3] == [2, 2, 2] and picks[first_slow + 3] == 1

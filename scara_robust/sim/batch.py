@@ -70,10 +70,12 @@ class _ThreadChoice:
     threads on a loaded 2-core machine, 1.6x faster on an idle one). After ``warmup`` calls the
     candidates are timed alternately for ``probe`` calls each and the faster (median) is kept;
     the probe is repeated after ``period`` calls, twice as late each time it changes nothing.
-    A multi-threaded call 2.5 times slower than the one-thread median falls back to one thread
-    and pushes the next probe four times further. Batches of fewer than ``min_columns``
-    columns always use one thread. Results do not depend
-    on the choice (every column is computed alone).
+    ``streak`` multi-threaded calls in a row, each 2.5 times slower than the one-thread median,
+    fall back to one thread and push the next probe four times further: a lasting load, not
+    one call the operating system preempted (seen: one 3 ms call among 0.4 ms ones sent a
+    whole run to one thread, 1.3 s instead of 0.8 s). Batches of fewer than ``min_columns``
+    columns always use one thread. Results do not depend on the choice (every column is
+    computed alone).
     """
 
     def __init__(
@@ -85,6 +87,7 @@ class _ThreadChoice:
         warmup: int = 8,
         probe: int = 4,
         period: int = 256,
+        streak: int = 3,
     ) -> None:
         cores = os.cpu_count() or 1
         if requested is not None:
@@ -95,7 +98,8 @@ class _ThreadChoice:
             self.candidates = (1, 2)
         self.best = self.candidates[0]
         self.single = float("inf")  # median seconds of a one-thread call at the last probe
-        self.probe, self.period = probe, period
+        self.probe, self.period, self.streak = probe, period, streak
+        self.slow = 0  # multi-threaded calls in a row far slower than one thread was
         self.next_probe = warmup
         self.calls = 0
         self.samples: dict[int, list[float]] = {c: [] for c in self.candidates}
@@ -120,10 +124,11 @@ class _ThreadChoice:
         if len(self.candidates) == 1:
             return
         if not 0 <= k < n_probe:
-            # watchdog: a multi-threaded call far slower than one thread was means another
-            # process took a core: back to one thread, and probe again much later
-            if threads > 1 and seconds > 2.5 * self.single:
-                self.best, self.period = 1, self.period * 4
+            # watchdog: multi-threaded calls far slower than one thread was, several in a row,
+            # mean another process took a core: back to one thread, and probe again much later
+            self.slow = self.slow + 1 if threads > 1 and seconds > 2.5 * self.single else 0
+            if self.slow >= self.streak:
+                self.best, self.period, self.slow = 1, self.period * 4, 0
                 self.next_probe = self.calls + self.period
             return
         self.samples[threads].append(seconds)
