@@ -405,11 +405,11 @@ def test_step_check_on_the_main_run_equals_the_check_on_its_own(sr60, box, three
 
 
 def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
-    # the prefilter's states see r only: advanced once and copied to every row, they must be
-    # what the full product of every row gives (and q, qd too)
+    # the prefilter's states see r only: advanced once for all rows, they must be what the
+    # full product of every row gives (and q, qd and Pinocchio's [q | qd | v] too)
     from scara_robust.model.ctc import TrackingGains
-    from scara_robust.sim.exponential import linear_part
-    from scara_robust.sim.integrator import _AdamsLevel, _Stepper
+    from scara_robust.sim.exponential import linear_part, output_matrix
+    from scara_robust.sim.integrator import _AdamsLevel, _Family
     from scara_robust.sim.schedule import build_schedule
 
     comp = simulate.coerce_compensator(_K("prefilter", fast_pole=200.0), 4, "prefilter")
@@ -419,16 +419,32 @@ def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
     sched = build_schedule(1.0, 0.02, 0.02, 2, simulate.IntegratorSettings(), None, 4)
     lv, p, N = sched.levels[-1], 6, L.shape[0]
     a = _AdamsLevel(L, Bf, comp.D_r, lv, p)
+    Cz, Iq, Iqd = output_matrix(comp), np.eye(4, N), np.eye(4, N, 4)
+    l0, l1 = g.lambda0[:, None], g.lambda1[:, None]
+    it = np.ascontiguousarray(np.vstack([Iq, Iqd, l0 * (Cz - Iq) - l1 * Iqd]).T)
     rng = np.random.default_rng(3)
-    X = rng.normal(size=(32, N + p * 4))
-    X[:, 8:N] = rng.normal(size=N - 8)  # the same compensator states in every row
-    full, shared = X.copy(), X.copy()
-    one, many = _Stepper(a, p, 8, None), _Stepper(a, p, 8, X[0, 8:N].copy())
-    for i in range(lv.start, lv.start + 7):
-        one.advance(full, i, N)
-        many.advance(shared, i, N)
-    np.testing.assert_allclose(shared[:, :N], full[:, :N], rtol=1e-12, atol=1e-12)
-    assert np.array_equal(shared[:, N:], full[:, N:])  # the g slots are left alone
+    z = rng.normal(size=(32, N))
+    z[:, 8:] = rng.normal(size=N - 8)  # the same compensator states in every row
+    gs = [rng.normal(size=(32, 4)) for _ in range(p)]
+    first = lv.start + 2
+    full = _Family(a, it, g.lambda0, p, None, first, np.empty((32, 12 + N)))
+    shared = _Family(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12 + 8)))
+    full.load(z, gs)
+    shared.load(z, gs)
+    for i in range(first, first + 7):
+        full.step(i)
+        shared.step(i)
+    np.testing.assert_allclose(shared.s, full.s[:, :8], rtol=1e-12, atol=1e-12)
+    assert shared.xs is not None
+    np.testing.assert_allclose(shared.xs[7], full.s[0, 8:], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(shared.out[:, :12], full.out[:, :12], rtol=1e-12, atol=1e-12)
+    # [q | qd | v] of the product is the new state's, v = lambda0 (y_r - q) - lambda1 qd
+    yr = full.output_yr(first + 7, np.ascontiguousarray(Cz.T), np.zeros(4))
+    yr0 = comp.D_r @ lv.R[3 * (first + 7 - lv.start)]
+    v = g.lambda0 * (yr + yr0 - full.s[:, :4]) - g.lambda1 * full.s[:, 4:8]
+    np.testing.assert_allclose(full.out[:, :4], full.s[:, :4], rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(full.out[:, 8:12], v, rtol=1e-11, atol=1e-11)
+    assert np.array_equal(shared.slots, full.slots)  # the g slots are left alone
 
 
 def test_per_joint_amplitudes_and_transfer_function_compensator(sr60, box):

@@ -256,7 +256,19 @@ class ClosedLoopBatch:
             # [q | qd | v] in one product over the padded rows (each row's last bits kept)
             np.matmul(z, it, out=Yf)
         self.Yv += (self.gains.lambda0 * np.asarray(yr0s))[:, None, :]
-        np.take(self.Y, self.take_in, axis=0, out=self.qqv)
+        gT = self.evaluate(self.Y)
+        G = np.take(gT.T, self.take_out, axis=0)
+        V = self.V
+        return [G[f * V : (f + 1) * V] for f in range(len(self.comps))]
+
+    def evaluate(self, Y: FloatArray) -> FloatArray:
+        """``(n, columns)`` mismatch of every column from the rows' ``[q | qd | v]``.
+
+        ``Y`` is ``(F V, 3 n)``, family blocks of ``V`` rows (a view with any row stride);
+        ``v`` includes ``lambda0 D_r r``. Row ``j`` of family ``f`` is column
+        ``cols_out[f][j]`` of the result, the batch's own array (overwritten by the next call).
+        """
+        np.take(Y, self.take_in, axis=0, out=self.qqv)
         th = self.threads.pick()
         t0 = time.perf_counter()
         tau = self.tauT
@@ -272,9 +284,7 @@ class ClosedLoopBatch:
         self.pin_time += dt
         self.evaluations += 1
         np.subtract(self.qddT, self.vT, out=self.gT)
-        G = np.take(self.gT.T, self.take_out, axis=0)
-        V = self.V
-        return [G[f * V : (f + 1) * V] for f in range(len(self.comps))]
+        return self.gT
 
     def _input_matrix(self, comp: Compensator) -> FloatArray:
         """``(N, 3 n)``: ``z @ it = [q | qd | v - lambda0 D_r r]`` with

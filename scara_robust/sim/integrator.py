@@ -65,13 +65,27 @@ class _Recorder:
         self.dead = [~a for a in self.alive]
         self.any_dead = False  # a row has died (then dead rows are reset at every point)
 
-    def check(self, zs: list[FloatArray], t: float, z0s: list[FloatArray]) -> list[NDArray[Any]]:
+    def check(
+        self,
+        zs: list[FloatArray],
+        t: float,
+        z0s: list[FloatArray],
+        whole: FloatArray | None = None,
+    ) -> list[NDArray[Any]]:
         """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``.
 
         A whole-array test first (the largest and smallest of ``q, qd``, the sum of the
-        compensator states); rows are only looked at when it fails.
+        compensator states); rows are only looked at when it fails. ``whole``, the
+        ``[q | qd | v]`` of every row of every family as the fused products give them, makes
+        that test one for all families: ``q, qd`` within the bound and ``v`` finite (a
+        compensator state that is not finite makes ``v`` NaN: the product multiplies it, even
+        by zero).
         """
         n2, b = 2 * self.n, self.bound
+        if whole is not None:
+            x = whole[:, :n2]
+            if x.max() <= b and x.min() >= -b and isfinite(whole[:, n2:].sum()):
+                return self.dead
         for f, z in enumerate(zs):
             x = z[:, :n2]  # NaN fails both comparisons
             if x.max() <= b and x.min() >= -b and (z.shape[1] == n2 or isfinite(z[:, n2:].sum())):
@@ -87,7 +101,7 @@ class _Recorder:
             z[bad] = z0s[f]
         return self.dead
 
-    def record(self, zs: list[FloatArray], k: int, yr0s: list[FloatArray]) -> None:
+    def record(self, zs: list[FloatArray], k: int, yr: Callable[[int], FloatArray]) -> None:
         n = self.n
         for f, z in enumerate(zs):
             o = self.out[f]
@@ -95,7 +109,7 @@ class _Recorder:
             if "qd" in o:
                 o["qd"][k] = z[:, n : 2 * n]
             if "y_r" in o:
-                o["y_r"][k] = self.batch.output_yr(f, z, yr0s[f])
+                o["y_r"][k] = yr(f)
 
     def result(self, sched: Schedule) -> tuple[tuple[dict[str, FloatArray], ...], tuple[Any, ...]]:
         inv = self.batch.unsort()
@@ -175,24 +189,6 @@ class _AdamsLevel:
         self.yr0 = R[::3] @ D_r.T  # D_r r at the level's points
         self.start = lv.start
 
-    def ring(self, p: int) -> list[FloatArray]:
-        """``M[r]``: ``[z | g slots] @ M[i % p]`` is one step from point ``i``.
-
-        The history of ``g`` lives in ``p`` slots beside the state, ``g`` at point ``j`` in slot
-        ``j % p``; ``M[r]`` routes each slot to its Adams weight, so a step is one product.
-        """
-        N = self.ET.shape[0]
-        n = self.W.shape[0] // p
-        out = []
-        for r in range(p):
-            M = np.zeros((N + p * n, N))
-            M[:N] = self.ET
-            for k in range(p):
-                slot = (r - k) % p
-                M[N + slot * n : N + (slot + 1) * n] = self.W[k * n : (k + 1) * n]
-            out.append(M)
-        return out
-
 
 class _Run:
     """State of one chunk's integration: the batch, its families' states and the recorder."""
@@ -211,13 +207,20 @@ class _Run:
         self.lin = [linear_part(c, l0, l1) for c in batch.comps]
 
     def point(
-        self, zs: list[FloatArray], lv: Level, i: int, yr0s: list[FloatArray]
+        self, zs: list[FloatArray], lv: Level, i: int, yr: Callable[[int], FloatArray]
     ) -> list[NDArray[np.bool_]]:
-        """Divergence check and output of the new point ``i`` of level ``lv``; dead rows."""
+        """Divergence check and output of the new point ``i`` of level ``lv``; dead rows.
+
+        ``yr(f)`` is family ``f``'s ``y_r`` at the point.
+        """
         dead = self.rec.check(zs, i * lv.h, self.z0s)
         if i % lv.out_every == 0:
-            self.rec.record(zs, i // lv.out_every, yr0s)
+            self.rec.record(zs, i // lv.out_every, yr)
         return dead
+
+    def yr_of(self, zs: list[FloatArray], yr0s: list[FloatArray]) -> Callable[[int], FloatArray]:
+        """``yr(f)`` of :meth:`point` for full states ``zs`` and ``D_r r`` values ``yr0s``."""
+        return lambda f: self.batch.output_yr(f, zs[f], yr0s[f])
 
 
 def _zero_dead(gs: list[FloatArray], dead: list[NDArray[np.bool_]]) -> list[FloatArray]:
@@ -234,7 +237,7 @@ def _collocation(
     batch, p = run.batch, run.sched.order
     lv = run.sched.levels[0]
     yr = [[m.yr0[i] for m in mats] for i in range(p)]
-    run.point(zs, lv, 0, yr[0])
+    run.point(zs, lv, 0, run.yr_of(zs, yr[0]))
     g0 = batch.g(zs, yr[0])
     gs = [g0] * p
     pts = [zs] * p
@@ -250,53 +253,167 @@ def _collocation(
             )
         gs = [g0] + [batch.g(pts[m], yr[m]) for m in range(1, p)]
     for m in range(1, p):
-        dead = run.point(pts[m], lv, m, yr[m])
+        dead = run.point(pts[m], lv, m, run.yr_of(pts[m], yr[m]))
         _zero_dead(gs[m], dead)
     return pts[-1], deque(gs, maxlen=2 * p - 1)
 
 
-class _Stepper:
-    """One family's steps on one level: ``[z | g slots] @ M[i % p] + F_i``.
+class _Family:
+    """One family's exponential Adams steps on one level, fused with its Pinocchio inputs.
+
+    Each row is ``X = [s | g slots | 1]``: ``s`` the row's own state, ``g`` at point ``j`` in
+    slot ``j % p``. One product ``X @ M[i % p]`` (written to ``out``) gives the new point's
+    ``[q | qd | v]`` (what Pinocchio reads: ``v`` including ``lambda0 D_r r``) beside the new
+    ``s``; ``M[r]`` routes each slot to its Adams weight and its last row is the step's constant
+    part (the reference's response; a table built once per level).
 
     A compensator that does not read ``q`` (``B_q = 0``, the prefilter) has the same states at
     every vertex (they start at zero and see ``r`` only; ``exp(hL)`` and the Adams weights have
-    exact zeros from ``q, qd, g`` to them): they advance once, ``x_k exp(h A)^T + F``, and are
-    copied to every row, and the products give only ``q, qd``.
+    exact zeros from ``q, qd, g`` to them): they advance once per level, ``x exp(hA)^T + F``,
+    and enter every row's product through the constant row; ``s`` is ``q, qd`` only.
     """
 
-    def __init__(self, a: _AdamsLevel, p: int, n2: int, xk: FloatArray | None) -> None:
-        self.p, self.n2, self.start = p, n2, a.start
-        self.rings = a.ring(p)
-        self.F = a.F
-        self.xk = xk
+    def __init__(
+        self,
+        a: _AdamsLevel,
+        it: FloatArray,
+        lam0: FloatArray,
+        p: int,
+        xk: FloatArray | None,
+        first: int,
+        out: FloatArray,
+    ) -> None:
+        N, n = a.ET.shape[0], it.shape[1] // 3
+        n2, S, k0 = 2 * n, a.F.shape[0], first - a.start
+        self.Ns = Ns = N if xk is None else n2
+        self.n, self.p, self.start, self.first, self.out = n, p, a.start, first, out
+        Fs = np.array(a.F[:, :Ns])
+        yv = np.zeros((S, 3 * n))
+        yv[:, n2:] = lam0 * a.yr0[1:]  # lambda0 D_r r at the step's new point
+        self.xs: FloatArray | None = None  # the shared compensator states at first .. end
         if xk is not None:
-            self.rings = [np.ascontiguousarray(M[:, :n2]) for M in self.rings]
-            self.Fq = np.ascontiguousarray(a.F[:, :n2])
-            self.Fk = np.ascontiguousarray(a.F[:, n2:])
-            self.EkT = np.ascontiguousarray(a.ET[n2:, n2:])
-        self.buf: FloatArray | None = None  # the product, before F is added
+            EkT = a.ET[n2:, n2:]
+            xs = np.empty((S - k0 + 1, N - n2))
+            xs[0] = xk
+            for j in range(S - k0):
+                xs[j + 1] = xs[j] @ EkT + a.F[k0 + j, n2:]
+            Fs[k0:] += xs[:-1] @ a.ET[n2:, :n2]
+            yv[k0:] += xs[1:] @ it[n2:]
+            self.xs = xs
+        self.it, self.yv = it[:Ns], yv
+        self.C = np.hstack([Fs @ self.it + yv, Fs])  # the constant row of every step
+        self.M = []
+        for r in range(p):
+            Ms = np.zeros((Ns + p * n + 1, Ns))
+            Ms[:Ns] = a.ET[:Ns, :Ns]
+            for k in range(p):
+                slot = (r - k) % p
+                Ms[Ns + slot * n : Ns + (slot + 1) * n] = a.W[k * n : (k + 1) * n, :Ns]
+            self.M.append(np.hstack([Ms @ self.it, Ms]))
+        self.X = np.empty((out.shape[0], Ns + p * n + 1))
+        self.X[:, -1] = 1.0
+        self.s = self.X[:, :Ns]
+        self.slots = self.X[:, Ns:-1]
 
-    @staticmethod
-    def shared_start(a: _AdamsLevel, z0: FloatArray, n2: int, points: int) -> FloatArray:
-        """The shared compensator states at point ``points`` of the finest level."""
-        xk = z0[n2:]
-        for m in range(points):
-            xk = xk @ a.ET[n2:, n2:] + a.F[m, n2:]
-        return xk
+    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
+        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
+        self.s[:] = z[:, : self.Ns]
+        for k in range(self.p):
+            self.slot((self.first - k) % self.p)[:] = gs[k]
 
-    def advance(self, Xf: FloatArray, i: int, N: int) -> None:
-        """Step ``i -> i + 1`` of ``Xf = [z | g slots]`` in place (``N`` state columns)."""
-        M, k = self.rings[i % self.p], i - self.start
-        if self.buf is None:
-            self.buf = np.empty((Xf.shape[0], M.shape[1]))
-        np.matmul(Xf, M, out=self.buf)
-        if self.xk is None:
-            np.add(self.buf, self.F[k], out=Xf[:, :N])
-            return
-        xk = self.xk @ self.EkT + self.Fk[k]
-        np.add(self.buf, self.Fq[k], out=Xf[:, : self.n2])
-        Xf[:, self.n2 : N] = xk
-        self.xk = xk
+    def slot(self, j: int) -> FloatArray:
+        return self.slots[:, j * self.n : (j + 1) * self.n]
+
+    def step(self, i: int) -> None:
+        """Point ``i -> i + 1``: the new state in place, ``[q | qd | v]`` in ``out``."""
+        M = self.M[i % self.p]
+        M[-1] = self.C[i - self.start]
+        np.matmul(self.X, M, out=self.out)
+        self.s[:] = self.out[:, 3 * self.n :]
+
+    def refresh(self, i: int) -> None:
+        """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
+        np.matmul(self.s, self.it, out=self.out[:, : 3 * self.n])
+        self.out[:, : 3 * self.n] += self.yv[i - self.start]
+
+    def output_yr(self, i: int, CzT: FloatArray, yr0: FloatArray) -> FloatArray:
+        """``y_r = Cz z + D_r r`` at point ``i`` (``yr0 = D_r r``)."""
+        out: FloatArray = self.s @ CzT[: self.Ns] + yr0
+        if self.xs is not None:
+            out += self.xs[i - self.first] @ CzT[self.Ns :]
+        return out
+
+    def shared_end(self) -> FloatArray | None:
+        return None if self.xs is None else self.xs[-1]
+
+
+def _shared_start(a: _AdamsLevel, z0: FloatArray, n2: int, points: int) -> FloatArray:
+    """The shared compensator states at point ``points`` of the finest level."""
+    xk = z0[n2:]
+    for m in range(points):
+        xk = xk @ a.ET[n2:, n2:] + a.F[m, n2:]
+    return xk
+
+
+def _level_steps(
+    run: _Run,
+    mats: list[_AdamsLevel],
+    lv: Level,
+    first: int,
+    zs: list[FloatArray],
+    hist: deque[list[FloatArray]],
+    xks: list[FloatArray | None],
+    tick: Callable[[int], None],
+) -> tuple[list[FloatArray], deque[list[FloatArray]], list[FloatArray | None]]:
+    """Points ``first + 1 .. lv.end`` of every family; the states, ``g`` history and shared
+    compensator states at the level's end (what the next level starts from)."""
+    batch, p, n = run.batch, run.sched.order, run.batch.n
+    V, n3 = batch.V, 3 * n
+    widths = [2 * n if xk is not None else a.ET.shape[0] for a, xk in zip(mats, xks, strict=True)]
+    Y = np.empty((len(mats) * V, n3 + max(widths)))
+    lam0 = batch.gains.lambda0
+    fams = [
+        _Family(a, it, lam0, p, xk, first, Y[f * V : (f + 1) * V, : n3 + w])
+        for f, (a, it, xk, w) in enumerate(zip(mats, batch.inputT, xks, widths, strict=True))
+    ]
+    for f, fam in enumerate(fams):
+        fam.load(zs[f], [h[f] for h in reversed(hist)])
+    states = [fam.s for fam in fams]
+    shown = [fam.out for fam in fams]  # q, qd first: what the recorder reads
+    z0s = [z0[: fam.Ns] for z0, fam in zip(run.z0s, fams, strict=True)]
+    tail = deque(hist, maxlen=2 * p - 1)  # g at the last points: the next level's history
+    keep = lv.end - (2 * p - 2)
+    final = lv is run.sched.levels[-1]
+    for i in range(first, lv.end):
+        for fam in fams:
+            fam.step(i)
+        k = i + 1 - lv.start
+
+        def yr(f: int, i: int = i, k: int = k) -> FloatArray:
+            return fams[f].output_yr(i + 1, batch.CzT[f], mats[f].yr0[k])
+
+        dead = run.rec.check(states, (i + 1) * lv.h, z0s, Y[:, :n3])
+        if (i + 1) % lv.out_every == 0:
+            run.rec.record(shown, (i + 1) // lv.out_every, yr)
+        if not (final and i + 1 == lv.end):
+            if run.rec.any_dead:
+                for fam, d in zip(fams, dead, strict=True):
+                    if d.any():
+                        fam.refresh(i)
+            gT = batch.evaluate(Y[:, :n3])
+            j = (i + 1) % p
+            for fam, cols in zip(fams, batch.cols_out, strict=True):
+                np.take(gT.T, cols, axis=0, out=fam.slot(j))
+            if run.rec.any_dead:
+                for fam, d in zip(fams, dead, strict=True):
+                    fam.slots[d] = 0.0
+            if i + 1 >= keep:
+                tail.append([fam.slot(j).copy() for fam in fams])
+        tick(1)
+    if run.rec.any_dead:
+        for g in tail:
+            _zero_dead(g, run.rec.dead)
+    return [s.copy() for s in states], tail, [fam.shared_end() for fam in fams]
 
 
 def _adams(run: _Run, tick: Callable[[int], None]) -> None:
@@ -317,46 +434,12 @@ def _adams(run: _Run, tick: Callable[[int], None]) -> None:
             zs, hist = _collocation(run, mats, zs)
             first = p - 1
             xks = [
-                _Stepper.shared_start(a, z0, 2 * n, p - 1) if sh else None
+                _shared_start(a, z0, 2 * n, p - 1) if sh else None
                 for a, z0, sh in zip(mats, run.z0s, shared, strict=True)
             ]
         else:  # every other point of the finer level: its step doubled
             hist = deque(list(hist)[::-2][:p][::-1], maxlen=2 * p - 1)
-        steppers = [_Stepper(a, p, 2 * n, xk) for a, xk in zip(mats, xks, strict=True)]
-        X = []  # per family [z | g slots], g at point j in slot j % p
-        for f, z in enumerate(zs):
-            N = z.shape[1]
-            Xf = np.empty((batch.V, N + p * n))
-            Xf[:, :N] = z
-            for k in range(p):
-                slot = (first - k) % p
-                Xf[:, N + slot * n : N + (slot + 1) * n] = hist[-1 - k][f]
-            X.append(Xf)
-        sizes = [z.shape[1] for z in zs]
-        zs = [Xf[:, :N] for Xf, N in zip(X, sizes, strict=True)]  # views, advanced in place
-        yr0 = np.stack([a.yr0 for a in mats], axis=1)  # (points, families, n)
-        final = lv is sched.levels[-1]
-        for i in range(first, lv.end):
-            for Xf, N, st in zip(X, sizes, steppers, strict=True):
-                st.advance(Xf, i, N)
-            yr0s = yr0[i + 1 - lv.start]
-            dead = run.point(zs, lv, i + 1, yr0s)
-            if run.rec.any_dead:
-                for g in hist:
-                    _zero_dead(g, dead)
-                for Xf, N, d in zip(X, sizes, dead, strict=True):
-                    Xf[d, N:] = 0.0
-            if not (final and i + 1 == lv.end):
-                g = batch.g(zs, yr0s)
-                if run.rec.any_dead:
-                    _zero_dead(g, dead)
-                hist.append(g)
-                slot = (i + 1) % p
-                for Xf, N, gf in zip(X, sizes, g, strict=True):
-                    Xf[:, N + slot * n : N + (slot + 1) * n] = gf
-            tick(1)
-        xks = [st.xk for st in steppers]
-        zs = [np.ascontiguousarray(z) for z in zs]
+        zs, hist, xks = _level_steps(run, mats, lv, first, zs, hist, xks, tick)
 
 
 class _RungeKutta:
@@ -396,7 +479,7 @@ def _runge_kutta(run: _Run, tick: Callable[[int], None]) -> None:
     ]
     n = batch.n
     zs = [np.tile(z0, (batch.V, 1)) for z0 in run.z0s]
-    run.point(zs, lv, 0, [m.yr0[0] for m in mats])
+    run.point(zs, lv, 0, run.yr_of(zs, [m.yr0[0] for m in mats]))
 
     def g(states: list[FloatArray], k: int) -> list[FloatArray]:
         return batch.g(states, [m.yr0[k] for m in mats])
@@ -435,7 +518,7 @@ def _runge_kutta(run: _Run, tick: Callable[[int], None]) -> None:
                 z @ m.ET + np.hstack([u, x + y, w]) @ m.FPT + m.Fstep[j]
                 for z, u, x, y, w, m in zip(zs, gu, ga, gb, gc, mats, strict=True)
             ]
-        run.point(zs, lv, j + 1, [m.yr0[k + 2] for m in mats])
+        run.point(zs, lv, j + 1, run.yr_of(zs, [m.yr0[k + 2] for m in mats]))
         tick(1)
 
 
