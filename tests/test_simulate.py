@@ -407,28 +407,20 @@ def test_step_check_on_the_main_run_equals_the_check_on_its_own(sr60, box, three
 def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
     # the prefilter's states see r only: advanced once for all rows, they must be what the
     # full product of every row gives (and q, qd and Pinocchio's [q | qd | v] too)
-    from scara_robust.model.ctc import TrackingGains
-    from scara_robust.sim.exponential import linear_part, output_matrix
-    from scara_robust.sim.integrator import _AdamsLevel, _Family
-    from scara_robust.sim.schedule import build_schedule
+    from scara_robust.sim.exponential import output_matrix
+    from scara_robust.sim.steps import DenseSteps
 
     comp = simulate.coerce_compensator(_K("prefilter", fast_pole=200.0), 4, "prefilter")
     assert comp.order > 0 and not np.any(comp.B_q)
-    g = TrackingGains.uniform(4)
-    L, Bf = linear_part(comp, g.lambda0, g.lambda1)
-    sched = build_schedule(1.0, 0.02, 0.02, 2, simulate.IntegratorSettings(), None, 4)
-    lv, p, N = sched.levels[-1], 6, L.shape[0]
-    a = _AdamsLevel(L, Bf, comp.D_r, lv, p)
-    Cz, Iq, Iqd = output_matrix(comp), np.eye(4, N), np.eye(4, N, 4)
-    l0, l1 = g.lambda0[:, None], g.lambda1[:, None]
-    it = np.ascontiguousarray(np.vstack([Iq, Iqd, l0 * (Cz - Iq) - l1 * Iqd]).T)
+    a, L, it, g, lv = _level_of(comp)
+    p, N = 6, L.shape[0]
     rng = np.random.default_rng(3)
     z = rng.normal(size=(32, N))
     z[:, 8:] = rng.normal(size=N - 8)  # the same compensator states in every row
     gs = [rng.normal(size=(32, 4)) for _ in range(p)]
     first = lv.start + 2
-    full = _Family(a, it, g.lambda0, p, None, first, np.empty((32, 12 + N)))
-    shared = _Family(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12 + 8)))
+    full = DenseSteps(a, it, g.lambda0, p, None, first, np.empty((32, 12 + N)))
+    shared = DenseSteps(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12 + 8)))
     full.load(z, gs)
     shared.load(z, gs)
     for i in range(first, first + 7):
@@ -439,6 +431,7 @@ def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
     np.testing.assert_allclose(shared.xs[7], full.s[0, 8:], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(shared.out[:, :12], full.out[:, :12], rtol=1e-12, atol=1e-12)
     # [q | qd | v] of the product is the new state's, v = lambda0 (y_r - q) - lambda1 qd
+    Cz = output_matrix(comp)
     yr = full.output_yr(first + 7, np.ascontiguousarray(Cz.T), np.zeros(4))
     yr0 = comp.D_r @ lv.R[3 * (first + 7 - lv.start)]
     v = g.lambda0 * (yr + yr0 - full.s[:, :4]) - g.lambda1 * full.s[:, 4:8]
@@ -850,3 +843,81 @@ def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
     # the streak, not the first slow call, decides
     first_slow = 8 + 8  # warm-up, then the probe's 8 alternating calls
     assert picks[first_slow : first_slow + 3] == [2, 2, 2] and picks[first_slow + 3] == 1
+
+
+def _level_of(comp, p=6):
+    from scara_robust.model.ctc import TrackingGains
+    from scara_robust.sim.exponential import linear_part, output_matrix
+    from scara_robust.sim.schedule import build_schedule
+    from scara_robust.sim.steps import AdamsLevel
+
+    g = TrackingGains.uniform(4)
+    L, Bf = linear_part(comp, g.lambda0, g.lambda1)
+    sched = build_schedule(1.0, 0.02, 0.02, 2, simulate.IntegratorSettings(), None, 4)
+    lv, N = sched.levels[-1], L.shape[0]
+    Cz, Iq, Iqd = output_matrix(comp), np.eye(4, N), np.eye(4, N, 4)
+    l0, l1 = g.lambda0[:, None], g.lambda1[:, None]
+    it = np.ascontiguousarray(np.vstack([Iq, Iqd, l0 * (Cz - Iq) - l1 * Iqd]).T)
+    return AdamsLevel(L, Bf, comp.D_r, lv, p), L, it, g, lv
+
+
+def test_per_joint_blocks_step_as_the_dense_product():
+    # a per-joint compensator: one block per joint; the stacked per-joint product must give
+    # what the dense product gives, state and Pinocchio's [q | qd | v] alike
+    from scara_robust.sim.steps import BlockSteps, DenseSteps, joint_blocks
+
+    comp = simulate.coerce_compensator(_K("two-dof"), 4, "two-dof")
+    a, L, it, g, lv = _level_of(comp)
+    blocks = joint_blocks(L, 4)
+    assert blocks is not None and [list(b[:2]) for b in blocks] == [[j, 4 + j] for j in range(4)]
+    assert sorted(np.concatenate(blocks)) == list(range(L.shape[0]))
+    assert BlockSteps.fits(a, blocks)
+    rng = np.random.default_rng(5)
+    N = L.shape[0]
+    z, gs = rng.normal(size=(32, N)), [rng.normal(size=(32, 4)) for _ in range(6)]
+    first = lv.start + 3
+    dense = DenseSteps(a, it, g.lambda0, 6, None, first, np.empty((32, 12 + N)))
+    block = BlockSteps(a, it, g.lambda0, 6, blocks, first, np.empty((32, 12)))
+    dense.load(z, gs)
+    block.load(z, gs)
+    for i in range(first, first + 9):
+        dense.step(i)
+        block.step(i)
+        np.testing.assert_allclose(block.out, dense.out[:, :12], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(block.standard(), dense.standard(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(block.slot(2), dense.slot(2))
+    block.put_standard(z)  # the round trip through the block layout is exact
+    assert np.array_equal(block.standard(), z)
+    # a coupling between joints 1 and 2 merges their blocks: no per-joint split
+    coupled = dataclasses.replace(comp, A=comp.A.copy())
+    coupled.A[0, -1] = 1e-3
+    assert joint_blocks(_level_of(coupled)[1], 4) is None
+    # and an exp(hL) that is not exactly block diagonal is refused
+    a.ET[0, -1] = 1e-300
+    assert not BlockSteps.fits(a, blocks)
+
+
+def test_simulation_by_blocks_matches_solve_ivp_and_the_dense_run(
+    sr60, box, three_vertices, monkeypatch
+):
+    from scara_robust.sim import steps
+
+    K = _K("two-dof", fast_pole=50.0)
+    dense = simulate_grid(sr60, box, three_vertices, K=K)
+    built = []
+    monkeypatch.setattr(steps, "BLOCK_SAVING", 0)  # the example is too small to pay otherwise
+    monkeypatch.setattr(steps.BlockSteps, "load", _spy(steps.BlockSteps.load, built))
+    blocked = simulate_grid(sr60, box, three_vertices, K=K)
+    assert len(built) >= 2  # the start-up levels and the main level ran by blocks
+    np.testing.assert_allclose(blocked.q, dense.q, rtol=0, atol=1e-12)
+    q_ref, _ = simulate_reference(sr60, box, three_vertices, blocked.t, K=K, rtol=1e-10)
+    assert np.abs(blocked.q - q_ref).max() < 1e-6
+
+
+def _spy(fn, calls):
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        calls.append(args)
+        return fn(*args, **kwargs)
+
+    return wrapped

@@ -27,8 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .batch import ClosedLoopBatch
-from .exponential import linear_part, phi_functions, phi_times, quadrature_weights
+from .exponential import linear_part, phi_functions
 from .schedule import Level, Schedule
+from .steps import AdamsLevel, joint_blocks, steps_for
 
 __all__ = ["ChunkOutput", "integrate"]
 
@@ -65,27 +66,22 @@ class _Recorder:
         self.dead = [~a for a in self.alive]
         self.any_dead = False  # a row has died (then dead rows are reset at every point)
 
-    def check(
-        self,
-        zs: list[FloatArray],
-        t: float,
-        z0s: list[FloatArray],
-        whole: FloatArray | None = None,
-    ) -> list[NDArray[Any]]:
+    def whole_ok(self, Y: FloatArray) -> bool:
+        """Whether every row of ``Y = [q | qd | v]`` (all families, as the fused products give
+        them) has ``q, qd`` within the bound and ``v`` finite: then no row needs a look (a
+        compensator state that is not finite makes ``v`` NaN: the product multiplies it, even
+        by zero)."""
+        n2, b = 2 * self.n, self.bound
+        x = Y[:, :n2]  # NaN fails both comparisons
+        return bool(x.max() <= b and x.min() >= -b and isfinite(Y[:, n2:].sum()))
+
+    def check(self, zs: list[FloatArray], t: float, z0s: list[FloatArray]) -> list[NDArray[Any]]:
         """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``.
 
         A whole-array test first (the largest and smallest of ``q, qd``, the sum of the
-        compensator states); rows are only looked at when it fails. ``whole``, the
-        ``[q | qd | v]`` of every row of every family as the fused products give them, makes
-        that test one for all families: ``q, qd`` within the bound and ``v`` finite (a
-        compensator state that is not finite makes ``v`` NaN: the product multiplies it, even
-        by zero).
+        compensator states); rows are only looked at when it fails.
         """
         n2, b = 2 * self.n, self.bound
-        if whole is not None:
-            x = whole[:, :n2]
-            if x.max() <= b and x.min() >= -b and isfinite(whole[:, n2:].sum()):
-                return self.dead
         for f, z in enumerate(zs):
             x = z[:, :n2]  # NaN fails both comparisons
             if x.max() <= b and x.min() >= -b and (z.shape[1] == n2 or isfinite(z[:, n2:].sum())):
@@ -128,68 +124,6 @@ class _Recorder:
         return tuple(sig), tuple(d[inv] for d in self.div_at)
 
 
-def _stack(weights: Sequence[FloatArray], n: int) -> FloatArray:
-    """``[W_0[:, :n], W_1[:, :n], ...]^T`` so that ``hstack(g_i) @ it = sum_i W_i P g_i``."""
-    return np.ascontiguousarray(np.hstack([w[:, :n] for w in weights]).T)
-
-
-@dataclass(frozen=True, eq=False)
-class _StepWeights:
-    """What a step of length ``h`` needs, whatever the level's span and reference."""
-
-    ET: FloatArray  # exp(hL)^T
-    Wr: tuple[FloatArray, ...]  # the reference's quadrature weights at thirds of the step
-    W: FloatArray  # Adams weights, stacked (see _stack)
-    W_start: tuple[FloatArray, ...]  # the start-up collocation block's weights
-
-
-#: Step weights by ``(L, B_f, h, p)``: the step check's runs and the main run share their steps
-#: (a halved schedule's levels are the finer levels of the unhalved one).
-_WEIGHTS: dict[tuple[bytes, bytes, float, int], _StepWeights] = {}
-_WEIGHTS_KEPT = 64
-
-
-def _step_weights(L: FloatArray, Bf: FloatArray, h: float, p: int) -> _StepWeights:
-    key = (L.tobytes() + repr(L.shape).encode(), Bf.tobytes(), h, p)
-    hit = _WEIGHTS.get(key)
-    if hit is not None:
-        return hit
-    n = Bf.shape[1]
-    N = L.shape[0]
-    Pq = np.zeros((N, n))
-    Pq[n : 2 * n] = np.eye(n)
-    phis = phi_times(h * L, np.hstack([Pq, Bf]), max(p, 4))
-    out = _StepWeights(
-        ET=np.ascontiguousarray(phis[0].T),
-        Wr=tuple(w[:, n:].T for w in quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])),
-        W=_stack(quadrature_weights(phis, h, [-i for i in range(p)]), n),
-        W_start=tuple(
-            _stack(quadrature_weights(phis, h, [i - m for i in range(p)]), n) for m in range(p - 1)
-        ),
-    )
-    if len(_WEIGHTS) >= _WEIGHTS_KEPT:
-        _WEIGHTS.pop(next(iter(_WEIGHTS)))
-    _WEIGHTS[key] = out
-    return out
-
-
-class _AdamsLevel:
-    """Matrices of the exponential Adams method for one family on one level."""
-
-    def __init__(self, L: FloatArray, Bf: FloatArray, D_r: FloatArray, lv: Level, p: int) -> None:
-        w = _step_weights(L, Bf, lv.h, p)
-        R = lv.R
-        S = (R.shape[0] - 1) // 3
-        self.F: FloatArray = R[0 : 3 * S : 3] @ w.Wr[0]
-        for i in range(1, 4):
-            self.F += R[i : i + 3 * S : 3] @ w.Wr[i]
-        self.ET = w.ET
-        self.W = w.W
-        self.W_start = list(w.W_start)
-        self.yr0 = R[::3] @ D_r.T  # D_r r at the level's points
-        self.start = lv.start
-
-
 class _Run:
     """State of one chunk's integration: the batch, its families' states and the recorder."""
 
@@ -205,6 +139,7 @@ class _Run:
             self.z0s.append(z0)
         l0, l1 = batch.gains.lambda0, batch.gains.lambda1
         self.lin = [linear_part(c, l0, l1) for c in batch.comps]
+        self.blocks = [joint_blocks(L, n) for L, _ in self.lin]
 
     def point(
         self, zs: list[FloatArray], lv: Level, i: int, yr: Callable[[int], FloatArray]
@@ -231,7 +166,7 @@ def _zero_dead(gs: list[FloatArray], dead: list[NDArray[np.bool_]]) -> list[Floa
 
 
 def _collocation(
-    run: _Run, mats: list[_AdamsLevel], zs: list[FloatArray]
+    run: _Run, mats: list[AdamsLevel], zs: list[FloatArray]
 ) -> tuple[list[FloatArray], deque[list[FloatArray]]]:
     """Points ``0 .. p-1`` of the finest level by exponential collocation (fixed-point)."""
     batch, p = run.batch, run.sched.order
@@ -258,96 +193,7 @@ def _collocation(
     return pts[-1], deque(gs, maxlen=2 * p - 1)
 
 
-class _Family:
-    """One family's exponential Adams steps on one level, fused with its Pinocchio inputs.
-
-    Each row is ``X = [s | g slots | 1]``: ``s`` the row's own state, ``g`` at point ``j`` in
-    slot ``j % p``. One product ``X @ M[i % p]`` (written to ``out``) gives the new point's
-    ``[q | qd | v]`` (what Pinocchio reads: ``v`` including ``lambda0 D_r r``) beside the new
-    ``s``; ``M[r]`` routes each slot to its Adams weight and its last row is the step's constant
-    part (the reference's response; a table built once per level).
-
-    A compensator that does not read ``q`` (``B_q = 0``, the prefilter) has the same states at
-    every vertex (they start at zero and see ``r`` only; ``exp(hL)`` and the Adams weights have
-    exact zeros from ``q, qd, g`` to them): they advance once per level, ``x exp(hA)^T + F``,
-    and enter every row's product through the constant row; ``s`` is ``q, qd`` only.
-    """
-
-    def __init__(
-        self,
-        a: _AdamsLevel,
-        it: FloatArray,
-        lam0: FloatArray,
-        p: int,
-        xk: FloatArray | None,
-        first: int,
-        out: FloatArray,
-    ) -> None:
-        N, n = a.ET.shape[0], it.shape[1] // 3
-        n2, S, k0 = 2 * n, a.F.shape[0], first - a.start
-        self.Ns = Ns = N if xk is None else n2
-        self.n, self.p, self.start, self.first, self.out = n, p, a.start, first, out
-        Fs = np.array(a.F[:, :Ns])
-        yv = np.zeros((S, 3 * n))
-        yv[:, n2:] = lam0 * a.yr0[1:]  # lambda0 D_r r at the step's new point
-        self.xs: FloatArray | None = None  # the shared compensator states at first .. end
-        if xk is not None:
-            EkT = a.ET[n2:, n2:]
-            xs = np.empty((S - k0 + 1, N - n2))
-            xs[0] = xk
-            for j in range(S - k0):
-                xs[j + 1] = xs[j] @ EkT + a.F[k0 + j, n2:]
-            Fs[k0:] += xs[:-1] @ a.ET[n2:, :n2]
-            yv[k0:] += xs[1:] @ it[n2:]
-            self.xs = xs
-        self.it, self.yv = it[:Ns], yv
-        self.C = np.hstack([Fs @ self.it + yv, Fs])  # the constant row of every step
-        self.M = []
-        for r in range(p):
-            Ms = np.zeros((Ns + p * n + 1, Ns))
-            Ms[:Ns] = a.ET[:Ns, :Ns]
-            for k in range(p):
-                slot = (r - k) % p
-                Ms[Ns + slot * n : Ns + (slot + 1) * n] = a.W[k * n : (k + 1) * n, :Ns]
-            self.M.append(np.hstack([Ms @ self.it, Ms]))
-        self.X = np.empty((out.shape[0], Ns + p * n + 1))
-        self.X[:, -1] = 1.0
-        self.s = self.X[:, :Ns]
-        self.slots = self.X[:, Ns:-1]
-
-    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
-        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
-        self.s[:] = z[:, : self.Ns]
-        for k in range(self.p):
-            self.slot((self.first - k) % self.p)[:] = gs[k]
-
-    def slot(self, j: int) -> FloatArray:
-        return self.slots[:, j * self.n : (j + 1) * self.n]
-
-    def step(self, i: int) -> None:
-        """Point ``i -> i + 1``: the new state in place, ``[q | qd | v]`` in ``out``."""
-        M = self.M[i % self.p]
-        M[-1] = self.C[i - self.start]
-        np.matmul(self.X, M, out=self.out)
-        self.s[:] = self.out[:, 3 * self.n :]
-
-    def refresh(self, i: int) -> None:
-        """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
-        np.matmul(self.s, self.it, out=self.out[:, : 3 * self.n])
-        self.out[:, : 3 * self.n] += self.yv[i - self.start]
-
-    def output_yr(self, i: int, CzT: FloatArray, yr0: FloatArray) -> FloatArray:
-        """``y_r = Cz z + D_r r`` at point ``i`` (``yr0 = D_r r``)."""
-        out: FloatArray = self.s @ CzT[: self.Ns] + yr0
-        if self.xs is not None:
-            out += self.xs[i - self.first] @ CzT[self.Ns :]
-        return out
-
-    def shared_end(self) -> FloatArray | None:
-        return None if self.xs is None else self.xs[-1]
-
-
-def _shared_start(a: _AdamsLevel, z0: FloatArray, n2: int, points: int) -> FloatArray:
+def _shared_start(a: AdamsLevel, z0: FloatArray, n2: int, points: int) -> FloatArray:
     """The shared compensator states at point ``points`` of the finest level."""
     xk = z0[n2:]
     for m in range(points):
@@ -357,7 +203,7 @@ def _shared_start(a: _AdamsLevel, z0: FloatArray, n2: int, points: int) -> Float
 
 def _level_steps(
     run: _Run,
-    mats: list[_AdamsLevel],
+    mats: list[AdamsLevel],
     lv: Level,
     first: int,
     zs: list[FloatArray],
@@ -369,21 +215,22 @@ def _level_steps(
     compensator states at the level's end (what the next level starts from)."""
     batch, p, n = run.batch, run.sched.order, run.batch.n
     V, n3 = batch.V, 3 * n
-    widths = [2 * n if xk is not None else a.ET.shape[0] for a, xk in zip(mats, xks, strict=True)]
-    Y = np.empty((len(mats) * V, n3 + max(widths)))
+    Y = np.empty((len(mats) * V, n3 + max(a.ET.shape[0] for a in mats)))
     lam0 = batch.gains.lambda0
     fams = [
-        _Family(a, it, lam0, p, xk, first, Y[f * V : (f + 1) * V, : n3 + w])
-        for f, (a, it, xk, w) in enumerate(zip(mats, batch.inputT, xks, widths, strict=True))
+        steps_for(a, it, lam0, p, xk, blocks, first, Y[f * V : (f + 1) * V])
+        for f, (a, it, xk, blocks) in enumerate(
+            zip(mats, batch.inputT, xks, run.blocks, strict=True)
+        )
     ]
     for f, fam in enumerate(fams):
         fam.load(zs[f], [h[f] for h in reversed(hist)])
-    states = [fam.s for fam in fams]
-    shown = [fam.out for fam in fams]  # q, qd first: what the recorder reads
+    shown = [Y[f * V : (f + 1) * V] for f in range(len(fams))]  # [q | qd | v] first
     z0s = [z0[: fam.Ns] for z0, fam in zip(run.z0s, fams, strict=True)]
     tail = deque(hist, maxlen=2 * p - 1)  # g at the last points: the next level's history
     keep = lv.end - (2 * p - 2)
     final = lv is run.sched.levels[-1]
+    rec = run.rec
     for i in range(first, lv.end):
         for fam in fams:
             fam.step(i)
@@ -392,28 +239,34 @@ def _level_steps(
         def yr(f: int, i: int = i, k: int = k) -> FloatArray:
             return fams[f].output_yr(i + 1, batch.CzT[f], mats[f].yr0[k])
 
-        dead = run.rec.check(states, (i + 1) * lv.h, z0s, Y[:, :n3])
+        if rec.whole_ok(Y[:, :n3]):
+            dead = rec.dead
+        else:
+            zst = [fam.standard() for fam in fams]
+            dead = rec.check(zst, (i + 1) * lv.h, z0s)
+            for fam, z in zip(fams, zst, strict=True):
+                fam.put_standard(z)
         if (i + 1) % lv.out_every == 0:
-            run.rec.record(shown, (i + 1) // lv.out_every, yr)
+            rec.record(shown, (i + 1) // lv.out_every, yr)
         if not (final and i + 1 == lv.end):
-            if run.rec.any_dead:
+            if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
                     if d.any():
                         fam.refresh(i)
-            gT = batch.evaluate(Y[:, :n3])
+            gT = batch.evaluate(Y[:, :n3]).T
             j = (i + 1) % p
             for fam, cols in zip(fams, batch.cols_out, strict=True):
-                np.take(gT.T, cols, axis=0, out=fam.slot(j))
-            if run.rec.any_dead:
+                np.take(gT, cols, axis=0, out=fam.slot(j))
+            if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
                     fam.slots[d] = 0.0
             if i + 1 >= keep:
                 tail.append([fam.slot(j).copy() for fam in fams])
         tick(1)
-    if run.rec.any_dead:
+    if rec.any_dead:
         for g in tail:
-            _zero_dead(g, run.rec.dead)
-    return [s.copy() for s in states], tail, [fam.shared_end() for fam in fams]
+            _zero_dead(g, rec.dead)
+    return [fam.standard().copy() for fam in fams], tail, [fam.shared_end() for fam in fams]
 
 
 def _adams(run: _Run, tick: Callable[[int], None]) -> None:
@@ -426,8 +279,7 @@ def _adams(run: _Run, tick: Callable[[int], None]) -> None:
     xks: list[FloatArray | None] = [None] * len(zs)
     for li, lv in enumerate(sched.levels):
         mats = [
-            _AdamsLevel(L, Bf, c.D_r, lv, p)
-            for (L, Bf), c in zip(run.lin, batch.comps, strict=True)
+            AdamsLevel(L, Bf, c.D_r, lv, p) for (L, Bf), c in zip(run.lin, batch.comps, strict=True)
         ]
         first = lv.start
         if li == 0:

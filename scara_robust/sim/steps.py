@@ -1,0 +1,345 @@
+"""One level's matrices of the exponential Adams method, and each family's step on them.
+
+:class:`AdamsLevel` holds what a level's steps need (``exp(hL)``, the Adams weights of ``g``,
+the reference's exact response); :class:`DenseSteps` and :class:`BlockSteps` advance one
+family's rows, fused with what Pinocchio reads next. A family whose closed loop falls apart
+into one block per joint (a per-joint compensator, diagonal gains: the default design) is
+advanced block by block (:func:`joint_blocks`): the SR 60's two-degree-of-freedom compensator
+has four blocks of 15 states, a quarter of the dense product's multiplications.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .exponential import phi_times, quadrature_weights
+from .schedule import Level
+
+__all__ = ["AdamsLevel", "BlockSteps", "DenseSteps", "joint_blocks", "steps_for"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _stack(weights: Sequence[FloatArray], n: int) -> FloatArray:
+    """``[W_0[:, :n], W_1[:, :n], ...]^T`` so that ``hstack(g_i) @ it = sum_i W_i P g_i``."""
+    return np.ascontiguousarray(np.hstack([w[:, :n] for w in weights]).T)
+
+
+@dataclass(frozen=True, eq=False)
+class _StepWeights:
+    """What a step of length ``h`` needs, whatever the level's span and reference."""
+
+    ET: FloatArray  # exp(hL)^T
+    Wr: tuple[FloatArray, ...]  # the reference's quadrature weights at thirds of the step
+    W: FloatArray  # Adams weights, stacked (see _stack)
+    W_start: tuple[FloatArray, ...]  # the start-up collocation block's weights
+
+
+#: Step weights by ``(L, B_f, h, p)``: the step check's runs and the main run share their steps
+#: (a halved schedule's levels are the finer levels of the unhalved one).
+_WEIGHTS: dict[tuple[bytes, bytes, float, int], _StepWeights] = {}
+_WEIGHTS_KEPT = 64
+
+
+def _step_weights(L: FloatArray, Bf: FloatArray, h: float, p: int) -> _StepWeights:
+    key = (L.tobytes() + repr(L.shape).encode(), Bf.tobytes(), h, p)
+    hit = _WEIGHTS.get(key)
+    if hit is not None:
+        return hit
+    n = Bf.shape[1]
+    N = L.shape[0]
+    Pq = np.zeros((N, n))
+    Pq[n : 2 * n] = np.eye(n)
+    phis = phi_times(h * L, np.hstack([Pq, Bf]), max(p, 4))
+    out = _StepWeights(
+        ET=np.ascontiguousarray(phis[0].T),
+        Wr=tuple(w[:, n:].T for w in quadrature_weights(phis, h, [0, 1 / 3, 2 / 3, 1])),
+        W=_stack(quadrature_weights(phis, h, [-i for i in range(p)]), n),
+        W_start=tuple(
+            _stack(quadrature_weights(phis, h, [i - m for i in range(p)]), n) for m in range(p - 1)
+        ),
+    )
+    if len(_WEIGHTS) >= _WEIGHTS_KEPT:
+        _WEIGHTS.pop(next(iter(_WEIGHTS)))
+    _WEIGHTS[key] = out
+    return out
+
+
+class AdamsLevel:
+    """Matrices of the exponential Adams method for one family on one level."""
+
+    def __init__(self, L: FloatArray, Bf: FloatArray, D_r: FloatArray, lv: Level, p: int) -> None:
+        w = _step_weights(L, Bf, lv.h, p)
+        R = lv.R
+        S = (R.shape[0] - 1) // 3
+        self.F: FloatArray = R[0 : 3 * S : 3] @ w.Wr[0]
+        for i in range(1, 4):
+            self.F += R[i : i + 3 * S : 3] @ w.Wr[i]
+        self.ET = w.ET
+        self.W = w.W
+        self.W_start = list(w.W_start)
+        self.yr0 = R[::3] @ D_r.T  # D_r r at the level's points
+        self.start = lv.start
+
+
+class DenseSteps:
+    """One family's exponential Adams steps on one level, fused with its Pinocchio inputs.
+
+    Each row is ``X = [s | g slots | 1]``: ``s`` the row's own state, ``g`` at point ``j`` in
+    slot ``j % p``. One product ``X @ M[i % p]`` (written to ``out``) gives the new point's
+    ``[q | qd | v]`` (what Pinocchio reads: ``v`` including ``lambda0 D_r r``) beside the new
+    ``s``; ``M[r]`` routes each slot to its Adams weight and its last row is the step's constant
+    part (the reference's response; a table built once per level).
+
+    A compensator that does not read ``q`` (``B_q = 0``, the prefilter) has the same states at
+    every vertex (they start at zero and see ``r`` only; ``exp(hL)`` and the Adams weights have
+    exact zeros from ``q, qd, g`` to them): they advance once per level, ``x exp(hA)^T + F``,
+    and enter every row's product through the constant row; ``s`` is ``q, qd`` only.
+    """
+
+    def __init__(
+        self,
+        a: AdamsLevel,
+        it: FloatArray,
+        lam0: FloatArray,
+        p: int,
+        xk: FloatArray | None,
+        first: int,
+        out: FloatArray,
+    ) -> None:
+        N, n = a.ET.shape[0], it.shape[1] // 3
+        n2, S, k0 = 2 * n, a.F.shape[0], first - a.start
+        self.Ns = Ns = N if xk is None else n2
+        self.n, self.p, self.start, self.first, self.out = n, p, a.start, first, out
+        Fs = np.array(a.F[:, :Ns])
+        yv = np.zeros((S, 3 * n))
+        yv[:, n2:] = lam0 * a.yr0[1:]  # lambda0 D_r r at the step's new point
+        self.xs: FloatArray | None = None  # the shared compensator states at first .. end
+        if xk is not None:
+            EkT = a.ET[n2:, n2:]
+            xs = np.empty((S - k0 + 1, N - n2))
+            xs[0] = xk
+            for j in range(S - k0):
+                xs[j + 1] = xs[j] @ EkT + a.F[k0 + j, n2:]
+            Fs[k0:] += xs[:-1] @ a.ET[n2:, :n2]
+            yv[k0:] += xs[1:] @ it[n2:]
+            self.xs = xs
+        self.it, self.yv = it[:Ns], yv
+        self.C = np.hstack([Fs @ self.it + yv, Fs])  # the constant row of every step
+        self.M = []
+        for r in range(p):
+            Ms = np.zeros((Ns + p * n + 1, Ns))
+            Ms[:Ns] = a.ET[:Ns, :Ns]
+            for k in range(p):
+                slot = (r - k) % p
+                Ms[Ns + slot * n : Ns + (slot + 1) * n] = a.W[k * n : (k + 1) * n, :Ns]
+            self.M.append(np.hstack([Ms @ self.it, Ms]))
+        self.X = np.empty((out.shape[0], Ns + p * n + 1))
+        self.X[:, -1] = 1.0
+        self.s = self.X[:, :Ns]
+        self.slots = self.X[:, Ns:-1]
+
+    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
+        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
+        self.s[:] = z[:, : self.Ns]
+        for k in range(self.p):
+            self.slot((self.first - k) % self.p)[:] = gs[k]
+
+    def slot(self, j: int) -> FloatArray:
+        return self.slots[:, j * self.n : (j + 1) * self.n]
+
+    def step(self, i: int) -> None:
+        """Point ``i -> i + 1``: the new state in place, ``[q | qd | v]`` in ``out``."""
+        M = self.M[i % self.p]
+        M[-1] = self.C[i - self.start]
+        np.matmul(self.X, M, out=self.out)
+        self.s[:] = self.out[:, 3 * self.n :]
+
+    def refresh(self, i: int) -> None:
+        """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
+        np.matmul(self.s, self.it, out=self.out[:, : 3 * self.n])
+        self.out[:, : 3 * self.n] += self.yv[i - self.start]
+
+    def output_yr(self, i: int, CzT: FloatArray, yr0: FloatArray) -> FloatArray:
+        """``y_r = Cz z + D_r r`` at point ``i`` (``yr0 = D_r r``)."""
+        out: FloatArray = self.s @ CzT[: self.Ns] + yr0
+        if self.xs is not None:
+            out += self.xs[i - self.first] @ CzT[self.Ns :]
+        return out
+
+    def shared_end(self) -> FloatArray | None:
+        return None if self.xs is None else self.xs[-1]
+
+    def standard(self) -> FloatArray:
+        """The rows' states ``[q | qd | x_k]`` (a view: writing to it changes them)."""
+        return self.s
+
+    def put_standard(self, z: FloatArray) -> None:
+        """Set the rows' states from ``z`` as :meth:`standard` gives them."""
+        if z is not self.s:
+            self.s[:] = z[:, : self.Ns]
+
+
+def joint_blocks(L: FloatArray, n: int) -> list[NDArray[np.intp]] | None:
+    """The states of each joint's block of ``z' = L z + ...``, ``q_j, qd_j`` first, or ``None``.
+
+    The connected components of ``L``'s pattern (both directions); ``None`` unless there are
+    exactly ``n``, each holding one joint's ``q_j`` (and so its ``qd_j``, where ``g_j``
+    enters). A MIMO compensator, which couples the joints, gives one component.
+    """
+    count, label = connected_components(csr_matrix((L != 0) | (L.T != 0)), directed=False)
+    if count != n or sorted(label[:n]) != list(range(n)):
+        return None
+    blocks = []
+    for j in range(n):
+        rest = [int(i) for i in np.flatnonzero(label == label[j]) if i not in (j, n + j)]
+        if label[n + j] != label[j]:
+            return None
+        blocks.append(np.array([j, n + j, *rest], dtype=np.intp))
+    return blocks
+
+
+class BlockSteps:
+    """One family's steps block by block: every joint's block in one stacked product.
+
+    Row ``v`` of joint ``j``'s block is ``X[v, j] = [s_j | g_j slots | 1]`` (``s_j`` its
+    states, padded with zeros to the largest block's ``w``); ``X[:, j] @ M[i % p][j]`` gives
+    ``[q_j, qd_j, v_j | new s_j]``, the same numbers as :class:`DenseSteps`'s product up to
+    rounding (the blocks' couplings are exact zeros of ``exp(hL)`` and of the Adams weights,
+    checked when the level is built: :meth:`fits`). ``[q | qd | v]`` is copied to ``out`` in
+    the usual column order.
+    """
+
+    def __init__(
+        self,
+        a: AdamsLevel,
+        it: FloatArray,
+        lam0: FloatArray,
+        p: int,
+        blocks: list[NDArray[np.intp]],
+        first: int,
+        out: FloatArray,
+    ) -> None:
+        N, n, V = a.ET.shape[0], it.shape[1] // 3, out.shape[0]
+        w = max(b.size for b in blocks)
+        self.n, self.p, self.w, self.start, self.first, self.Ns = n, p, w, a.start, first, N
+        self.win = win = w + p + 1
+        # flat positions in X (V, n * win) of the states, and the states they hold
+        self.pos = np.concatenate([j * win + np.arange(b.size) for j, b in enumerate(blocks)])
+        self.src = np.concatenate(blocks)
+        yv = np.zeros((a.F.shape[0], 3 * n))
+        yv[:, 2 * n :] = lam0 * a.yr0[1:]
+        self.yv = yv
+        cols = [np.array([j, n + j, 2 * n + j]) for j in range(n)]
+        self.M = [np.zeros((n, win, 3 + w)) for _ in range(p)]
+        self.C = np.zeros((a.F.shape[0], n, 3 + w))
+        for j, (b, c) in enumerate(zip(blocks, cols, strict=True)):
+            m, itj = b.size, it[np.ix_(b, c)]
+            for r, Mr in enumerate(self.M):
+                Mr[j, :m, 3 : 3 + m] = a.ET[np.ix_(b, b)]
+                for k in range(p):
+                    Mr[j, w + (r - k) % p, 3 : 3 + m] = a.W[k * n + j, b]
+                Mr[j, :, :3] = Mr[j, :, 3 : 3 + m] @ itj
+            self.C[:, j, 3 : 3 + m] = a.F[:, b]
+            self.C[:, j, :3] = a.F[:, b] @ itj + yv[:, c]
+        # [q | qd | v] of the flat X, for a refresh after rows were reset
+        self.itX = np.zeros((n * win, 3 * n))
+        self.itX[self.pos] = it[self.src]
+        self.X = np.zeros((V, n, win))
+        self.X[:, :, -1] = 1.0
+        self.O = np.empty((V, n, 3 + w))
+        self.Xt, self.Ot = self.X.transpose(1, 0, 2), self.O.transpose(1, 0, 2)
+        self.flat = self.X.reshape(V, n * win)
+        self.s, self.slots = self.X[:, :, :w], self.X[:, :, w : w + p]
+        self.out = out
+        self.y3 = out[:, : 3 * n].view()
+        self.y3.shape = (V, 3, n)  # a view of out, never a copy (raises if it cannot be)
+
+    @staticmethod
+    def fits(a: AdamsLevel, blocks: list[NDArray[np.intp]]) -> bool:
+        """Whether ``exp(hL)`` and the Adams weights have exact zeros between the blocks."""
+        N, n = a.ET.shape[0], len(blocks)
+        mask = np.zeros((N, N), dtype=bool)
+        for b in blocks:
+            mask[np.ix_(b, b)] = True
+        if np.any(a.ET[~mask]):
+            return False
+        own = np.zeros((n, N), dtype=bool)
+        for j, b in enumerate(blocks):
+            own[j, b] = True
+        W = a.W.reshape(-1, n, N)  # (p, n, N): Adams index, joint, state
+        return not np.any(W[:, ~own])
+
+    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
+        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
+        self.flat[:, self.pos] = z[:, self.src]
+        for k in range(self.p):
+            self.slot((self.first - k) % self.p)[:] = gs[k]
+
+    def slot(self, j: int) -> FloatArray:
+        return self.X[:, :, self.w + j]
+
+    def step(self, i: int) -> None:
+        """Point ``i -> i + 1``: the new state in place, ``[q | qd | v]`` in ``out``."""
+        M = self.M[i % self.p]
+        M[:, -1] = self.C[i - self.start]
+        np.matmul(self.Xt, M, out=self.Ot)
+        self.s[:] = self.O[:, :, 3:]
+        self.y3[:] = self.O[:, :, :3].transpose(0, 2, 1)
+
+    def refresh(self, i: int) -> None:
+        """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
+        y = self.out[:, : 3 * self.n]
+        np.matmul(self.flat, self.itX, out=y)
+        y += self.yv[i - self.start]
+
+    def output_yr(self, i: int, CzT: FloatArray, yr0: FloatArray) -> FloatArray:
+        """``y_r = Cz z + D_r r`` at point ``i`` (``yr0 = D_r r``)."""
+        out: FloatArray = self.standard() @ CzT + yr0
+        return out
+
+    def shared_end(self) -> None:
+        return None
+
+    def standard(self) -> FloatArray:
+        """The rows' states ``[q | qd | x_k]`` (a copy: see :meth:`put_standard`)."""
+        z = np.empty((self.X.shape[0], self.Ns))
+        z[:, self.src] = self.flat[:, self.pos]
+        return z
+
+    def put_standard(self, z: FloatArray) -> None:
+        """Set the rows' states from ``z`` as :meth:`standard` gives them."""
+        self.flat[:, self.pos] = z[:, self.src]
+
+
+#: a family is advanced block by block when that saves at least this many multiply-adds per
+#: row and step (the stacked product and its two copies cost about as much as the dense
+#: product of a family without compensator states; measured on the SR 60)
+BLOCK_SAVING = 2000
+
+
+def steps_for(
+    a: AdamsLevel,
+    it: FloatArray,
+    lam0: FloatArray,
+    p: int,
+    xk: FloatArray | None,
+    blocks: list[NDArray[np.intp]] | None,
+    first: int,
+    out: FloatArray,
+) -> DenseSteps | BlockSteps:
+    """The family's steps on this level: by blocks when they pay (:data:`BLOCK_SAVING`)."""
+    if xk is None and blocks is not None:
+        N, n = a.ET.shape[0], len(blocks)
+        w = max(b.size for b in blocks)
+        dense = (N + p * n + 1) * (3 * n + N)
+        if dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks):
+            return BlockSteps(a, it, lam0, p, blocks, first, out[:, : 3 * n])
+    Ns = a.ET.shape[0] if xk is None else it.shape[1] * 2 // 3
+    return DenseSteps(a, it, lam0, p, xk, first, out[:, : it.shape[1] + Ns])
