@@ -241,10 +241,10 @@ class BlockSteps:
         self.C = np.zeros((a.F.shape[0], n, 3 + w))
         for j, (b, c) in enumerate(zip(blocks, cols, strict=True)):
             m, itj = b.size, it[np.ix_(b, c)]
+            Wj = a.W[j::n][:, b]  # (p, m): the weight of g_j at Adams index k
             for r, Mr in enumerate(self.M):
                 Mr[j, :m, 3 : 3 + m] = a.ET[np.ix_(b, b)]
-                for k in range(p):
-                    Mr[j, w + (r - k) % p, 3 : 3 + m] = a.W[k * n + j, b]
+                Mr[j, w : w + p, 3 : 3 + m] = Wj[(r - np.arange(p)) % p]  # slot s: k = r - s
                 Mr[j, :, :3] = Mr[j, :, 3 : 3 + m] @ itj
             self.C[:, j, 3 : 3 + m] = a.F[:, b]
             self.C[:, j, :3] = a.F[:, b] @ itj + yv[:, c]
