@@ -83,6 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'inside reproduce()':<24}{inside:>10.2f}")
     print(f"{'start-up and exit':<24}{wall - inside:>10.2f}")
     print(f"{'wall, process':<24}{wall:>10.2f}{6.0:>10.1f}")
+    print(
+        "stages overlap in two processes (their sum exceeds the time inside reproduce); the "
+        "simulation's seconds are both processes' (computed torque alone in a forked child), "
+        "its budget the stand-alone stage's (bench_simulate.py)"
+    )
     for name, ts in base.items():
         b = statistics.median(ts)
         print(f"baseline {name:<30}{b:>8.2f} s   reproduce = {wall / b:.1f}x")
