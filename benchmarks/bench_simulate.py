@@ -6,7 +6,8 @@ H-infinity compensators of a design file, or of a fresh SR 60 design), 20 s. Pri
 * ``stage``: :func:`scara_robust.sim.simulate_families` keeping ``q`` only as ``reproduce``
   does (``--store``), wall clock and CPU seconds (best of ``--repeat``), beside its **floor**:
   the same number of batched RNEA + ABA calls on the same columns with no integrator (best
-  thread count), i.e. what the stage cannot go below;
+  thread count), i.e. what the stage cannot go below; the two are run alternately, best of
+  each;
 * ``naive``: one ``solve_ivp`` per vertex with a Python right-hand side
   (:func:`scara_robust.sim.simulate_reference`) at matched accuracy (the loosest ``rtol`` of
   ``1e-6 .. 1e-11`` whose deviation from a tight reference is no larger than the stage's), timed
@@ -165,12 +166,18 @@ def stage(
 
 
 def report_stage(args, robot, box, P, Ks, gains) -> Any:
-    res, wall, cpu = stage(
-        robot, box, P, Ks, gains, args.repeat, store=tuple(args.store), threads=args.threads
-    )
-    first = next(iter(res.values()))
+    # the stage and its floor alternately, best of each: a slow phase of the machine (they
+    # come and go within seconds here) then touches both alike
     th = (1, 2) if args.threads is None else (args.threads,)
-    fl = floor(robot, box, P, len(Ks), first.n_evaluations, th, args.repeat)
+    wall, cpu, fl, res = np.inf, np.inf, np.inf, None
+    for _ in range(args.repeat):
+        res, w, c = stage(
+            robot, box, P, Ks, gains, 1, store=tuple(args.store), threads=args.threads
+        )
+        wall, cpu = min(wall, w), min(cpu, c)
+        evals = next(iter(res.values())).n_evaluations
+        fl = min(fl, floor(robot, box, P, len(Ks), evals, th, 1))
+    first = next(iter(res.values()))
     print(
         f"stage  {len(P)} vertices x {len(Ks)} families, {first.n_evaluations} evaluations/vertex "
         f"(main step {first.dt * 1e3:.3g} ms, step-check estimate {first.step_error_estimate:.2e})"

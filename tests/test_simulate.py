@@ -906,6 +906,7 @@ def test_simulation_by_blocks_matches_solve_ivp_and_the_dense_run(
     dense = simulate_grid(sr60, box, three_vertices, K=K)
     built = []
     monkeypatch.setattr(steps, "BLOCK_SAVING", 0)  # the example is too small to pay otherwise
+    monkeypatch.setattr(steps, "BLOCK_MIN_ROWS", 0)  # and three vertices are few
     monkeypatch.setattr(steps.BlockSteps, "load", _spy(steps.BlockSteps.load, built))
     blocked = simulate_grid(sr60, box, three_vertices, K=K)
     assert len(built) >= 2  # the start-up levels and the main level ran by blocks

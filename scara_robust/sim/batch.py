@@ -268,7 +268,18 @@ class ClosedLoopBatch:
         ``v`` includes ``lambda0 D_r r``. Row ``j`` of family ``f`` is column
         ``cols_out[f][j]`` of the result, the batch's own array (overwritten by the next call).
         """
+        return self.mismatch(self.gather(Y))
+
+    def gather(self, Y: FloatArray) -> FloatArray:
+        """Pinocchio's ``[q | qd | v]`` of every column (the batch's own array) from ``Y`` as
+        :meth:`evaluate` takes it; :meth:`mismatch` of it is :meth:`evaluate` of ``Y``."""
         np.take(Y, self.take_in, axis=0, out=self.qqv)
+        return self.qqv
+
+    def mismatch(self, qqv: FloatArray) -> FloatArray:
+        """The mismatch of every column from :meth:`gather`'s array (see :meth:`evaluate`)."""
+        if qqv is not self.qqv:
+            raise ValueError("mismatch() takes the array gather() returned")
         th = self.threads.pick()
         t0 = time.perf_counter()
         tau = self.tauT

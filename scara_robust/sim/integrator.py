@@ -75,6 +75,15 @@ class _Recorder:
         x = Y[:, :n2]  # NaN fails both comparisons
         return bool(x.max() <= b and x.min() >= -b and isfinite(Y[:, n2:].sum()))
 
+    def columns_ok(self, qqv: FloatArray) -> bool:
+        """:meth:`whole_ok` on Pinocchio's columns (every real row once, contiguous): first
+        whether every value, ``v`` too, is within the bound (two passes over one block of
+        memory); only when not, ``q, qd`` and ``v`` on their own."""
+        b = self.bound
+        if qqv.max() <= b and qqv.min() >= -b:
+            return True
+        return self.whole_ok(qqv)
+
     def check(self, zs: list[FloatArray], t: float, z0s: list[FloatArray]) -> list[NDArray[Any]]:
         """Mark rows that left the bound at time ``t`` and reset every dead row to ``z0``.
 
@@ -231,15 +240,20 @@ def _level_steps(
     keep = lv.end - (2 * p - 2)
     final = lv is run.sched.levels[-1]
     rec = run.rec
+    Yq = Y[:, :n3]
+    steps = [fam.step for fam in fams]
+    slots = [[fam.slot(j) for j in range(p)] for fam in fams]  # views, written in place
+    takes = list(zip(batch.cols_out, slots, strict=True))
+    at = [first]  # the point whose y_r the recorder asks for
+
+    def yr(f: int) -> FloatArray:
+        return fams[f].output_yr(at[0], batch.CzT[f], mats[f].yr0[at[0] - lv.start])
+
     for i in range(first, lv.end):
-        for fam in fams:
-            fam.step(i)
-        k = i + 1 - lv.start
-
-        def yr(f: int, i: int = i, k: int = k) -> FloatArray:
-            return fams[f].output_yr(i + 1, batch.CzT[f], mats[f].yr0[k])
-
-        if rec.whole_ok(Y[:, :n3]):
+        for step in steps:
+            step(i)
+        last = final and i + 1 == lv.end  # no evaluation after the last point
+        if rec.whole_ok(Yq) if last else rec.columns_ok(batch.gather(Yq)):
             dead = rec.dead
         else:
             zst = [fam.standard() for fam in fams]
@@ -247,21 +261,23 @@ def _level_steps(
             for fam, z in zip(fams, zst, strict=True):
                 fam.put_standard(z)
         if (i + 1) % lv.out_every == 0:
+            at[0] = i + 1
             rec.record(shown, (i + 1) // lv.out_every, yr)
-        if not (final and i + 1 == lv.end):
+        if not last:
             if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
                     if d.any():
                         fam.refresh(i)
-            gT = batch.evaluate(Y[:, :n3]).T
+                batch.gather(Yq)
+            gT = batch.mismatch(batch.qqv).T
             j = (i + 1) % p
-            for fam, cols in zip(fams, batch.cols_out, strict=True):
-                np.take(gT, cols, axis=0, out=fam.slot(j))
+            for cols, sl in takes:
+                np.take(gT, cols, axis=0, out=sl[j])
             if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
                     fam.slots[d] = 0.0
             if i + 1 >= keep:
-                tail.append([fam.slot(j).copy() for fam in fams])
+                tail.append([sl[j].copy() for sl in slots])
         tick(1)
     if rec.any_dead:
         for g in tail:

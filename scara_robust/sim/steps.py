@@ -322,6 +322,9 @@ class BlockSteps:
 #: row and step (the stacked product and its two copies cost about as much as the dense
 #: product of a family without compensator states; measured on the SR 60)
 BLOCK_SAVING = 2000
+#: ... and the batch has at least this many rows (below, building the blocks costs more than
+#: they save: the step check's few pilot vertices)
+BLOCK_MIN_ROWS = 32
 
 
 def steps_for(
@@ -334,8 +337,9 @@ def steps_for(
     first: int,
     out: FloatArray,
 ) -> DenseSteps | BlockSteps:
-    """The family's steps on this level: by blocks when they pay (:data:`BLOCK_SAVING`)."""
-    if xk is None and blocks is not None:
+    """The family's steps on this level: by blocks when they pay (:data:`BLOCK_SAVING`,
+    :data:`BLOCK_MIN_ROWS`)."""
+    if xk is None and blocks is not None and out.shape[0] >= BLOCK_MIN_ROWS:
         N, n = a.ET.shape[0], len(blocks)
         w = max(b.size for b in blocks)
         dense = (N + p * n + 1) * (3 * n + N)
