@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from .batch import ClosedLoopBatch
 from .exponential import linear_part, phi_functions
 from .schedule import Level, Schedule
-from .steps import AdamsLevel, joint_blocks, steps_for
+from .steps import AdamsLevel, by_blocks, joint_blocks, row_width, steps_for
 
 __all__ = ["ChunkOutput", "integrate"]
 
@@ -224,13 +224,18 @@ def _level_steps(
     compensator states at the level's end (what the next level starts from)."""
     batch, p, n = run.batch, run.sched.order, run.batch.n
     V, n3 = batch.V, 3 * n
-    Y = np.empty((len(mats) * V, n3 + max(a.ET.shape[0] for a in mats)))
+    blocks = [
+        b if by_blocks(a, p, xk, b, V) else None
+        for a, xk, b in zip(mats, xks, run.blocks, strict=True)
+    ]
+    widths = [
+        row_width(a, n, xk, b is not None) for a, xk, b in zip(mats, xks, blocks, strict=True)
+    ]
+    Y = np.empty((len(mats) * V, max(widths)))  # [q | qd | v] in the first 3 n columns
     lam0 = batch.gains.lambda0
     fams = [
-        steps_for(a, it, lam0, p, xk, blocks, first, Y[f * V : (f + 1) * V])
-        for f, (a, it, xk, blocks) in enumerate(
-            zip(mats, batch.inputT, xks, run.blocks, strict=True)
-        )
+        steps_for(a, it, lam0, p, xk, b, first, Y[f * V : (f + 1) * V])
+        for f, (a, it, xk, b) in enumerate(zip(mats, batch.inputT, xks, blocks, strict=True))
     ]
     for f, fam in enumerate(fams):
         fam.load(zs[f], [h[f] for h in reversed(hist)])

@@ -21,7 +21,15 @@ from scipy.sparse.csgraph import connected_components
 from .exponential import phi_times, quadrature_weights
 from .schedule import Level
 
-__all__ = ["AdamsLevel", "BlockSteps", "DenseSteps", "joint_blocks", "steps_for"]
+__all__ = [
+    "AdamsLevel",
+    "BlockSteps",
+    "DenseSteps",
+    "by_blocks",
+    "joint_blocks",
+    "row_width",
+    "steps_for",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -327,6 +335,24 @@ BLOCK_SAVING = 2000
 BLOCK_MIN_ROWS = 32
 
 
+def by_blocks(
+    a: AdamsLevel, p: int, xk: FloatArray | None, blocks: list[NDArray[np.intp]] | None, V: int
+) -> bool:
+    """Whether a family of ``V`` rows is advanced by its joint ``blocks`` on this level: they
+    pay (:data:`BLOCK_SAVING`, :data:`BLOCK_MIN_ROWS`) and fit (:meth:`BlockSteps.fits`)."""
+    if xk is not None or blocks is None or V < BLOCK_MIN_ROWS:
+        return False
+    N, n = a.ET.shape[0], len(blocks)
+    w = max(b.size for b in blocks)
+    dense = (N + p * n + 1) * (3 * n + N)
+    return dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks)
+
+
+def row_width(a: AdamsLevel, n: int, xk: FloatArray | None, blocks: bool) -> int:
+    """Columns of the family's product output: ``[q | qd | v]`` and, dense, its new state."""
+    return 3 * n + (0 if blocks else 2 * n if xk is not None else a.ET.shape[0])
+
+
 def steps_for(
     a: AdamsLevel,
     it: FloatArray,
@@ -337,13 +363,9 @@ def steps_for(
     first: int,
     out: FloatArray,
 ) -> DenseSteps | BlockSteps:
-    """The family's steps on this level: by blocks when they pay (:data:`BLOCK_SAVING`,
-    :data:`BLOCK_MIN_ROWS`)."""
-    if xk is None and blocks is not None and out.shape[0] >= BLOCK_MIN_ROWS:
-        N, n = a.ET.shape[0], len(blocks)
-        w = max(b.size for b in blocks)
-        dense = (N + p * n + 1) * (3 * n + N)
-        if dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks):
-            return BlockSteps(a, it, lam0, p, blocks, first, out[:, : 3 * n])
-    Ns = a.ET.shape[0] if xk is None else it.shape[1] * 2 // 3
-    return DenseSteps(a, it, lam0, p, xk, first, out[:, : it.shape[1] + Ns])
+    """The family's steps on this level; by ``blocks`` unless ``None`` (see
+    :func:`by_blocks`), writing :func:`row_width` columns of ``out``."""
+    n = it.shape[1] // 3
+    if blocks is not None:
+        return BlockSteps(a, it, lam0, p, blocks, first, out[:, : 3 * n])
+    return DenseSteps(a, it, lam0, p, xk, first, out[:, : row_width(a, n, xk, False)])
