@@ -871,7 +871,7 @@ def test_per_joint_blocks_step_as_the_dense_product():
     blocks = joint_blocks(L, 4)
     assert blocks is not None and [list(b[:2]) for b in blocks] == [[j, 4 + j] for j in range(4)]
     assert sorted(np.concatenate(blocks)) == list(range(L.shape[0]))
-    assert BlockSteps.fits(a, blocks)
+    assert BlockSteps.fits(a, blocks, it)
     rng = np.random.default_rng(5)
     N = L.shape[0]
     z, gs = rng.normal(size=(32, N)), [rng.normal(size=(32, 4)) for _ in range(6)]
@@ -892,9 +892,12 @@ def test_per_joint_blocks_step_as_the_dense_product():
     coupled = dataclasses.replace(comp, A=comp.A.copy())
     coupled.A[0, -1] = 1e-3
     assert joint_blocks(_level_of(coupled)[1], 4) is None
-    # and an exp(hL) that is not exactly block diagonal is refused
+    # and an input map or an exp(hL) that is not exactly block diagonal is refused
+    leaky = it.copy()
+    leaky[-1, 8] = 1e-300  # joint 4's last state into joint 1's v
+    assert not BlockSteps.fits(a, blocks, leaky)
     a.ET[0, -1] = 1e-300
-    assert not BlockSteps.fits(a, blocks)
+    assert not BlockSteps.fits(a, blocks, it)
 
 
 def test_simulation_by_blocks_matches_solve_ivp_and_the_dense_run(

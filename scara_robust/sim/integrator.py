@@ -225,8 +225,8 @@ def _level_steps(
     batch, p, n = run.batch, run.sched.order, run.batch.n
     V, n3 = batch.V, 3 * n
     blocks = [
-        b if by_blocks(a, p, xk, b, V) else None
-        for a, xk, b in zip(mats, xks, run.blocks, strict=True)
+        b if by_blocks(a, it, p, xk, b, V) else None
+        for a, it, xk, b in zip(mats, batch.inputT, xks, run.blocks, strict=True)
     ]
     widths = [
         row_width(a, n, xk, b is not None) for a, xk, b in zip(mats, xks, blocks, strict=True)

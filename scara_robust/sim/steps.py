@@ -270,9 +270,15 @@ class BlockSteps:
         self.y3.shape = (V, 3, n)  # a view of out, never a copy (raises if it cannot be)
 
     @staticmethod
-    def fits(a: AdamsLevel, blocks: list[NDArray[np.intp]]) -> bool:
-        """Whether ``exp(hL)`` and the Adams weights have exact zeros between the blocks."""
+    def fits(a: AdamsLevel, blocks: list[NDArray[np.intp]], it: FloatArray) -> bool:
+        """Whether ``exp(hL)``, the Adams weights and the input map ``it`` (``z @ it =
+        [q | qd | v]``) have exact zeros between the blocks."""
         N, n = a.ET.shape[0], len(blocks)
+        for j, b in enumerate(blocks):
+            outside = np.ones(N, dtype=bool)
+            outside[b] = False
+            if np.any(it[outside][:, [j, n + j, 2 * n + j]]):
+                return False
         mask = np.zeros((N, N), dtype=bool)
         for b in blocks:
             mask[np.ix_(b, b)] = True
@@ -336,7 +342,12 @@ BLOCK_MIN_ROWS = 32
 
 
 def by_blocks(
-    a: AdamsLevel, p: int, xk: FloatArray | None, blocks: list[NDArray[np.intp]] | None, V: int
+    a: AdamsLevel,
+    it: FloatArray,
+    p: int,
+    xk: FloatArray | None,
+    blocks: list[NDArray[np.intp]] | None,
+    V: int,
 ) -> bool:
     """Whether a family of ``V`` rows is advanced by its joint ``blocks`` on this level: they
     pay (:data:`BLOCK_SAVING`, :data:`BLOCK_MIN_ROWS`) and fit (:meth:`BlockSteps.fits`)."""
@@ -345,7 +356,7 @@ def by_blocks(
     N, n = a.ET.shape[0], len(blocks)
     w = max(b.size for b in blocks)
     dense = (N + p * n + 1) * (3 * n + N)
-    return dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks)
+    return dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks, it)
 
 
 def row_width(a: AdamsLevel, n: int, xk: FloatArray | None, blocks: bool) -> int:
