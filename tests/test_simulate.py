@@ -421,11 +421,7 @@ def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
     first = lv.start + 2
     full = DenseSteps(a, it, g.lambda0, p, None, first, np.empty((32, 12 + N)))
     shared = DenseSteps(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12 + 8)))
-    full.load(z, gs)
-    shared.load(z, gs)
-    for i in range(first, first + 7):
-        full.step(i)
-        shared.step(i)
+    _step_both(full, shared, z, gs, range(first, first + 7))
     np.testing.assert_allclose(shared.s, full.s[:, :8], rtol=1e-12, atol=1e-12)
     assert shared.xs is not None
     np.testing.assert_allclose(shared.xs[7], full.s[0, 8:], rtol=1e-12, atol=1e-12)
@@ -845,6 +841,17 @@ def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
     assert picks[first_slow : first_slow + 3] == [2, 2, 2] and picks[first_slow + 3] == 1
 
 
+def _step_both(x, y, z, gs, points, each=lambda: None):
+    """Load the state ``z`` and the ``g`` history ``gs`` into both steppers and step both
+    through ``points``, calling ``each()`` after every step."""
+    x.load(z, gs)
+    y.load(z, gs)
+    for i in points:
+        x.step(i)
+        y.step(i)
+        each()
+
+
 def _level_of(comp, p=6):
     from scara_robust.model.ctc import TrackingGains
     from scara_robust.sim.exponential import linear_part, output_matrix
@@ -878,12 +885,11 @@ def test_per_joint_blocks_step_as_the_dense_product():
     first = lv.start + 3
     dense = DenseSteps(a, it, g.lambda0, 6, None, first, np.empty((32, 12 + N)))
     block = BlockSteps(a, it, g.lambda0, 6, blocks, first, np.empty((32, 12)))
-    dense.load(z, gs)
-    block.load(z, gs)
-    for i in range(first, first + 9):
-        dense.step(i)
-        block.step(i)
+
+    def same_outputs():
         np.testing.assert_allclose(block.out, dense.out[:, :12], rtol=1e-12, atol=1e-12)
+
+    _step_both(dense, block, z, gs, range(first, first + 9), same_outputs)
     np.testing.assert_allclose(block.standard(), dense.standard(), rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(block.slot(2), dense.slot(2))
     block.put_standard(z)  # the round trip through the block layout is exact
