@@ -931,3 +931,24 @@ def _spy(fn, calls):
         return fn(*args, **kwargs)
 
     return wrapped
+
+
+def test_a_diverging_vertex_by_blocks_is_handled_as_by_the_dense_product(sr60, monkeypatch):
+    # the block layout's reset of a dead row, its refresh and its zeroed slots must give the
+    # dense product's run: the same divergence time, the others' trajectories
+    from scara_robust.sim import steps
+
+    fbox = _friction_box()
+    P = np.array([[3.0, 40.0], [3.0, 0.0], [2.0, 40.0]])
+    K = _K("two-dof", fast_pole=50.0)
+    kw = dict(K=K, horizon=1.0, divergence_bound=50.0)
+    dense = simulate_grid(sr60, fbox, P, **kw)
+    built = []
+    monkeypatch.setattr(steps, "BLOCK_SAVING", 0)
+    monkeypatch.setattr(steps, "BLOCK_MIN_ROWS", 0)
+    monkeypatch.setattr(steps.BlockSteps, "load", _spy(steps.BlockSteps.load, built))
+    blocked = simulate_grid(sr60, fbox, P, **kw)
+    assert built
+    assert dense.diverged.tolist() == blocked.diverged.tolist() == [False, True, False]
+    np.testing.assert_array_equal(blocked.diverged_at, dense.diverged_at)
+    np.testing.assert_allclose(blocked.q, dense.q, rtol=0, atol=1e-12)  # NaN where dense is
