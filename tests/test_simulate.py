@@ -952,3 +952,29 @@ def test_a_diverging_vertex_by_blocks_is_handled_as_by_the_dense_product(sr60, m
     assert dense.diverged.tolist() == blocked.diverged.tolist() == [False, True, False]
     np.testing.assert_array_equal(blocked.diverged_at, dense.diverged_at)
     np.testing.assert_allclose(blocked.q, dense.q, rtol=0, atol=1e-12)  # NaN where dense is
+
+
+def test_streamed_metrics_keep_no_chunk_alive():
+    # the accumulator keeps a few numbers per vertex, not the chunks it was given: ten chunks
+    # of 64 vertices x 1001 samples (2 MB each) must leave well under one chunk allocated
+    import tracemalloc
+
+    T, n = 1001, 4
+    ym = np.zeros((T, n))
+    acc = simulate.MetricsAccumulator(ym, np.zeros((T, n)))
+    rng = np.random.default_rng(0)
+    chunks = [rng.normal(size=(64, T, n)) for _ in range(10)]
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        for k, q in enumerate(chunks):
+            acc.add(64 * k, q, np.full(64, np.nan))
+        kept = tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+    assert kept < chunks[0].nbytes / 4, kept
+    m = acc.result("without", ("j1", "j2", "j3", "j4"), ("revolute",) * 4)
+    last = np.concatenate(chunks)[:, -1, :]
+    for j, pj in enumerate(m.per_joint):
+        worst = last[np.argmax(np.abs(last[:, j])), j]  # the signed largest final error
+        assert pj.final_offset == pytest.approx(worst)

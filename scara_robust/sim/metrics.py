@@ -179,7 +179,8 @@ class MetricsAccumulator:
             max_nom = np.abs(dev).max(axis=1)
         else:
             rms_nom = max_nom = np.full_like(rms, np.nan)
-        self.rows.append((idx[ok], rms, err[:, -1, :], rms_nom, max_nom))
+        # a copy: a view of the last sample would keep the chunk's whole error array alive
+        self.rows.append((idx[ok], rms, err[:, -1, :].copy(), rms_nom, max_nom))
 
     def result(
         self, structure: Family, joint_names: tuple[str, ...], joint_types: tuple[str, ...]
