@@ -206,13 +206,16 @@ def run_chunks(
     tasks: Sequence[tuple[Any, ...]],
     *,
     on_result: Callable[[int, T], None] | None = None,
+    window: int | None = None,
 ) -> list[T]:
     """Run ``fn(*args)`` for every ``args`` of ``tasks``; results in task order.
 
-    In-process (``executor=None``) the tasks run one after the other. With an executor they are
-    all submitted at once; ``on_result(index, result)`` is called in task order as results
-    arrive (e.g. to stream them to disk and free them: then the returned list holds ``None``).
-    On an exception or Ctrl-C the pending tasks are cancelled before it propagates.
+    In-process (``executor=None``) the tasks run one after the other. With an executor at most
+    ``window`` tasks are out at a time (default: all of them at once), the next submitted as
+    the oldest one's result is taken: with ``on_result`` that bounds the results held in
+    memory. ``on_result(index, result)`` is called in task order as results arrive (e.g. to
+    stream them to disk and free them: then the returned list holds ``None``). On an exception
+    or Ctrl-C the pending tasks are cancelled before it propagates.
     """
     out: list[Any] = []
     if executor is None:
@@ -223,19 +226,20 @@ def run_chunks(
                 res = None
             out.append(res)
         return out
-    futures = [executor.submit(fn, *args) for args in tasks]
+    ahead = len(tasks) if window is None else max(1, int(window))
+    futures: dict[int, Any] = {}
     try:
-        for i, fut in enumerate(futures):
-            res = fut.result()
-            futures[i] = None
+        for i in range(len(tasks)):
+            for k in range(len(out) + len(futures), min(len(tasks), i + ahead)):
+                futures[k] = executor.submit(fn, *tasks[k])
+            res = futures.pop(i).result()
             if on_result is not None:
                 on_result(i, res)
                 res = None
             out.append(res)
     except BaseException:
-        for fut in futures:
-            if fut is not None:
-                fut.cancel()
+        for fut in futures.values():
+            fut.cancel()
         raise
     return out
 

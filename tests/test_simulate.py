@@ -978,3 +978,80 @@ def test_streamed_metrics_keep_no_chunk_alive():
     for j, pj in enumerate(m.per_joint):
         worst = last[np.argmax(np.abs(last[:, j])), j]  # the signed largest final error
         assert pj.final_offset == pytest.approx(worst)
+
+
+def test_a_streamed_large_run_goes_through_forked_children_a_core_at_a_time(sr60, box, monkeypatch):
+    # a streamed default run: its chunks run in forked children, at most one per core at a
+    # time, and reach the sink in row order, bit for bit the one-process chunks
+    from scara_robust.parallel import ParallelSettings
+    from scara_robust.sim import runner
+
+    if not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
+        pytest.skip("needs os.fork and two cores")
+    P = box.grid(2)[::2]
+    settings = simulate.SimulationSettings(horizon=1.0, x0=tuple(paper.SIM_X0))
+    K = _families()
+    whole = simulate.simulate_families(
+        sr60, box, P, K, settings=settings, parallel=ParallelSettings(num_threads=1)
+    )
+    out, alive, most = [], [0], [0]
+
+    class Spy(runner.ForkExecutor):
+        def submit(self, fn, /, *args, **kwargs):
+            alive[0] += 1
+            most[0] = max(most[0], alive[0])
+            call = super().submit(fn, *args, **kwargs)
+            result = call.result
+
+            def counted():
+                alive[0] -= 1
+                return result()
+
+            call.result = counted
+            return call
+
+    def sink(rows, signals, diverged_at, nominal):
+        out.append((rows, {s: signals[s]["q"].copy() for s in STRUCTURES}))
+
+    monkeypatch.setattr(runner, "FORK_MIN_ROWS", 1)
+    monkeypatch.setattr(runner, "STREAM_CHUNK", 2)
+    monkeypatch.setattr(runner, "ForkExecutor", Spy)
+    simulate.simulate_families(sr60, box, P, K, settings=settings, sink=sink)
+    assert len(out) >= 3 and most[0] == 2  # two children out at a time, never more
+    rows = np.concatenate([np.arange(r.start, r.stop) for r, _ in out])
+    assert rows.tolist() == list(range(len(P)))  # every vertex once, in order
+    for s in STRUCTURES:
+        q = np.concatenate([sig[s] for _, sig in out])
+        assert np.array_equal(q, whole[s].q, equal_nan=True)
+
+
+def test_run_chunks_keeps_at_most_its_window_out():
+    from concurrent.futures import Future
+
+    from scara_robust.parallel import run_chunks
+
+    out, log = [], []
+
+    class Recording:
+        def submit(self, fn, *args):
+            fut = Future()
+            fut.set_result(fn(*args))
+            out.append(args[0])
+            log.append(len(out) - len(taken))
+            return fut
+
+    taken: list[int] = []
+    res = run_chunks(
+        Recording(),
+        lambda x: x * x,
+        [(i,) for i in range(7)],
+        on_result=lambda i, r: taken.append(r),
+        window=3,
+    )
+    assert taken == [i * i for i in range(7)] and res == [None] * 7
+    assert max(log) == 3 and out == list(range(7))
+    log.clear(), out.clear(), taken.clear()
+    run_chunks(
+        Recording(), lambda x: x, [(i,) for i in range(5)], on_result=lambda i, r: taken.append(r)
+    )
+    assert log == [1, 2, 3, 4, 5]  # no window: every task submitted before the first is taken

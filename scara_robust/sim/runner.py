@@ -400,9 +400,11 @@ def _slices(V: int, par: ParallelSettings, executor: Any, streaming: bool) -> li
     """Chunks of the ``V`` rows: ``chunk_size``, one per worker, or one in this process."""
     if par.chunk_size is not None:
         return chunk_slices(V, par.chunk_size)
+    if streaming:  # the chunks are what is held in memory at a time
+        return chunk_slices(V, STREAM_CHUNK)
     if executor is not None:
         return chunk_slices(V, None, worker_count(executor))
-    return chunk_slices(V, STREAM_CHUNK if streaming else None)
+    return chunk_slices(V, None)
 
 
 @dataclass
@@ -438,14 +440,15 @@ FORK_MIN_ROWS = 1000
 FORK_MAX_WORKERS = 2
 
 
-def _fork_workers(plan: _Plan, par: ParallelSettings, sink: ChunkSink | None) -> int:
+def _fork_workers(plan: _Plan, par: ParallelSettings) -> int:
     """How many processes share an in-process run (1: no split).
 
     Only the default in-process run splits (no executor, scheduler, chunk size or thread
-    count chosen, results kept rather than streamed) and only when it is large: the
-    per-step numpy work holds one core whatever Pinocchio's threads do.
+    count chosen) and only when it is large: the per-step numpy work holds one core whatever
+    Pinocchio's threads do. A streamed run's chunks go to the children in turn, one child per
+    core at a time.
     """
-    if par.executor is not None or par.scheduler is not None or sink is not None:
+    if par.executor is not None or par.scheduler is not None:
         return 1
     if par.chunk_size is not None or par.num_threads is not None or not hasattr(os, "fork"):
         return 1
@@ -469,7 +472,7 @@ def _run(
     taken anyway); chunks do not change a vertex's trajectory, so the results are those of the
     one-chunk run.
     """
-    workers = _fork_workers(plan, par, sink)
+    workers = _fork_workers(plan, par)
     if workers > 1:
         par = dataclasses.replace(par, executor=ForkExecutor(workers))
         spec = dataclasses.replace(spec, num_threads=1)
@@ -478,6 +481,10 @@ def _run(
     with open_executor(par) as executor:
         slices = _slices(V, par, executor, sink is not None)
         single = executor is None and len(slices) == 1
+        window = None  # every chunk submitted at once, unless results are streamed
+        if executor is not None and (sink is not None or workers > 1):
+            # a streamed chunk is held until it is written; a forked child per chunk out
+            window = workers if workers > 1 else 2 * worker_count(executor)
         shipped = dataclasses.replace(sim, reference=None)  # sampled into sched already
         tasks = [
             (
@@ -506,7 +513,7 @@ def _run(
                 bar.update()
 
         try:
-            run_chunks(executor, _run_chunk, tasks, on_result=take)
+            run_chunks(executor, _run_chunk, tasks, on_result=take, window=window)
         finally:
             if bar is not None:
                 bar.close()
