@@ -744,20 +744,28 @@ def test_numerical_divergence_is_not_reported_as_the_loop_diverging(sr60, box, m
     assert np.abs(res.q - ref.q).max() < 1e-6
 
 
-def test_large_in_process_runs_split_across_forked_children_bit_for_bit(sr60, box, monkeypatch):
-    # a large default run is cut between this process and a forked child per further core;
-    # the arrays are those of the one-process run (here forced on a small grid)
+def _one_process_run(sr60, box, P, horizon):
+    """Settings, families and the one-process, one-thread run the forked runs must equal
+    (skips without ``os.fork`` or a second core)."""
     from scara_robust.parallel import ParallelSettings
-    from scara_robust.sim import runner
 
     if not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
         pytest.skip("needs os.fork and two cores")
-    P = box.grid(2)[::3]
-    settings = simulate.SimulationSettings(horizon=2.0, x0=tuple(paper.SIM_X0))
+    settings = simulate.SimulationSettings(horizon=horizon, x0=tuple(paper.SIM_X0))
     K = _families()
     one = simulate.simulate_families(
         sr60, box, P, K, settings=settings, parallel=ParallelSettings(num_threads=1)
     )
+    return settings, K, one
+
+
+def test_large_in_process_runs_split_across_forked_children_bit_for_bit(sr60, box, monkeypatch):
+    # a large default run is cut between this process and a forked child per further core;
+    # the arrays are those of the one-process run (here forced on a small grid)
+    from scara_robust.sim import runner
+
+    P = box.grid(2)[::3]
+    settings, K, one = _one_process_run(sr60, box, P, 2.0)
     calls = []
 
     class Spy(runner.ForkExecutor):
@@ -983,17 +991,10 @@ def test_streamed_metrics_keep_no_chunk_alive():
 def test_a_streamed_large_run_goes_through_forked_children_a_core_at_a_time(sr60, box, monkeypatch):
     # a streamed default run: its chunks run in forked children, at most one per core at a
     # time, and reach the sink in row order, bit for bit the one-process chunks
-    from scara_robust.parallel import ParallelSettings
     from scara_robust.sim import runner
 
-    if not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
-        pytest.skip("needs os.fork and two cores")
     P = box.grid(2)[::2]
-    settings = simulate.SimulationSettings(horizon=1.0, x0=tuple(paper.SIM_X0))
-    K = _families()
-    whole = simulate.simulate_families(
-        sr60, box, P, K, settings=settings, parallel=ParallelSettings(num_threads=1)
-    )
+    settings, K, whole = _one_process_run(sr60, box, P, 1.0)
     out, alive, most = [], [0], [0]
 
     class Spy(runner.ForkExecutor):
