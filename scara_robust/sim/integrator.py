@@ -50,17 +50,19 @@ class ChunkOutput:
 class _Recorder:
     """Output samples and divergence of every family (rows in batch order).
 
-    Samples are kept time-major (``(T, V, n)``: each record is one contiguous copy) and turned
-    into ``(V, T, n)`` once at the end.
+    Samples are kept time-major (``(T, F, V, n)``: a record of every family's ``q`` is one
+    copy from the fused products' ``[q | qd | v]``, :meth:`record_rows`) and turned into
+    ``(V, T, n)`` per family once at the end.
     """
 
     def __init__(
         self, batch: ClosedLoopBatch, sched: Schedule, store: Sequence[str], bound: float
     ) -> None:
-        n, V, T = batch.n, batch.V, sched.n_out
+        n, V, T, F = batch.n, batch.V, sched.n_out, len(batch.comps)
         self.batch, self.n, self.bound = batch, n, bound
         self.store = tuple(store)
-        self.out = [{k: np.empty((T, V, n)) for k in self.store} for _ in batch.comps]
+        self.all = {k: np.empty((T, F, V, n)) for k in self.store}
+        self.out = [{k: a[:, f] for k, a in self.all.items()} for f in range(F)]
         self.div_at = [np.full(V, np.nan) for _ in batch.comps]
         self.alive = [np.ones(V, dtype=bool) for _ in batch.comps]
         self.dead = [~a for a in self.alive]
@@ -115,6 +117,18 @@ class _Recorder:
                 o["qd"][k] = z[:, n : 2 * n]
             if "y_r" in o:
                 o["y_r"][k] = yr(f)
+
+    def record_rows(self, Y: FloatArray, k: int, yr: Callable[[int], FloatArray]) -> None:
+        """:meth:`record` from ``Y``, every family's rows ``[q | qd | ...]`` one block after
+        the other (``(F V, >= 2 n)``)."""
+        n = self.n
+        for key, a in self.all.items():
+            if key == "y_r":
+                for f in range(a.shape[1]):
+                    a[k, f] = yr(f)
+            else:
+                lo = 0 if key == "q" else n
+                a[k].reshape(-1, n)[:] = Y[:, lo : lo + n]
 
     def result(self, sched: Schedule) -> tuple[tuple[dict[str, FloatArray], ...], tuple[Any, ...]]:
         inv = self.batch.unsort()
@@ -239,7 +253,6 @@ def _level_steps(
     ]
     for f, fam in enumerate(fams):
         fam.load(zs[f], [h[f] for h in reversed(hist)])
-    shown = [Y[f * V : (f + 1) * V] for f in range(len(fams))]  # [q | qd | v] first
     z0s = [z0[: fam.Ns] for z0, fam in zip(run.z0s, fams, strict=True)]
     tail = deque(hist, maxlen=2 * p - 1)  # g at the last points: the next level's history
     keep = lv.end - (2 * p - 2)
@@ -267,7 +280,7 @@ def _level_steps(
                 fam.put_standard(z)
         if (i + 1) % lv.out_every == 0:
             at[0] = i + 1
-            rec.record(shown, (i + 1) // lv.out_every, yr)
+            rec.record_rows(Y, (i + 1) // lv.out_every, yr)
         if not last:
             if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
