@@ -876,15 +876,31 @@ def _level_of(comp, p=6):
     return AdamsLevel(L, Bf, comp.D_r, lv, p), L, it, g, lv
 
 
-def test_per_joint_blocks_step_as_the_dense_product():
-    # a per-joint compensator: one block per joint; the stacked per-joint product must give
-    # what the dense product gives, state and Pinocchio's [q | qd | v] alike
+def _drop_states(comp, states):
+    """``comp`` without the compensator states ``states`` (blocks of unequal sizes)."""
+    keep = np.setdiff1d(np.arange(comp.A.shape[0]), states)
+    return dataclasses.replace(
+        comp,
+        A=comp.A[np.ix_(keep, keep)],
+        B_r=comp.B_r[keep],
+        B_q=comp.B_q[keep],
+        C=comp.C[:, keep],
+    )
+
+
+@pytest.mark.parametrize("dropped", [(), (0, 1, 9)])
+def test_per_joint_blocks_step_as_the_dense_product(dropped):
+    # a per-joint compensator: one block per joint (of equal sizes, or not: padded); the
+    # stacked per-joint product must give what the dense product gives, state and
+    # Pinocchio's [q | qd | v] alike
     from scara_robust.sim.steps import BlockSteps, DenseSteps, joint_blocks
 
-    comp = simulate.coerce_compensator(_K("two-dof"), 4, "two-dof")
+    comp = _drop_states(simulate.coerce_compensator(_K("two-dof"), 4, "two-dof"), list(dropped))
     a, L, it, g, lv = _level_of(comp)
     blocks = joint_blocks(L, 4)
     assert blocks is not None and [list(b[:2]) for b in blocks] == [[j, 4 + j] for j in range(4)]
+    sizes = sorted(b.size for b in blocks)
+    assert sizes == ([6, 6, 6, 6] if not dropped else [4, 5, 6, 6])
     assert sorted(np.concatenate(blocks)) == list(range(L.shape[0]))
     assert BlockSteps.fits(a, blocks, it)
     rng = np.random.default_rng(5)
