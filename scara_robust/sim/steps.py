@@ -185,7 +185,8 @@ class DenseSteps:
         return None if self.xs is None else self.xs[-1]
 
     def standard(self) -> FloatArray:
-        """The rows' states ``[q | qd | x_k]`` (a view: writing to it changes them)."""
+        """The rows' own states, ``[q | qd | x_k]`` (``[q | qd]`` when the compensator states
+        are shared); a view: writing to it changes them."""
         return self.s
 
     def put_standard(self, z: FloatArray) -> None:
