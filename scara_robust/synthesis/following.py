@@ -27,27 +27,9 @@ import numpy as np
 
 from ..errors import ParameterError
 from .hinf import Matrices
+from .plant import blockdiag_arrays
 
 __all__ = ["assemble_following", "following_plant", "model_prefilter"]
-
-
-def _diag_ss(systems: Sequence[control.StateSpace]) -> Matrices:
-    """Block-diagonal stack of SISO realizations."""
-    As, Bs, Cs, Ds = ([np.atleast_2d(getattr(s, k)) for s in systems] for k in "ABCD")
-    nx = [a.shape[0] for a in As]
-    A = np.zeros((sum(nx), sum(nx)))
-    B = np.zeros((sum(nx), len(systems)))
-    C = np.zeros((len(systems), sum(nx)))
-    D = np.zeros((len(systems), len(systems)))
-    off = 0
-    for j, (a, b, c, d) in enumerate(zip(As, Bs, Cs, Ds, strict=True)):
-        k = nx[j]
-        A[off : off + k, off : off + k] = a.reshape(k, k)
-        B[off : off + k, j] = b.reshape(k)
-        C[j, off : off + k] = c.reshape(k)
-        D[j, j] = float(np.asarray(d).reshape(-1)[0]) if d.size else 0.0
-        off += k
-    return A, B, C, D
 
 
 def model_prefilter(
@@ -96,7 +78,7 @@ def model_prefilter(
             )
         fs.append(control.ss(f))
         ms.append(control.ss(mt))
-    return _diag_ss(fs), _diag_ss(ms)
+    return blockdiag_arrays(fs), blockdiag_arrays(ms)
 
 
 def following_plant(mats: Matrices, n: int, F: Matrices, M: Matrices) -> Matrices:

@@ -385,10 +385,15 @@ def _stack_joints(mats: Sequence[Matrices]) -> Matrices:
     return A, B[:, perm_in], C[perm_out], D[np.ix_(perm_out, perm_in)]
 
 
-def _blockdiag(systems: Sequence[control.StateSpace]) -> control.StateSpace:
+def blockdiag_arrays(systems: Sequence[control.StateSpace]) -> Matrices:
+    """``(A, B, C, D)`` of the block-diagonal stack of ``systems`` (inputs and outputs in turn)."""
     mats = [_ss_arrays(s) for s in systems]
+    A, B, C, D = (scipy.linalg.block_diag(*[m[k] for m in mats]) for k in range(4))
+    return A, B, C, D
 
-    return control.ss(*(scipy.linalg.block_diag(*[m[k] for m in mats]) for k in range(4)))
+
+def _blockdiag(systems: Sequence[control.StateSpace]) -> control.StateSpace:
+    return control.ss(*blockdiag_arrays(systems))
 
 
 def _as_mimo(x: Any, n: int, what: str) -> control.StateSpace:
