@@ -256,30 +256,27 @@ class ClosedLoopBatch:
             # [q | qd | v] in one product over the padded rows (each row's last bits kept)
             np.matmul(z, it, out=Yf)
         self.Yv += (self.gains.lambda0 * np.asarray(yr0s))[:, None, :]
-        gT = self.evaluate(self.Y)
-        G = np.take(gT.T, self.take_out, axis=0)
+        self.gather(self.Y)
+        G = np.take(self.mismatch().T, self.take_out, axis=0)
         V = self.V
         return [G[f * V : (f + 1) * V] for f in range(len(self.comps))]
 
-    def evaluate(self, Y: FloatArray) -> FloatArray:
-        """``(n, columns)`` mismatch of every column from the rows' ``[q | qd | v]``.
+    def gather(self, Y: FloatArray) -> FloatArray:
+        """Pinocchio's ``[q | qd | v]`` of every column (the batch's own array, what
+        :meth:`mismatch` reads) from the rows' ``Y``.
 
         ``Y`` is ``(F V, 3 n)``, family blocks of ``V`` rows (a view with any row stride);
-        ``v`` includes ``lambda0 D_r r``. Row ``j`` of family ``f`` is column
-        ``cols_out[f][j]`` of the result, the batch's own array (overwritten by the next call).
+        ``v`` includes ``lambda0 D_r r``.
         """
-        return self.mismatch(self.gather(Y))
-
-    def gather(self, Y: FloatArray) -> FloatArray:
-        """Pinocchio's ``[q | qd | v]`` of every column (the batch's own array) from ``Y`` as
-        :meth:`evaluate` takes it; :meth:`mismatch` of it is :meth:`evaluate` of ``Y``."""
         np.take(Y, self.take_in, axis=0, out=self.qqv)
         return self.qqv
 
-    def mismatch(self, qqv: FloatArray) -> FloatArray:
-        """The mismatch of every column from :meth:`gather`'s array (see :meth:`evaluate`)."""
-        if qqv is not self.qqv:
-            raise ValueError("mismatch() takes the array gather() returned")
+    def mismatch(self) -> FloatArray:
+        """``(n, columns)`` mismatch of every column from the last :meth:`gather`.
+
+        Row ``j`` of family ``f`` is column ``cols_out[f][j]``; the batch's own array
+        (overwritten by the next call).
+        """
         th = self.threads.pick()
         t0 = time.perf_counter()
         tau = self.tauT

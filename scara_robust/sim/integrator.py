@@ -287,7 +287,7 @@ def _level_steps(
                     if d.any():
                         fam.refresh(i)
                 batch.gather(Yq)
-            gT = batch.mismatch(batch.qqv).T
+            gT = batch.mismatch().T
             j = (i + 1) % p
             for cols, sl in takes:
                 np.take(gT, cols, axis=0, out=sl[j])
