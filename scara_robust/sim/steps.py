@@ -96,7 +96,34 @@ class AdamsLevel:
         self.start = lv.start
 
 
-class DenseSteps:
+def _reference_v(a: AdamsLevel, lam0: FloatArray, n: int) -> FloatArray:
+    """``(steps, 3 n)``: ``[0 | 0 | lambda0 D_r r]`` at every step's new point, what the rows'
+    ``[q | qd | v]`` adds to the product of their states."""
+    yv = np.zeros((a.F.shape[0], 3 * n))
+    yv[:, 2 * n :] = lam0 * a.yr0[1:]
+    return yv
+
+
+class _Steps:
+    """What both kinds of steps share: the history loaded into the slots."""
+
+    p: int
+    first: int
+
+    def slot(self, j: int) -> FloatArray:  # pragma: no cover  (each kind has its own)
+        raise NotImplementedError
+
+    def put_standard(self, z: FloatArray) -> None:  # pragma: no cover
+        raise NotImplementedError
+
+    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
+        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
+        self.put_standard(z)
+        for k in range(self.p):
+            self.slot((self.first - k) % self.p)[:] = gs[k]
+
+
+class DenseSteps(_Steps):
     """One family's exponential Adams steps on one level, fused with its Pinocchio inputs.
 
     Each row is ``X = [s | g slots | 1]``: ``s`` the row's own state, ``g`` at point ``j`` in
@@ -126,8 +153,7 @@ class DenseSteps:
         self.Ns = Ns = N if xk is None else n2
         self.n, self.p, self.start, self.first, self.out = n, p, a.start, first, out
         Fs = np.array(a.F[:, :Ns])
-        yv = np.zeros((S, 3 * n))
-        yv[:, n2:] = lam0 * a.yr0[1:]  # lambda0 D_r r at the step's new point
+        yv = _reference_v(a, lam0, n)
         self.xs: FloatArray | None = None  # the shared compensator states at first .. end
         if xk is not None:
             EkT = a.ET[n2:, n2:]
@@ -152,12 +178,6 @@ class DenseSteps:
         self.X[:, -1] = 1.0
         self.s = self.X[:, :Ns]
         self.slots = self.X[:, Ns:-1]
-
-    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
-        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
-        self.s[:] = z[:, : self.Ns]
-        for k in range(self.p):
-            self.slot((self.first - k) % self.p)[:] = gs[k]
 
     def slot(self, j: int) -> FloatArray:
         return self.slots[:, j * self.n : (j + 1) * self.n]
@@ -214,7 +234,7 @@ def joint_blocks(L: FloatArray, n: int) -> list[NDArray[np.intp]] | None:
     return blocks
 
 
-class BlockSteps:
+class BlockSteps(_Steps):
     """One family's steps block by block: every joint's block in one stacked product.
 
     Row ``v`` of joint ``j``'s block is ``X[v, j] = [s_j | g_j slots | 1]`` (``s_j`` its
@@ -242,9 +262,7 @@ class BlockSteps:
         # flat positions in X (V, n * win) of the states, and the states they hold
         self.pos = np.concatenate([j * win + np.arange(b.size) for j, b in enumerate(blocks)])
         self.src = np.concatenate(blocks)
-        yv = np.zeros((a.F.shape[0], 3 * n))
-        yv[:, 2 * n :] = lam0 * a.yr0[1:]
-        self.yv = yv
+        self.yv = yv = _reference_v(a, lam0, n)
         cols = [np.array([j, n + j, 2 * n + j]) for j in range(n)]
         self.M = [np.zeros((n, win, 3 + w)) for _ in range(p)]
         self.C = np.zeros((a.F.shape[0], n, 3 + w))
@@ -275,27 +293,13 @@ class BlockSteps:
         """Whether ``exp(hL)``, the Adams weights and the input map ``it`` (``z @ it =
         [q | qd | v]``) have exact zeros between the blocks."""
         N, n = a.ET.shape[0], len(blocks)
-        for j, b in enumerate(blocks):
-            outside = np.ones(N, dtype=bool)
-            outside[b] = False
-            if np.any(it[outside][:, [j, n + j, 2 * n + j]]):
-                return False
-        mask = np.zeros((N, N), dtype=bool)
-        for b in blocks:
-            mask[np.ix_(b, b)] = True
-        if np.any(a.ET[~mask]):
-            return False
-        own = np.zeros((n, N), dtype=bool)
+        own = np.zeros((n, N), dtype=bool)  # own[j, i]: state i is in joint j's block
         for j, b in enumerate(blocks):
             own[j, b] = True
+        Y = it.reshape(N, 3, n).transpose(2, 0, 1)  # (joint, state, [q, qd, v]) of it
+        inside = (own[:, :, None] & own[:, None, :]).any(axis=0)  # (state, state)
         W = a.W.reshape(-1, n, N)  # (p, n, N): Adams index, joint, state
-        return not np.any(W[:, ~own])
-
-    def load(self, z: FloatArray, gs: Sequence[FloatArray]) -> None:
-        """The state at point ``first`` and ``g`` at ``first, first - 1, ...`` (newest first)."""
-        self.flat[:, self.pos] = z[:, self.src]
-        for k in range(self.p):
-            self.slot((self.first - k) % self.p)[:] = gs[k]
+        return not (np.any(Y[~own]) or np.any(a.ET[~inside]) or np.any(W[:, ~own]))
 
     def slot(self, j: int) -> FloatArray:
         return self.X[:, :, self.w + j]
