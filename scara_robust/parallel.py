@@ -355,8 +355,9 @@ class ForkExecutor:
 
     For a few large tasks, one per core: nothing is pickled on the way in, the result comes
     back through the child's pipe. ``workers`` is what :func:`worker_count` reports (the
-    caller cuts its work into that many chunks); every task submitted forks at once. The
-    children must use one OpenMP thread (see :class:`ForkedCall`).
+    caller cuts its work into that many chunks, or hands more chunks that many at a time:
+    :func:`run_chunks`' ``window``); every task submitted forks at once. The children must use
+    one OpenMP thread (see :class:`ForkedCall`).
     """
 
     def __init__(self, workers: int) -> None:

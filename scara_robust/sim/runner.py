@@ -397,7 +397,8 @@ def _pilot_rows(plan: _Plan, got: _Collected, check: Schedule) -> ChunkOutput:
 
 
 def _slices(V: int, par: ParallelSettings, executor: Any, streaming: bool) -> list[slice]:
-    """Chunks of the ``V`` rows: ``chunk_size``, one per worker, or one in this process."""
+    """Chunks of the ``V`` rows: ``chunk_size``; :data:`STREAM_CHUNK` rows when streamed;
+    else one per worker, or one in this process."""
     if par.chunk_size is not None:
         return chunk_slices(V, par.chunk_size)
     if streaming:  # the chunks are what is held in memory at a time
