@@ -837,6 +837,15 @@ def _choose(seconds_of: dict[int, list[float]], calls: int, **kw):
     return tc, picks
 
 
+def test_thread_choice_probes_rarely_once_two_threads_won():
+    # a probe costs four one-thread calls; after two threads won, the next one comes 8 x 256
+    # calls later (the watchdog sees a later load); one thread is re-probed twice as late each time
+    tc, picks = _choose({1: [1.0], 2: [0.5]}, 2000)
+    assert tc.best == 2 and picks[8:16].count(1) == 4 and picks[16:].count(1) == 0
+    tc, picks = _choose({1: [0.5], 2: [1.0]}, 2000)
+    assert tc.best == 1 and picks[16:].count(2) == 4 * 2  # at 528 and 1560
+
+
 def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
     # two threads twice as fast; one call in forty preempted (8x a one-thread call)
     tc, picks = _choose({1: [1.0], 2: [0.5] * 39 + [8.0]}, 200, period=1000)

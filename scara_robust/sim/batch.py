@@ -69,7 +69,9 @@ class _ThreadChoice:
     OpenMP's barriers stall when another process holds a core (measured: 27x slower with 2
     threads on a loaded 2-core machine, 1.6x faster on an idle one). After ``warmup`` calls the
     candidates are timed alternately for ``probe`` calls each and the faster (median) is kept;
-    the probe is repeated after ``period`` calls, twice as late each time it changes nothing.
+    the probe is repeated after ``period`` calls, twice as late each time one thread stays the
+    faster and eight times as late each time several threads win (a probe costs ``probe``
+    one-thread calls; a load that comes later is the watchdog's to see, not the probe's).
     ``streak`` multi-threaded calls in a row, each 2.5 times slower than the one-thread median,
     fall back to one thread and push the next probe four times further: a lasting load, not
     one call the operating system preempted (seen: one 3 ms call among 0.4 ms ones sent a
@@ -136,7 +138,10 @@ class _ThreadChoice:
             medians = {c: float(np.median(self.samples[c])) for c in self.candidates}
             self.single = medians[1]
             best = min(self.candidates, key=medians.__getitem__)
-            self.period = self.period * 2 if best == self.best else self.period
+            if best > 1:
+                self.period *= 8
+            elif best == self.best:
+                self.period *= 2
             self.best = best
             self.next_probe = self.calls + self.period
             for v in self.samples.values():
