@@ -419,8 +419,8 @@ def test_a_compensator_that_does_not_read_q_advances_once_for_every_vertex():
     z[:, 8:] = rng.normal(size=N - 8)  # the same compensator states in every row
     gs = [rng.normal(size=(32, 4)) for _ in range(p)]
     first = lv.start + 2
-    full = DenseSteps(a, it, g.lambda0, p, None, first, np.empty((32, 12 + N)))
-    shared = DenseSteps(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12 + 8)))
+    full = DenseSteps(a, it, g.lambda0, p, None, first, np.empty((32, 4 + N)))
+    shared = DenseSteps(a, it, g.lambda0, p, z[0, 8:].copy(), first, np.empty((32, 12)))
     _step_both(full, shared, z, gs, range(first, first + 7))
     np.testing.assert_allclose(shared.s, full.s[:, :8], rtol=1e-12, atol=1e-12)
     assert shared.xs is not None
@@ -916,7 +916,7 @@ def test_per_joint_blocks_step_as_the_dense_product(dropped):
     N = L.shape[0]
     z, gs = rng.normal(size=(32, N)), [rng.normal(size=(32, 4)) for _ in range(6)]
     first = lv.start + 3
-    dense = DenseSteps(a, it, g.lambda0, 6, None, first, np.empty((32, 12 + N)))
+    dense = DenseSteps(a, it, g.lambda0, 6, None, first, np.empty((32, 4 + N)))
     block = BlockSteps(a, it, g.lambda0, 6, blocks, first, np.empty((32, 12)))
 
     def same_outputs():

@@ -126,11 +126,12 @@ class _Steps:
 class DenseSteps(_Steps):
     """One family's exponential Adams steps on one level, fused with its Pinocchio inputs.
 
-    Each row is ``X = [s | g slots | 1]``: ``s`` the row's own state, ``g`` at point ``j`` in
-    slot ``j % p``. One product ``X @ M[i % p]`` (written to ``out``) gives the new point's
-    ``[q | qd | v]`` (what Pinocchio reads: ``v`` including ``lambda0 D_r r``) beside the new
-    ``s``; ``M[r]`` routes each slot to its Adams weight and its last row is the step's constant
-    part (the reference's response; a table built once per level).
+    Each row is ``X = [s | g slots | 1]``: ``s = [q | qd | x_k]`` the row's own state, ``g`` at
+    point ``j`` in slot ``j % p``. One product ``X @ M[i % p]`` (written to ``out``) gives the
+    new point's ``[q | qd | v]`` (what Pinocchio reads: ``v`` including ``lambda0 D_r r``) and
+    its new ``x_k`` (``q, qd`` are not computed twice); ``M[r]`` routes each slot to its Adams
+    weight and its last row is the step's constant part (the reference's response; a table
+    built once per level).
 
     A compensator that does not read ``q`` (``B_q = 0``, the prefilter) has the same states at
     every vertex (they start at zero and see ``r`` only; ``exp(hL)`` and the Adams weights have
@@ -165,7 +166,7 @@ class DenseSteps(_Steps):
             yv[k0:] += xs[1:] @ it[n2:]
             self.xs = xs
         self.it, self.yv = it[:Ns], yv
-        self.C = np.hstack([Fs @ self.it + yv, Fs])  # the constant row of every step
+        self.C = np.hstack([Fs @ self.it + yv, Fs[:, n2:]])  # the constant row of every step
         self.M = []
         for r in range(p):
             Ms = np.zeros((Ns + p * n + 1, Ns))
@@ -173,7 +174,8 @@ class DenseSteps(_Steps):
             for k in range(p):
                 slot = (r - k) % p
                 Ms[Ns + slot * n : Ns + (slot + 1) * n] = a.W[k * n : (k + 1) * n, :Ns]
-            self.M.append(np.hstack([Ms @ self.it, Ms]))
+            # [q | qd] of Ms @ it are the columns of Ms themselves (it selects them)
+            self.M.append(np.hstack([Ms @ self.it, Ms[:, n2:]]))
         self.X = np.empty((out.shape[0], Ns + p * n + 1))
         self.X[:, -1] = 1.0
         self.s = self.X[:, :Ns]
@@ -187,7 +189,10 @@ class DenseSteps(_Steps):
         M = self.M[i % self.p]
         M[-1] = self.C[i - self.start]
         np.matmul(self.X, M, out=self.out)
-        self.s[:] = self.out[:, 3 * self.n :]
+        n2 = 2 * self.n
+        self.s[:, :n2] = self.out[:, :n2]
+        if self.Ns > n2:
+            self.s[:, n2:] = self.out[:, 3 * self.n :]
 
     def refresh(self, i: int) -> None:
         """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
@@ -234,12 +239,18 @@ def joint_blocks(L: FloatArray, n: int) -> list[NDArray[np.intp]] | None:
     return blocks
 
 
+def _block_columns(m: int) -> NDArray[np.intp]:
+    """Columns in :class:`BlockSteps`' rows of a block's ``m`` states (``v_j`` at 2)."""
+    return np.concatenate([[0, 1], np.arange(3, m + 1)]).astype(np.intp)
+
+
 class BlockSteps(_Steps):
     """One family's steps block by block: every joint's block in one stacked product.
 
-    Row ``v`` of joint ``j``'s block is ``X[v, j] = [s_j | g_j slots | 1]`` (``s_j`` its
-    states, padded with zeros to the largest block's ``w``); ``X[:, j] @ M[i % p][j]`` gives
-    ``[q_j, qd_j, v_j | new s_j]``, the same numbers as :class:`DenseSteps`'s product up to
+    Joint ``j``'s rows are ``X[j] = [q_j, qd_j, v_j, x_j | g_j slots | 1]`` (``x_j`` its block's
+    compensator states, padded with zeros to the largest block; ``v_j`` is there so that the
+    product's output ``[q_j, qd_j, v_j, x_j]`` is the rows' first columns: its row of ``M`` is
+    zero). ``X[j] @ M[i % p][j]`` gives the same numbers as :class:`DenseSteps`'s product up to
     rounding (the blocks' couplings are exact zeros of ``exp(hL)`` and of the Adams weights,
     checked when the level is built: :meth:`fits`). ``[q | qd | v]`` is copied to ``out`` in
     the usual column order.
@@ -256,34 +267,34 @@ class BlockSteps(_Steps):
         out: FloatArray,
     ) -> None:
         N, n, V = a.ET.shape[0], it.shape[1] // 3, out.shape[0]
-        w = max(b.size for b in blocks)
+        w = max(b.size for b in blocks) + 1  # [q_j, qd_j, v_j, x_j]
         self.n, self.p, self.w, self.start, self.first, self.Ns = n, p, w, a.start, first, N
-        self.win = win = w + p + 1
-        # flat positions in X (V, n * win) of the states, and the states they hold
-        self.pos = np.concatenate([j * win + np.arange(b.size) for j, b in enumerate(blocks)])
+        win = w + p + 1
+        # the joint and the column in X of every state (q_j, qd_j first), and the state
+        self.joint = np.concatenate([np.full(b.size, j) for j, b in enumerate(blocks)])
+        self.col = np.concatenate([_block_columns(b.size) for b in blocks])
         self.src = np.concatenate(blocks)
-        self.yv = yv = _reference_v(a, lam0, n)
-        cols = [np.array([j, n + j, 2 * n + j]) for j in range(n)]
-        self.M = [np.zeros((n, win, 3 + w)) for _ in range(p)]
-        self.C = np.zeros((a.F.shape[0], n, 3 + w))
-        for j, (b, c) in enumerate(zip(blocks, cols, strict=True)):
-            m, itj = b.size, it[np.ix_(b, c)]
+        self.it, self.yv = it, (yv := _reference_v(a, lam0, n))
+        self.M = [np.zeros((n, win, w)) for _ in range(p)]
+        self.C = np.zeros((a.F.shape[0], n, w))
+        for j, b in enumerate(blocks):
+            m, cols = b.size, _block_columns(b.size)
+            Q = np.zeros((m, w))  # the block's states -> [q_j, qd_j, v_j, x_j]
+            jc = np.array([j, n + j, 2 * n + j])  # q_j, qd_j, v_j in [q | qd | v]
+            Q[:, :3] = it[np.ix_(b, jc)]
+            Q[np.arange(2, m), np.arange(3, m + 1)] = 1.0
             Wj = a.W[j::n][:, b]  # (p, m): the weight of g_j at Adams index k
             for r, Mr in enumerate(self.M):
-                Mr[j, :m, 3 : 3 + m] = a.ET[np.ix_(b, b)]
-                Mr[j, w : w + p, 3 : 3 + m] = Wj[(r - np.arange(p)) % p]  # slot s: k = r - s
-                Mr[j, :, :3] = Mr[j, :, 3 : 3 + m] @ itj
-            self.C[:, j, 3 : 3 + m] = a.F[:, b]
-            self.C[:, j, :3] = a.F[:, b] @ itj + yv[:, c]
-        # [q | qd | v] of the flat X, for a refresh after rows were reset
-        self.itX = np.zeros((n * win, 3 * n))
-        self.itX[self.pos] = it[self.src]
-        self.X = np.zeros((V, n, win))
+                Ms = np.zeros((win, m))
+                Ms[cols] = a.ET[np.ix_(b, b)]
+                Ms[w : w + p] = Wj[(r - np.arange(p)) % p]  # slot s holds Adams index r - s
+                Mr[j] = Ms @ Q
+            self.C[:, j] = a.F[:, b] @ Q
+            self.C[:, j, :3] += yv[:, jc]
+        self.X = np.zeros((n, V, win))
         self.X[:, :, -1] = 1.0
-        self.O = np.empty((V, n, 3 + w))
-        self.Xt, self.Ot = self.X.transpose(1, 0, 2), self.O.transpose(1, 0, 2)
-        self.flat = self.X.reshape(V, n * win)
-        self.s, self.slots = self.X[:, :, :w], self.X[:, :, w : w + p]
+        self.O = np.empty((n, V, w))
+        self.slots = self.X[:, :, w : w + p].transpose(1, 0, 2)  # (V, n, p)
         self.out = out
         self.y3 = out[:, : 3 * n].view()
         self.y3.shape = (V, 3, n)  # a view of out, never a copy (raises if it cannot be)
@@ -302,21 +313,22 @@ class BlockSteps(_Steps):
         return not (np.any(Y[~own]) or np.any(a.ET[~inside]) or np.any(W[:, ~own]))
 
     def slot(self, j: int) -> FloatArray:
-        return self.X[:, :, self.w + j]
+        return self.slots[:, :, j]
 
     def step(self, i: int) -> None:
         """Point ``i -> i + 1``: the new state in place, ``[q | qd | v]`` in ``out``."""
         M = self.M[i % self.p]
         M[:, -1] = self.C[i - self.start]
-        np.matmul(self.Xt, M, out=self.Ot)
-        self.s[:] = self.O[:, :, 3:]
-        self.y3[:] = self.O[:, :, :3].transpose(0, 2, 1)
+        np.matmul(self.X, M, out=self.O)
+        self.X[:, :, : self.w] = self.O
+        self.y3[:] = self.O[:, :, :3].transpose(1, 2, 0)
 
     def refresh(self, i: int) -> None:
         """``[q | qd | v]`` of the state after step ``i`` again (rows were reset)."""
         y = self.out[:, : 3 * self.n]
-        np.matmul(self.flat, self.itX, out=y)
+        np.matmul(self.standard(), self.it, out=y)
         y += self.yv[i - self.start]
+        self.X[:, :, 2] = y[:, 2 * self.n :].T
 
     def output_yr(self, i: int, CzT: FloatArray, yr0: FloatArray) -> FloatArray:
         """``y_r = Cz z + D_r r`` at point ``i`` (``yr0 = D_r r``)."""
@@ -328,13 +340,15 @@ class BlockSteps(_Steps):
 
     def standard(self) -> FloatArray:
         """The rows' states ``[q | qd | x_k]`` (a copy: see :meth:`put_standard`)."""
-        z = np.empty((self.X.shape[0], self.Ns))
-        z[:, self.src] = self.flat[:, self.pos]
+        z = np.empty((self.X.shape[1], self.Ns))
+        z[:, self.src] = self.X[self.joint, :, self.col].T
         return z
 
     def put_standard(self, z: FloatArray) -> None:
-        """Set the rows' states from ``z`` as :meth:`standard` gives them."""
-        self.flat[:, self.pos] = z[:, self.src]
+        """Set the rows' states from ``z`` as :meth:`standard` gives them (``v`` and the
+        padding become zero: not read by the product, but kept finite)."""
+        self.X[:, :, : self.w] = 0.0
+        self.X[self.joint, :, self.col] = z[:, self.src].T
 
 
 #: a family is advanced block by block when that saves at least this many multiply-adds per
@@ -360,13 +374,14 @@ def by_blocks(
         return False
     N, n = a.ET.shape[0], len(blocks)
     w = max(b.size for b in blocks)
-    dense = (N + p * n + 1) * (3 * n + N)
-    return dense - n * (w + p + 1) * (3 + w) >= BLOCK_SAVING and BlockSteps.fits(a, blocks, it)
+    dense = (N + p * n + 1) * (n + N)
+    return dense - n * (w + p + 2) * (w + 1) >= BLOCK_SAVING and BlockSteps.fits(a, blocks, it)
 
 
 def row_width(a: AdamsLevel, n: int, xk: FloatArray | None, blocks: bool) -> int:
-    """Columns of the family's product output: ``[q | qd | v]`` and, dense, its new state."""
-    return 3 * n + (0 if blocks else 2 * n if xk is not None else a.ET.shape[0])
+    """Columns of the family's product output: ``[q | qd | v]`` and, dense, its new
+    compensator states (none when they are shared)."""
+    return 3 * n + (0 if blocks or xk is not None else a.ET.shape[0] - 2 * n)
 
 
 def steps_for(
