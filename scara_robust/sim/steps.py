@@ -96,6 +96,14 @@ class AdamsLevel:
         self.start = lv.start
 
 
+def _adams_index(p: int) -> NDArray[np.intp]:
+    """``(p, p)``: the Adams index ``(r - s) % p`` whose weight slot ``s`` takes in step
+    matrix ``r`` (slot ``s`` holds ``g`` at the points ``= s mod p``; step ``i`` uses matrix
+    ``i % p``, whose index ``k`` weighs ``g`` at point ``i - k``)."""
+    r = np.arange(p)
+    return (r[:, None] - r[None, :]) % p
+
+
 def _reference_v(a: AdamsLevel, lam0: FloatArray, n: int) -> FloatArray:
     """``(steps, 3 n)``: ``[0 | 0 | lambda0 D_r r]`` at every step's new point, what the rows'
     ``[q | qd | v]`` adds to the product of their states."""
@@ -167,15 +175,11 @@ class DenseSteps(_Steps):
             self.xs = xs
         self.it, self.yv = it[:Ns], yv
         self.C = np.hstack([Fs @ self.it + yv, Fs[:, n2:]])  # the constant row of every step
-        self.M = []
-        for r in range(p):
-            Ms = np.zeros((Ns + p * n + 1, Ns))
-            Ms[:Ns] = a.ET[:Ns, :Ns]
-            for k in range(p):
-                slot = (r - k) % p
-                Ms[Ns + slot * n : Ns + (slot + 1) * n] = a.W[k * n : (k + 1) * n, :Ns]
-            # [q | qd] of Ms @ it are the columns of Ms themselves (it selects them)
-            self.M.append(np.hstack([Ms @ self.it, Ms[:, n2:]]))
+        Ms = np.zeros((p, Ns + p * n + 1, Ns))  # each r's map to the new state
+        Ms[:, :Ns] = a.ET[:Ns, :Ns]
+        Ms[:, Ns:-1] = a.W.reshape(p, n, N)[_adams_index(p), :, :Ns].reshape(p, p * n, Ns)
+        # [q | qd] of Ms @ it are the columns of Ms themselves (it selects them)
+        self.M = list(np.concatenate([Ms @ self.it, Ms[:, :, n2:]], axis=2))
         self.X = np.empty((out.shape[0], Ns + p * n + 1))
         self.X[:, -1] = 1.0
         self.s = self.X[:, :Ns]
@@ -275,22 +279,21 @@ class BlockSteps(_Steps):
         self.col = np.concatenate([_block_columns(b.size) for b in blocks])
         self.src = np.concatenate(blocks)
         self.it, self.yv = it, (yv := _reference_v(a, lam0, n))
-        self.M = [np.zeros((n, win, w)) for _ in range(p)]
+        M = np.zeros((p, n, win, w))
         self.C = np.zeros((a.F.shape[0], n, w))
         for j, b in enumerate(blocks):
-            m, cols = b.size, _block_columns(b.size)
+            m = b.size
             Q = np.zeros((m, w))  # the block's states -> [q_j, qd_j, v_j, x_j]
             jc = np.array([j, n + j, 2 * n + j])  # q_j, qd_j, v_j in [q | qd | v]
             Q[:, :3] = it[np.ix_(b, jc)]
             Q[np.arange(2, m), np.arange(3, m + 1)] = 1.0
-            Wj = a.W[j::n][:, b]  # (p, m): the weight of g_j at Adams index k
-            for r, Mr in enumerate(self.M):
-                Ms = np.zeros((win, m))
-                Ms[cols] = a.ET[np.ix_(b, b)]
-                Ms[w : w + p] = Wj[(r - np.arange(p)) % p]  # slot s holds Adams index r - s
-                Mr[j] = Ms @ Q
+            Ms = np.zeros((p, win, m))  # each r's map to the block's new states
+            Ms[:, _block_columns(m)] = a.ET[np.ix_(b, b)]
+            Ms[:, w : w + p] = a.W[j::n][:, b][_adams_index(p)]  # g_j's weight, by slot
+            M[:, j] = Ms @ Q
             self.C[:, j] = a.F[:, b] @ Q
             self.C[:, j, :3] += yv[:, jc]
+        self.M = list(M)
         self.X = np.zeros((n, V, win))
         self.X[:, :, -1] = 1.0
         self.O = np.empty((n, V, w))
