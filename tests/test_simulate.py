@@ -477,6 +477,26 @@ def test_families_in_one_batch_match_solve_ivp_each(sr60, box, three_vertices):
         assert np.abs(res.q_nominal - q_nom[0]).max() < 1e-6
 
 
+def test_dense_families_of_one_shape_share_a_product_bit_for_bit(
+    sr60, box, three_vertices, monkeypatch
+):
+    # computed torque alone and the prefilter (states q, qd only) are one batched product;
+    # each family's numbers must be what its own product gives, to the last bit
+    from scara_robust.sim import steps
+
+    fams = {"without": None, "prefilter": _K("prefilter", fast_pole=50.0)}
+    settings = simulate.SimulationSettings(horizon=2.0, x0=tuple(paper.SIM_X0))
+    built = []
+    monkeypatch.setattr(steps._DenseGroup, "__init__", _spy(steps._DenseGroup.__init__, built))
+    grouped = simulate.simulate_families(sr60, box, three_vertices, fams, settings=settings)
+    assert built  # every level's two families were grouped
+    monkeypatch.setattr(steps, "_stackable", lambda a, b: False)
+    alone = simulate.simulate_families(sr60, box, three_vertices, fams, settings=settings)
+    for s in fams:
+        np.testing.assert_array_equal(grouped[s].q, alone[s].q)
+        np.testing.assert_array_equal(grouped[s].y_r, alone[s].y_r)
+
+
 def _chunk(q, div):
     from scara_robust.sim.integrator import ChunkOutput
 

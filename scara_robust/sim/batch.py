@@ -273,7 +273,7 @@ class ClosedLoopBatch:
         ``Y`` is ``(F V, 3 n)``, family blocks of ``V`` rows (a view with any row stride);
         ``v`` includes ``lambda0 D_r r``.
         """
-        np.take(Y, self.take_in, axis=0, out=self.qqv)
+        Y.take(self.take_in, 0, self.qqv)  # the method: no Python wrapper per step
         return self.qqv
 
     def mismatch(self) -> FloatArray:

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from .batch import ClosedLoopBatch
 from .exponential import linear_part, phi_functions
 from .schedule import Level, Schedule
-from .steps import AdamsLevel, by_blocks, joint_blocks, row_width, steps_for
+from .steps import AdamsLevel, by_blocks, joint_blocks, row_width, step_functions, steps_for
 
 __all__ = ["ChunkOutput", "integrate"]
 
@@ -251,6 +251,7 @@ def _level_steps(
         steps_for(a, it, lam0, p, xk, b, first, Y[f * V : (f + 1) * V])
         for f, (a, it, xk, b) in enumerate(zip(mats, batch.inputT, xks, blocks, strict=True))
     ]
+    steps = step_functions(fams, Y)  # before the loads: rows of grouped families move
     for f, fam in enumerate(fams):
         fam.load(zs[f], [h[f] for h in reversed(hist)])
     z0s = [z0[: fam.Ns] for z0, fam in zip(run.z0s, fams, strict=True)]
@@ -259,7 +260,6 @@ def _level_steps(
     final = lv is run.sched.levels[-1]
     rec = run.rec
     Yq = Y[:, :n3]
-    steps = [fam.step for fam in fams]
     slots = [[fam.slot(j) for j in range(p)] for fam in fams]  # views, written in place
     takes = list(zip(batch.cols_out, slots, strict=True))
     at = [first]  # the point whose y_r the recorder asks for
@@ -290,7 +290,7 @@ def _level_steps(
             gT = batch.mismatch().T
             j = (i + 1) % p
             for cols, sl in takes:
-                np.take(gT, cols, axis=0, out=sl[j])
+                gT.take(cols, 0, sl[j])
             if rec.any_dead:
                 for fam, d in zip(fams, dead, strict=True):
                     fam.slots[d] = 0.0

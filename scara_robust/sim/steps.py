@@ -10,7 +10,7 @@ has four blocks of 15 states, a quarter of the dense product's multiplications.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +28,7 @@ __all__ = [
     "by_blocks",
     "joint_blocks",
     "row_width",
+    "step_functions",
     "steps_for",
 ]
 
@@ -241,6 +242,74 @@ def joint_blocks(L: FloatArray, n: int) -> list[NDArray[np.intp]] | None:
             return None
         blocks.append(np.array([j, n + j, *rest], dtype=np.intp))
     return blocks
+
+
+class _DenseGroup:
+    """Adjacent :class:`DenseSteps` of one shape advanced by one batched product.
+
+    The families' rows become slices of one ``(G, V, K)`` array and their step matrices of
+    ``(G, K, W)`` ones (each family keeps its views: slots, refresh, states work as before);
+    ``out`` is their outputs as one ``(G, V, W)`` view.
+    """
+
+    def __init__(self, fams: Sequence[DenseSteps], out: FloatArray) -> None:
+        f0 = fams[0]
+        self.X = np.stack([f.X for f in fams])
+        self.M = [np.stack([f.M[r] for f in fams]) for r in range(f0.p)]
+        self.C = np.stack([f.C for f in fams], axis=1)  # (steps, G, W)
+        for g, f in enumerate(fams):
+            f.X, f.M = self.X[g], [M[g] for M in self.M]
+            f.s, f.slots = f.X[:, : f.Ns], f.X[:, f.Ns : -1]
+        self.out, self.s = out, self.X[:, :, : f0.Ns]
+        self.p, self.start = f0.p, f0.start
+
+    def step(self, i: int) -> None:
+        """:meth:`DenseSteps.step` of every family of the group."""
+        M = self.M[i % self.p]
+        M[:, -1] = self.C[i - self.start]
+        np.matmul(self.X, M, out=self.out)
+        self.s[:] = self.out[:, :, : self.s.shape[2]]
+
+
+def step_functions(
+    fams: Sequence[DenseSteps | BlockSteps], Y: FloatArray
+) -> list[Callable[[int], None]]:
+    """Each family's ``step`` (point ``i -> i + 1``); adjacent dense families whose states are
+    ``q, qd`` only and whose rows and products have one shape (the SR 60's computed torque
+    alone and prefilter) share one batched product (:class:`_DenseGroup`).
+
+    Family ``f``'s output must be rows ``f V .. (f + 1) V`` of ``Y``. Call before the
+    families are loaded (their rows move).
+    """
+    out: list[Callable[[int], None]] = []
+    V = fams[0].out.shape[0]
+    f = 0
+    while f < len(fams):
+        e = f + 1
+        while e < len(fams) and _stackable(fams[f], fams[e]):
+            e += 1
+        group = [x for x in fams[f:e] if isinstance(x, DenseSteps)]
+        if len(group) > 1:
+            view = Y[f * V : e * V, : group[0].out.shape[1]].view()
+            view.shape = (e - f, V, group[0].out.shape[1])  # never a copy (raises)
+            out.append(_DenseGroup(group, view).step)
+        else:
+            out.append(fams[f].step)
+        f = e
+    return out
+
+
+def _stackable(a: DenseSteps | BlockSteps, b: DenseSteps | BlockSteps) -> bool:
+    """Whether ``b`` can join ``a``'s :class:`_DenseGroup`."""
+    if not (isinstance(a, DenseSteps) and isinstance(b, DenseSteps)):
+        return False
+    return (
+        a.Ns == b.Ns == 2 * a.n
+        and a.X.shape == b.X.shape
+        and a.out.shape == b.out.shape
+        and a.C.shape == b.C.shape
+        and a.start == b.start
+    )
 
 
 def _block_columns(m: int) -> NDArray[np.intp]:
