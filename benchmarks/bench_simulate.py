@@ -6,8 +6,10 @@ H-infinity compensators of a design file, or of a fresh SR 60 design), 20 s. Pri
 * ``stage``: :func:`scara_robust.sim.simulate_families` keeping ``q`` only as ``reproduce``
   does (``--store``), wall clock and CPU seconds (best of ``--repeat``), beside its **floor**:
   the same number of batched RNEA + ABA calls on the same columns with no integrator (best
-  thread count), i.e. what the stage cannot go below; the two are run alternately, best of
-  each;
+  thread count), i.e. what the stage cannot go below. The two run back to back ``--repeat``
+  times, in turns first (the machine's speed changes from one second to the next, by 10 % and
+  more here: a pair sees one speed); the ratio printed is the median of the pairs' ratios,
+  with their range, and the ratio of the best of each;
 * ``naive``: one ``solve_ivp`` per vertex with a Python right-hand side
   (:func:`scara_robust.sim.simulate_reference`) at matched accuracy (the loosest ``rtol`` of
   ``1e-6 .. 1e-11`` whose deviation from a tight reference is no larger than the stage's), timed
@@ -166,17 +168,22 @@ def stage(
 
 
 def report_stage(args, robot, box, P, Ks, gains) -> Any:
-    # the stage and its floor alternately, best of each: a slow phase of the machine (they
-    # come and go within seconds here) then touches both alike
+    # the stage and its floor back to back, in turns first: a pair sees one speed of the
+    # machine (its phases come and go within seconds here)
     th = (1, 2) if args.threads is None else (args.threads,)
-    wall, cpu, fl, res = np.inf, np.inf, np.inf, None
-    for _ in range(args.repeat):
+    wall, cpu, fl, res, ratios = np.inf, np.inf, np.inf, None, []
+    evals = None
+    for k in range(args.repeat):
+        f_first = np.inf
+        if k % 2 and evals is not None:
+            f_first = floor(robot, box, P, len(Ks), evals, th, 1)
         res, w, c = stage(
             robot, box, P, Ks, gains, 1, store=tuple(args.store), threads=args.threads
         )
-        wall, cpu = min(wall, w), min(cpu, c)
         evals = next(iter(res.values())).n_evaluations
-        fl = min(fl, floor(robot, box, P, len(Ks), evals, th, 1))
+        f = f_first if np.isfinite(f_first) else floor(robot, box, P, len(Ks), evals, th, 1)
+        wall, cpu, fl = min(wall, w), min(cpu, c), min(fl, f)
+        ratios.append(w / f)
     first = next(iter(res.values()))
     print(
         f"stage  {len(P)} vertices x {len(Ks)} families, {first.n_evaluations} evaluations/vertex "
@@ -184,8 +191,10 @@ def report_stage(args, robot, box, P, Ks, gains) -> Any:
     )
     print(
         f"  wall {wall:.2f} s (CPU {cpu:.2f} s, signals {'+'.join(args.store)})   Pinocchio floor "
-        f"{fl:.2f} s   ratio to floor {wall / fl:.2f}x   (target <= 1.5 s, <= 1.3x floor)   "
-        f"step check {first.timings['step_check_s']:.2f} s"
+        f"{fl:.2f} s   ratio to floor {np.median(ratios):.2f}x (median of {len(ratios)} pairs, "
+        f"{min(ratios):.2f}-{max(ratios):.2f}; best over best {wall / fl:.2f}x)   "
+        f"(target <= 1.5 s, <= 1.3x floor)   step check {first.timings['step_check_s']:.2f} s, "
+        f"Pinocchio in the stage {first.timings['pinocchio_s']:.2f} s"
     )
     if args.no_naive:
         return res
@@ -269,7 +278,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--design", help="design.json whose H-infinity compensators to use")
     ap.add_argument("--naive-vertices", type=int, default=3)
-    ap.add_argument("--repeat", type=int, default=2, help="stage runs (best is printed)")
+    ap.add_argument(
+        "--repeat", type=int, default=5, help="stage and floor pairs (best and median ratio)"
+    )
     ap.add_argument("--quick", action="store_true", help="skip the metric check and growth")
     ap.add_argument("--no-naive", action="store_true", help="skip the solve_ivp baselines")
     ap.add_argument(
