@@ -5,7 +5,8 @@ the reference's exact response); :class:`DenseSteps` and :class:`BlockSteps` adv
 family's rows, fused with what Pinocchio reads next. A family whose closed loop falls apart
 into one block per joint (a per-joint compensator, diagonal gains: the default design) is
 advanced block by block (:func:`joint_blocks`): the SR 60's two-degree-of-freedom compensator
-has four blocks of 15 states, a quarter of the dense product's multiplications.
+has four blocks of 15 states, a quarter of the dense product's multiplications. Adjacent dense
+families of one shape share one batched product (:func:`step_functions`).
 """
 
 from __future__ import annotations
