@@ -860,10 +860,19 @@ def _choose(seconds_of: dict[int, list[float]], calls: int, **kw):
 def test_thread_choice_probes_rarely_once_two_threads_won():
     # a probe costs four one-thread calls; after two threads won, the next one comes 8 x 256
     # calls later (the watchdog sees a later load); one thread is re-probed twice as late each time
+    w = _warmup()
     tc, picks = _choose({1: [1.0], 2: [0.5]}, 2000)
-    assert tc.best == 2 and picks[8:16].count(1) == 4 and picks[16:].count(1) == 0
+    assert tc.best == 2 and picks[w : w + 8].count(1) == 4 and picks[w + 8 :].count(1) == 0
     tc, picks = _choose({1: [0.5], 2: [1.0]}, 2000)
-    assert tc.best == 1 and picks[16:].count(2) == 4 * 2  # at 528 and 1560
+    assert tc.best == 1 and picks[w + 8 :].count(2) == 4 * 2  # 512, then 1024 calls later
+
+
+def _warmup() -> int:
+    import inspect
+
+    from scara_robust.sim.batch import _ThreadChoice
+
+    return int(inspect.signature(_ThreadChoice).parameters["warmup"].default)
 
 
 def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
@@ -874,7 +883,7 @@ def test_thread_choice_survives_one_preempted_call_and_falls_back_under_load():
     tc, picks = _choose({1: [1.0], 2: [0.5] * 4 + [10.0] * 100}, 60, period=1000)
     assert tc.best == 1 and picks[-30:] == [1] * 30
     # the streak, not the first slow call, decides
-    first_slow = 8 + 8  # warm-up, then the probe's 8 alternating calls
+    first_slow = _warmup() + 8  # warm-up, then the probe's 8 alternating calls
     assert picks[first_slow : first_slow + 3] == [2, 2, 2] and picks[first_slow + 3] == 1
 
 

@@ -86,7 +86,7 @@ class _ThreadChoice:
         columns: int,
         *,
         min_columns: int = 128,
-        warmup: int = 8,
+        warmup: int = 3,
         probe: int = 4,
         period: int = 256,
         streak: int = 3,
