@@ -219,6 +219,11 @@ class ClosedLoopBatch:
         self.take_out = np.concatenate(self.cols_out)  # the column of every row, family-major
         shape = (n, F * self.V_real)
         self.tauT, self.qddT, self.gT, self.work = (np.zeros(shape, order="F") for _ in range(4))
+        # each payload mass's ABA arguments, views made once (not sliced again at every call)
+        self.aba_args = [
+            (pool, self.qT[:, a:b], self.qdT[:, a:b], self.tauT[:, a:b], self.qddT[:, a:b])
+            for a, b, pool in self.groups
+        ]
         self.pin_time = 0.0
         self.evaluations = 0
 
@@ -288,10 +293,8 @@ class ClosedLoopBatch:
         pin.rneaInParallel(th, self.ctc.pool, self.qT, self.qdT, self.vT, tau)
         np.multiply(self.dfriction_T, self.qdT, out=self.work)
         tau += self.work
-        for a, b, pool in self.groups:
-            pin.abaInParallel(
-                th, pool, self.qT[:, a:b], self.qdT[:, a:b], tau[:, a:b], self.qddT[:, a:b]
-            )
+        for pool, q, qd, tau_m, qdd in self.aba_args:
+            pin.abaInParallel(th, pool, q, qd, tau_m, qdd)
         dt = time.perf_counter() - t0
         self.threads.record(th, dt)
         self.pin_time += dt
