@@ -171,7 +171,7 @@ def report_stage(args, robot, box, P, Ks, gains) -> Any:
     # the stage and its floor back to back, in turns first: a pair sees one speed of the
     # machine (its phases come and go within seconds here)
     th = (1, 2) if args.threads is None else (args.threads,)
-    wall, cpu, fl, res, ratios = np.inf, np.inf, np.inf, None, []
+    wall, cpu, fl, res, ratios, unchecked = np.inf, np.inf, np.inf, None, [], []
     evals = None
     for k in range(args.repeat):
         f_first = np.inf
@@ -184,6 +184,7 @@ def report_stage(args, robot, box, P, Ks, gains) -> Any:
         f = f_first if np.isfinite(f_first) else floor(robot, box, P, len(Ks), evals, th, 1)
         wall, cpu, fl = min(wall, w), min(cpu, c), min(fl, f)
         ratios.append(w / f)
+        unchecked.append((w - next(iter(res.values())).timings["step_check_s"]) / f)
     first = next(iter(res.values()))
     print(
         f"stage  {len(P)} vertices x {len(Ks)} families, {first.n_evaluations} evaluations/vertex "
@@ -193,8 +194,12 @@ def report_stage(args, robot, box, P, Ks, gains) -> Any:
         f"  wall {wall:.2f} s (CPU {cpu:.2f} s, signals {'+'.join(args.store)})   Pinocchio floor "
         f"{fl:.2f} s   ratio to floor {np.median(ratios):.2f}x (median of {len(ratios)} pairs, "
         f"{min(ratios):.2f}-{max(ratios):.2f}; best over best {wall / fl:.2f}x)   "
-        f"(target <= 1.5 s, <= 1.3x floor)   step check {first.timings['step_check_s']:.2f} s, "
-        f"Pinocchio in the stage {first.timings['pinocchio_s']:.2f} s"
+        f"(target <= 1.5 s, <= 1.3x floor)"
+    )
+    print(
+        f"  of which the step check {first.timings['step_check_s']:.2f} s (its pilot run; "
+        f"without it {np.median(unchecked):.2f}x the floor), Pinocchio inside the stage "
+        f"{first.timings['pinocchio_s']:.2f} s (the last run)"
     )
     if args.no_naive:
         return res
