@@ -291,11 +291,13 @@ class ClosedLoopBatch:
         t0 = time.perf_counter()
         tau = self.tauT
         pin.rneaInParallel(th, self.ctc.pool, self.qT, self.qdT, self.vT, tau)
+        t1 = time.perf_counter()  # the frictions are not Pinocchio's time
         np.multiply(self.dfriction_T, self.qdT, out=self.work)
         tau += self.work
+        t2 = time.perf_counter()
         for pool, q, qd, tau_m, qdd in self.aba_args:
             pin.abaInParallel(th, pool, q, qd, tau_m, qdd)
-        dt = time.perf_counter() - t0
+        dt = time.perf_counter() - t2 + (t1 - t0)
         self.threads.record(th, dt)
         self.pin_time += dt
         self.evaluations += 1
