@@ -182,10 +182,13 @@ class DenseSteps(_Steps):
         Ms[:, Ns:-1] = a.W.reshape(p, n, N)[_adams_index(p), :, :Ns].reshape(p, p * n, Ns)
         # [q | qd] of Ms @ it are the columns of Ms themselves (it selects them)
         self.M = list(np.concatenate([Ms @ self.it, Ms[:, :, n2:]], axis=2))
-        self.X = np.empty((out.shape[0], Ns + p * n + 1))
-        self.X[:, -1] = 1.0
-        self.s = self.X[:, :Ns]
-        self.slots = self.X[:, Ns:-1]
+        X = np.empty((out.shape[0], Ns + p * n + 1))
+        X[:, -1] = 1.0
+        self.use_rows(X)
+
+    def use_rows(self, X: FloatArray) -> None:
+        """Keep the rows ``[s | g slots | 1]`` in ``X`` (``s`` and the slots are views of it)."""
+        self.X, self.s, self.slots = X, X[:, : self.Ns], X[:, self.Ns : -1]
 
     def slot(self, j: int) -> FloatArray:
         return self.slots[:, j * self.n : (j + 1) * self.n]
@@ -259,8 +262,8 @@ class _DenseGroup:
         self.M = [np.stack([f.M[r] for f in fams]) for r in range(f0.p)]
         self.C = np.stack([f.C for f in fams], axis=1)  # (steps, G, W)
         for g, f in enumerate(fams):
-            f.X, f.M = self.X[g], [M[g] for M in self.M]
-            f.s, f.slots = f.X[:, : f.Ns], f.X[:, f.Ns : -1]
+            f.use_rows(self.X[g])
+            f.M = [M[g] for M in self.M]
         self.out, self.s = out, self.X[:, :, : f0.Ns]
         self.p, self.start = f0.p, f0.start
 
